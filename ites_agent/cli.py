@@ -1,0 +1,207 @@
+"""The `ites` command: thin argument parsing over the pipeline's functions.
+
+Contract (DESIGN.md section 5): machine-readable output goes to stdout as JSON, progress and logs
+to stderr. A user error prints one line `ites: error: ...` and exits 1 (2 for usage errors and
+commands whose engine is not built yet); it never prints a traceback. Each command imports its
+stage lazily so that `ites --help` starts in a fraction of a second.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from ites_agent import __version__
+from ites_agent.errors import ItesError, NotBuiltYet
+
+app = typer.Typer(
+    name="ites",
+    help="ITES Agent: teach a robot a manipulation by showing it once and talking it through.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    rich_markup_mode=None,
+)
+
+log = logging.getLogger("ites_agent")
+
+
+def _emit(obj: object) -> None:
+    """One JSON document (one line) on stdout."""
+    sys.stdout.write(json.dumps(obj, ensure_ascii=False) + "\n")
+    sys.stdout.flush()
+
+
+def _version(value: bool) -> None:
+    if value:
+        typer.echo(f"ites {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def main_options(
+    config: Annotated[
+        Optional[Path], typer.Option("--config", help="Settings file (TOML).", metavar="FILE")
+    ] = None,
+    verbose: Annotated[int, typer.Option("--verbose", "-v", count=True, help="More log.")] = 0,
+    version: Annotated[
+        bool, typer.Option("--version", callback=_version, is_eager=True, help="Print version.")
+    ] = False,
+) -> None:
+    """Read the settings once, before any command runs."""
+    from ites_agent.config import install_redaction, load_settings, set_settings
+
+    settings = load_settings(config)
+    set_settings(settings)
+    level = logging.DEBUG if verbose > 1 else logging.INFO if verbose else settings.log_level
+    logging.basicConfig(level=level, stream=sys.stderr, format="ites: %(levelname)s: %(message)s")
+    install_redaction(settings)
+
+
+# ---------------------------------------------------------------------------------------------
+# the whole job
+
+
+@app.command()
+def demo(
+    output_dir: Annotated[
+        Optional[Path], typer.Option("--out", "-o", help="Folder for the demo's session.")
+    ] = None,
+) -> None:
+    """Run the whole job offline on a bundled sample demonstration; print the task model's path."""
+    raise NotBuiltYet("ites demo: the sample pipeline is not built yet")
+
+
+@app.command()
+def encode(
+    video: Annotated[Optional[Path], typer.Argument(help="The demonstration video.")] = None,
+    audio: Annotated[Optional[Path], typer.Option(help="Separate audio (WAV, any rate).")] = None,
+    depth: Annotated[Optional[Path], typer.Option(help="Depth frames (.npy, millimetres).")] = None,
+    intrinsics: Annotated[Optional[Path], typer.Option(help="Camera intrinsics (JSON).")] = None,
+    yes: Annotated[bool, typer.Option("--yes", "-y", help="Accept every proposal.")] = False,
+    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Task model file.")] = None,
+    session: Annotated[Optional[Path], typer.Option(help="Session folder to create.")] = None,
+    resume: Annotated[Optional[Path], typer.Option(help="Continue this session folder.")] = None,
+) -> None:
+    """Encode a recorded demonstration into a task model (batch, no app)."""
+    raise NotBuiltYet("ites encode: the end-to-end pipeline is not built yet")
+
+
+# ---------------------------------------------------------------------------------------------
+# stages on their own
+
+
+@app.command()
+def segment(
+    video: Annotated[Path, typer.Argument(help="The demonstration video.")],
+    as_json: Annotated[bool, typer.Option("--json", help="Print the segments as JSON.")] = False,
+    plot: Annotated[Optional[Path], typer.Option(help="Write a picture of the signal (PNG).")] = None,
+) -> None:
+    """Find the hand's stops and cut the demonstration into segments."""
+    raise NotBuiltYet("ites segment: the stop detector is not built yet")
+
+
+@app.command()
+def transcribe(
+    media: Annotated[Path, typer.Argument(help="A WAV file or a video with audio.")],
+    start: Annotated[Optional[float], typer.Option(help="Start, in seconds.")] = None,
+    end: Annotated[Optional[float], typer.Option(help="End, in seconds.")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """Transcribe speech in a media file (or a part of it)."""
+    raise NotBuiltYet("ites transcribe: the recognizers are not built yet")
+
+
+def _texts(texts: list[str] | None) -> list[str]:
+    """Texts from the arguments, else one per line of stdin."""
+    if texts:
+        return texts
+    return [line.strip() for line in sys.stdin if line.strip()]
+
+
+@app.command()
+def recognize(
+    texts: Annotated[Optional[list[str]], typer.Argument(help="Instructions (else stdin).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object per line.")] = False,
+) -> None:
+    """Recognize the task, object and attribute of each instruction."""
+    raise NotBuiltYet("ites recognize: the task recognizer is not built yet")
+
+
+@app.command()
+def intent(
+    texts: Annotated[Optional[list[str]], typer.Argument(help="Replies (else stdin).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="One JSON object per line.")] = False,
+) -> None:
+    """Say what the agent understands from each reply."""
+    raise NotBuiltYet("ites intent: the reply parser is not built yet")
+
+
+@app.command()
+def train() -> None:
+    """Rebuild the task recognizer from the corpus in models/."""
+    raise NotBuiltYet("ites train: the task recognizer is not built yet")
+
+
+@app.command()
+def schema() -> None:
+    """Print the task model's JSON Schema."""
+    from ites_agent.taskmodel import json_schema
+
+    sys.stdout.write(json.dumps(json_schema(), indent=2) + "\n")
+
+
+@app.command()
+def devices(
+    as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
+) -> None:
+    """List the cameras and microphones found."""
+    raise NotBuiltYet("ites devices: device discovery is not built yet")
+
+
+# ---------------------------------------------------------------------------------------------
+# the interactive app
+
+
+@app.command()
+def teach(
+    source: Annotated[str, typer.Option(help="kinect, webcam, or a recorded FILE.")] = "webcam",
+    replies: Annotated[
+        Optional[Path], typer.Option(help="JSON-lines script of replies (for tests).")
+    ] = None,
+    headless: Annotated[bool, typer.Option(help="No screen: drive by --replies.")] = False,
+    output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Task model file.")] = None,
+) -> None:
+    """Teach interactively: demonstrate, talk it through, review."""
+    raise NotBuiltYet("ites teach: the teaching app is not built yet")
+
+
+@app.command()
+def review(
+    session_dir: Annotated[Path, typer.Argument(help="A saved session folder.")],
+) -> None:
+    """Reopen a saved session on the review screen."""
+    raise NotBuiltYet("ites review: the review app is not built yet")
+
+
+def main() -> None:
+    """Entry point: run the app, turning user errors into one line on stderr."""
+    try:
+        app(standalone_mode=True)
+    except ItesError as exc:
+        from ites_agent.config import redact
+
+        sys.stderr.write(f"ites: error: {redact(str(exc))}\n")
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        sys.stderr.write("ites: interrupted\n")
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

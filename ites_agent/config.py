@@ -1,0 +1,288 @@
+"""Settings: which engines run, their thresholds, the camera, and where files live.
+
+Precedence, lowest first: the defaults written here < a TOML file (`~/.config/ites/config.toml`,
+or `--config FILE`, or `ITES_CONFIG`) < environment variables `ITES_<SECTION>__<FIELD>`
+(e.g. `ITES_ASR__ENGINE=azure`). The defaults are the documentation: every field says what it
+is for. The Azure key is a `SecretStr` read from `AZURE_SPEECH_KEY` (or the file), so it prints
+as `**********` and `redact()` scrubs it from any text that goes to a log or a file.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import tomllib
+from contextvars import ContextVar
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, Field, SecretStr, ValidationError, model_validator
+from pydantic_settings import (
+    BaseSettings,
+    PydanticBaseSettingsSource,
+    SettingsConfigDict,
+    TomlConfigSettingsSource,
+)
+
+from ites_agent.errors import ConfigError
+
+#: The repository (or installed source tree) root: prompts/ and models/ live beside the package.
+PROJECT_ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_CONFIG_FILE = Path("~/.config/ites/config.toml").expanduser()
+
+_config_file: ContextVar[Path | None] = ContextVar("ites_config_file", default=None)
+
+
+class AsrSettings(BaseModel):
+    """Speech to text."""
+
+    engine: Literal["whisper", "azure", "pocketsphinx", "scripted"] = "whisper"
+    """Recognizer for instructions and replies; `azure` falls back to `whisper` when it fails."""
+    language: str = "en"
+    """Spoken language (ISO 639-1)."""
+    whisper_model_dir: Path | None = None
+    """Folder of the faster-whisper-base weights; None assembles them from the bundled packages."""
+    whisper_beam_size: int = 5
+    """Beam width of whisper's decoder."""
+    domain_biasing: bool = True
+    """Tell the recognizer the teaching vocabulary (whisper prompt, Azure phrase list)."""
+    command_engine: Literal["same", "pocketsphinx"] = "same"
+    """Recognizer for short command replies (yes/no/merge...)."""
+
+
+class TtsSettings(BaseModel):
+    """Text to speech."""
+
+    engine: Literal["piper", "espeak", "azure", "none"] = "piper"
+    """Voice the agent speaks with; `none` prints only."""
+    voice: str | None = None
+    """Engine-specific voice name; None takes the bundled one."""
+
+
+class AzureSettings(BaseModel):
+    """Azure Speech, the paper's engine; used only when a key and a region are set."""
+
+    key: SecretStr | None = None
+    """Subscription key; read from AZURE_SPEECH_KEY. Never printed or logged."""
+    region: str | None = None
+    """Region such as `westus2`; read from AZURE_SPEECH_REGION."""
+    timeout_s: float = 5.0
+    """Give up on a request after this long and fall back to the offline engine."""
+
+    @property
+    def configured(self) -> bool:
+        """Whether a key and a region are both set."""
+        return bool(self.key and self.key.get_secret_value() and self.region)
+
+
+class SegmentationSettings(BaseModel):
+    """Finding the hand's stops in the luminance motion signal."""
+
+    method: Literal["ites", "paper"] = "ites"
+    """`paper`: the published method as a baseline; `ites`: the robust default."""
+    window_px_at_720p: int = 50
+    """Moving-average window at 1280x720; scaled with the frame height."""
+    lowpass_hz: float = 0.5
+    """Cut-off of the low-pass filter applied to the motion signal."""
+    use_speech: bool = True
+    """Use voice activity as a second signal when the video has audio."""
+
+
+class PerceptionSettings(BaseModel):
+    """Hands, pose and objects."""
+
+    hand_detector: Literal["mediapipe"] = "mediapipe"
+    """Hand landmark engine."""
+    hand_model_complexity: Literal[0, 1] = 1
+    """MediaPipe Hands complexity (0 lite, 1 full); both ship offline."""
+    trajectory_step: int = 5
+    """Analyse every n-th frame for trajectories."""
+    workers: int = 2
+    """Parallel daemons (bounded by the machine's cores)."""
+
+
+class CameraSettings(BaseModel):
+    """Colour camera intrinsics, at `width` x `height`; scaled to other frame sizes."""
+
+    width: int = 1280
+    height: int = 720
+    fx: float = 599.849
+    fy: float = 599.844
+    cx: float = 636.460
+    cy: float = 367.574
+    marker_dictionary: str = "DICT_4X4_50"
+    """ArUco dictionary of the world-frame marker."""
+    marker_id: int = 0
+    marker_side_m: float = 0.10
+
+
+class LanguageSettings(BaseModel):
+    """Task recognition from text."""
+
+    model_file: Path = PROJECT_ROOT / "models" / "task_recognizer.npz"
+    """Trained classifier (numpy arrays and JSON, no pickle); rebuilt by `ites train`."""
+    abstain_below: float = 0.5
+    """Below this confidence the recognizer answers UNKNOWN and the dialogue asks."""
+
+
+class PathSettings(BaseModel):
+    """Where files live."""
+
+    sessions_dir: Path = Path("~/.local/share/ites/sessions").expanduser()
+    """Default parent folder of new sessions."""
+    prompts_dir: Path = PROJECT_ROOT / "prompts"
+    """What the agent says and the phrases it listens for (TOML)."""
+    models_dir: Path = PROJECT_ROOT / "models"
+    """Training corpus and trained models."""
+    cache_dir: Path = Path("~/.cache/ites").expanduser()
+    """Assembled model weights and other derived files."""
+
+
+class Settings(BaseSettings):
+    """Everything configurable, grouped by the engine or stage it concerns."""
+
+    model_config = SettingsConfigDict(
+        env_prefix="ITES_",
+        env_nested_delimiter="__",
+        extra="ignore",
+        validate_default=True,
+    )
+
+    asr: AsrSettings = Field(default_factory=AsrSettings)
+    tts: TtsSettings = Field(default_factory=TtsSettings)
+    azure: AzureSettings = Field(default_factory=AzureSettings)
+    segmentation: SegmentationSettings = Field(default_factory=SegmentationSettings)
+    perception: PerceptionSettings = Field(default_factory=PerceptionSettings)
+    camera: CameraSettings = Field(default_factory=CameraSettings)
+    language: LanguageSettings = Field(default_factory=LanguageSettings)
+    paths: PathSettings = Field(default_factory=PathSettings)
+    log_level: str = "WARNING"
+    """Level of the log on stderr."""
+
+    @classmethod
+    def settings_customise_sources(
+        cls,
+        settings_cls: type[BaseSettings],
+        init_settings: PydanticBaseSettingsSource,
+        env_settings: PydanticBaseSettingsSource,
+        dotenv_settings: PydanticBaseSettingsSource,
+        file_secret_settings: PydanticBaseSettingsSource,
+    ) -> tuple[PydanticBaseSettingsSource, ...]:
+        """Environment beats the TOML file, which beats the defaults."""
+        toml_file = _config_file.get()
+        sources: list[PydanticBaseSettingsSource] = [init_settings, env_settings]
+        if toml_file is not None:
+            sources.append(TomlConfigSettingsSource(settings_cls, toml_file=toml_file))
+        return tuple(sources)
+
+    @model_validator(mode="after")
+    def _azure_from_environment(self) -> "Settings":
+        """AZURE_SPEECH_KEY / AZURE_SPEECH_REGION, the SDK's usual names, beat the file."""
+        key = os.environ.get("AZURE_SPEECH_KEY")
+        region = os.environ.get("AZURE_SPEECH_REGION")
+        if key:
+            self.azure.key = SecretStr(key)
+        if region:
+            self.azure.region = region
+        return self
+
+
+def _resolve_config_file(config_file: Path | None) -> Path | None:
+    """The file named on the command line, else ITES_CONFIG, else the user's if it exists."""
+    if config_file is not None:
+        if not Path(config_file).is_file():
+            raise ConfigError(f"{config_file}: config file not found")
+        return Path(config_file)
+    env = os.environ.get("ITES_CONFIG")
+    if env:
+        if not Path(env).is_file():
+            raise ConfigError(f"{env}: config file (from ITES_CONFIG) not found")
+        return Path(env)
+    return DEFAULT_CONFIG_FILE if DEFAULT_CONFIG_FILE.is_file() else None
+
+
+def load_settings(config_file: Path | None = None) -> Settings:
+    """Read the settings; a malformed file or variable raises a one-line `ConfigError`."""
+    path = _resolve_config_file(config_file)
+    if path is not None:
+        try:
+            tomllib.loads(path.read_text(encoding="utf-8"))
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{path}: not valid TOML ({exc})") from None
+    token = _config_file.set(path)
+    try:
+        settings = Settings()
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        origin = f"{path}" if path else "environment"
+        raise ConfigError(f"{origin}: setting {where}: {first['msg']}") from None
+    finally:
+        _config_file.reset(token)
+    install_redaction(settings)
+    return settings
+
+
+_current: Settings | None = None
+
+
+def get_settings() -> Settings:
+    """The settings of this process, loaded once (the CLI loads them with `--config` first)."""
+    global _current
+    if _current is None:
+        _current = load_settings()
+    return _current
+
+
+def set_settings(settings: Settings) -> None:
+    """Make `settings` the process's settings (the CLI, after reading `--config`)."""
+    global _current
+    _current = settings
+
+
+def secrets_of(settings: Settings | None) -> list[str]:
+    """The secret strings in the settings (and the Azure key variable), for redaction."""
+    found = {os.environ.get("AZURE_SPEECH_KEY", "")}
+    if settings is not None and settings.azure.key:
+        found.add(settings.azure.key.get_secret_value())
+    return sorted((s for s in found if s), key=len, reverse=True)
+
+
+def redact(text: str, settings: Settings | None = None) -> str:
+    """`text` with every configured secret replaced by `***`.
+
+    Never loads settings itself, so it is safe to call while reporting a settings error.
+    """
+    for secret in secrets_of(settings or _current):
+        text = text.replace(secret, "***")
+    return text
+
+
+class RedactingFilter(logging.Filter):
+    """Scrubs secrets from every log record, whatever formatted it."""
+
+    def __init__(self, secrets: list[str]) -> None:
+        super().__init__()
+        self.secrets = secrets
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        message = record.getMessage()
+        for secret in self.secrets:
+            if secret in message:
+                message = message.replace(secret, "***")
+                record.msg, record.args = message, None
+        return True
+
+
+def install_redaction(settings: Settings) -> None:
+    """Attach the redacting filter to the root logger's handlers and to the `ites_agent` logger."""
+    secrets = secrets_of(settings)
+    if not secrets:
+        return
+    flt = RedactingFilter(secrets)
+    for logger in (logging.getLogger(), logging.getLogger("ites_agent")):
+        logger.filters = [f for f in logger.filters if not isinstance(f, RedactingFilter)]
+        logger.addFilter(flt)
+        for handler in logger.handlers:
+            handler.filters = [f for f in handler.filters if not isinstance(f, RedactingFilter)]
+            handler.addFilter(flt)

@@ -1,0 +1,183 @@
+"""The luminance motion signal: how much the picture changes from one frame to the next.
+
+The paper's signal is the Y channel of YUV, smoothed by a 50x50 moving average at 1280x720,
+the absolute difference of adjacent smoothed frames, averaged over the frame. A hand that stops
+makes the signal dip; the stop detector (`stops.py`) looks for those dips.
+
+Why it is computed on a small picture: a 50x50 box average followed by a mean over the frame
+only keeps detail coarser than the box, so the frame is first area-averaged down to
+`WORK_HEIGHT` rows (10x at 720p) and then box-filtered with the window scaled the same way
+(5x5). That is the same quantity sampled on a coarser grid, it costs about 1 ms per 1280x720
+frame instead of about 6 ms, and it makes the signal identical in scale for every frame size
+(the window is specified at 720p and scales with the frame height).
+
+Why `compensate=True` (the default; the paper's baseline uses `False`): auto-exposure, flicker
+and light changes alter every pixel at once. Brightness in gamma-encoded video changes by a
+common factor (a gain) plus a small offset, so the previous frame is scaled by the median
+per-cell brightness ratio and the median signed difference is subtracted before taking the
+absolute difference; a hand covers a small part of the frame, so medians are not moved by it.
+The result is expressed in percent of the frame's mean brightness, so a darkened copy of a
+video gives the same signal. The difference is taken in float32, never on unsigned integers
+(the reference wrapped a small darkening to a huge change).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ites_agent.errors import MediaError
+
+#: Rows of the working picture; 720 / 10.
+WORK_HEIGHT = 72
+#: Frame height at which `window_px_at_720p` is specified.
+REFERENCE_HEIGHT = 720
+#: Cells darker than this (0-255) do not vote for the exposure gain: their ratio is mostly noise.
+_MIN_GAIN_LUMA = 16.0
+
+
+def work_size(width: int, height: int) -> tuple[int, int]:
+    """(width, height) of the working picture for a frame of `width` x `height`."""
+    if height <= WORK_HEIGHT:
+        return width, height
+    return max(1, round(width * WORK_HEIGHT / height)), WORK_HEIGHT
+
+
+def work_window(height: int, window_px_at_720p: int) -> int:
+    """Box side in working pixels: the 720p window scaled to the frame, then to the work grid."""
+    native = window_px_at_720p * height / REFERENCE_HEIGHT
+    scale = work_size(1, height)[1] / height
+    return max(1, round(native * scale))
+
+
+class MotionMeter:
+    """Turns frames, one at a time, into motion values; the same code serves files and cameras.
+
+    `push(frame)` returns the change from the previous frame (0.0 for the first frame).
+    """
+
+    def __init__(
+        self,
+        frame_shape: tuple[int, ...],
+        *,
+        window_px_at_720p: int = 50,
+        compensate: bool = True,
+    ) -> None:
+        height, width = int(frame_shape[0]), int(frame_shape[1])
+        if height <= 0 or width <= 0:
+            raise ValueError(f"frame shape {frame_shape} has no pixels")
+        self.frame_size = (width, height)
+        self.work = work_size(width, height)
+        self.window = work_window(height, window_px_at_720p)
+        self.compensate = compensate
+        self._previous: np.ndarray | None = None
+
+    def reset(self) -> None:
+        """Forget the previous frame (after a gap in the stream)."""
+        self._previous = None
+
+    def smooth(self, frame: np.ndarray) -> np.ndarray:
+        """Luminance of `frame` on the working grid, box-averaged, as float32."""
+        import cv2
+
+        if frame.ndim == 3:
+            if frame.shape[2] == 4:
+                frame = cv2.cvtColor(frame, cv2.COLOR_BGRA2GRAY)
+            else:
+                # BGR2GRAY uses Y = 0.299 R + 0.587 G + 0.114 B, the Y of YUV (BT.601).
+                frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        if (frame.shape[1], frame.shape[0]) != self.frame_size:
+            raise ValueError(
+                f"frame of {frame.shape[1]}x{frame.shape[0]} in a stream of "
+                f"{self.frame_size[0]}x{self.frame_size[1]}"
+            )
+        if self.work != self.frame_size:
+            frame = cv2.resize(frame, self.work, interpolation=cv2.INTER_AREA)
+        small = frame.astype(np.float32)
+        if self.window > 1:
+            small = cv2.boxFilter(
+                small, -1, (self.window, self.window), borderType=cv2.BORDER_REFLECT
+            )
+        return small
+
+    def push(self, frame: np.ndarray) -> float:
+        """Motion between the previous frame and this one."""
+        current = self.smooth(frame)
+        previous, self._previous = self._previous, current
+        if previous is None:
+            return 0.0
+        return self.change(previous, current)
+
+    def change(self, previous: np.ndarray, current: np.ndarray) -> float:
+        """Mean absolute difference of two smoothed frames (exposure-compensated if asked)."""
+        if not self.compensate:
+            return float(np.mean(np.abs(current - previous)))
+        bright = previous > _MIN_GAIN_LUMA
+        gain = float(np.median(current[bright] / previous[bright])) if bright.any() else 1.0
+        diff = current - gain * previous
+        diff -= np.median(diff)
+        level = max(float(np.mean(current)), 1.0)
+        return float(np.mean(np.abs(diff))) * 100.0 / level
+
+
+@dataclass(frozen=True)
+class MotionTrack:
+    """The motion signal of a whole video, with what is needed to turn indices into seconds."""
+
+    fps: float
+    n_frames: int
+    width: int
+    height: int
+    signal: np.ndarray
+    """One value per frame; `signal[i]` is the change from frame i-1 to i (`signal[0]` copies
+    `signal[1]`)."""
+
+
+def video_fps(path: Path) -> float:
+    """Frame rate from the container header (30 when the header has none)."""
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    try:
+        fps = float(cap.get(cv2.CAP_PROP_FPS)) if cap.isOpened() else 0.0
+    finally:
+        cap.release()
+    return fps if np.isfinite(fps) and 0.0 < fps < 1000.0 else 30.0
+
+
+def motion_signal(
+    video: str | Path,
+    *,
+    window_px_at_720p: int = 50,
+    compensate: bool = True,
+    progress: Callable[[int], None] | None = None,
+) -> MotionTrack:
+    """Decode `video` once and compute its motion signal; `MediaError` if it has no frames."""
+    from ites_agent.media import iter_frames
+
+    path = Path(video)
+    meter: MotionMeter | None = None
+    values: list[float] = []
+    shape = (0, 0)
+    for index, frame in iter_frames(path):
+        if meter is None:
+            shape = frame.shape[:2]
+            meter = MotionMeter(shape, window_px_at_720p=window_px_at_720p, compensate=compensate)
+        values.append(meter.push(frame))
+        if progress is not None and index % 100 == 0:
+            progress(index)
+    if meter is None:
+        raise MediaError(path, "has no video frames")
+    signal = np.asarray(values, dtype=np.float64)
+    if len(signal) > 1:
+        signal[0] = signal[1]
+    return MotionTrack(
+        fps=video_fps(path),
+        n_frames=len(signal),
+        width=int(shape[1]),
+        height=int(shape[0]),
+        signal=signal,
+    )

@@ -1,0 +1,244 @@
+"""A teaching session on disk: inputs, segments, transcripts, decisions, tasks, the emitted model.
+
+Why a folder and not memory: review can crash, the user can walk away, an SSH link can drop.
+Every change is written at once, atomically (temp file, fsync, rename), so `ites review DIR` or
+`ites encode --resume DIR` continues from the last decision and a crash loses nothing.
+
+Layout of a session folder::
+
+    session.json     the state below (schema version, inputs, stage, segments, decisions, tasks)
+    log.jsonl        one JSON line per event (append-only; never holds secrets)
+    audio/           instruction clips, 16 kHz WAV, one per segment
+    taskmodel.json   the emitted task model (when stage 2 has run)
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any, Literal
+
+from pydantic import BaseModel, Field, ValidationError
+
+from ites_agent.errors import SessionError
+
+SESSION_FILE = "session.json"
+LOG_FILE = "log.jsonl"
+SCHEMA_VERSION = 1
+
+Stage = Literal["new", "segmented", "transcribed", "reviewed", "recognized", "encoded"]
+STAGES: tuple[str, ...] = ("new", "segmented", "transcribed", "reviewed", "recognized", "encoded")
+SegmentState = Literal["kept", "ignored", "merged"]
+
+
+def atomic_write_text(path: Path, text: str) -> Path:
+    """Write `text` to `path` so that a reader sees the old file or the new one, never half."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+class Inputs(BaseModel):
+    """The recording a session encodes (absolute paths: the session links, never copies)."""
+
+    video: str | None = None
+    audio: str | None = None
+    depth: str | None = None
+    intrinsics: str | None = None
+
+
+class SegmentRecord(BaseModel):
+    """One segment as the user reviews it."""
+
+    index: int
+    """Number shown to the user, from 1 in time order."""
+    start_frame: int
+    end_frame: int
+    start_s: float
+    end_s: float
+    pause: tuple[int, int] | None = None
+    """Frames of the instruction pause that begins the segment."""
+    audio_file: str | None = None
+    """Instruction clip, relative to the session folder."""
+    transcript: str | None = None
+    transcript_engine: str | None = None
+    transcript_confidence: float | None = None
+    corrected: bool = False
+    """The user corrected the transcript."""
+    state: SegmentState = "kept"
+    merged_into: int | None = None
+    """With state `merged`: the segment (index) this one was joined to."""
+    proposal: str | None = None
+    """What the agent proposes for review: `ignore`, `merge_next`, `split`..."""
+    proposal_reason: str | None = None
+    task: str | None = None
+    task_confidence: float | None = None
+    task_from_user: bool = False
+    object: str | None = None
+    attribute: str | None = None
+
+
+class Decision(BaseModel):
+    """A user decision, with the segments as they were before it (so undo restores them)."""
+
+    kind: str
+    args: dict[str, Any] = Field(default_factory=dict)
+    by: str = "user"
+    at: str = Field(default_factory=_now)
+    before: list[SegmentRecord] = Field(default_factory=list)
+
+
+class SessionState(BaseModel):
+    """Everything a session knows; `session.json` is this model."""
+
+    schema_version: int = SCHEMA_VERSION
+    created_at: str = Field(default_factory=_now)
+    updated_at: str = Field(default_factory=_now)
+    inputs: Inputs = Field(default_factory=Inputs)
+    stage: Stage = "new"
+    fps: float | None = None
+    n_frames: int | None = None
+    frame_size: tuple[int, int] | None = None
+    stops: list[int] = Field(default_factory=list)
+    segmentation_method: str | None = None
+    segments: list[SegmentRecord] = Field(default_factory=list)
+    decisions: list[Decision] = Field(default_factory=list)
+    warnings: list[str] = Field(default_factory=list)
+    taskmodel_file: str | None = None
+    extra: dict[str, Any] = Field(default_factory=dict)
+    """Stage-specific results (e.g. per-segment skill parameters) keyed by stage name."""
+
+
+class Session:
+    """A session folder and its state; call `save()` (or a method that saves) after a change."""
+
+    def __init__(self, root: Path, state: SessionState) -> None:
+        self.root = Path(root)
+        self.state = state
+
+    # -- creation and loading -------------------------------------------------------------
+
+    @classmethod
+    def create(cls, root: str | Path, inputs: Inputs | None = None) -> "Session":
+        """A new session in `root` (created; must be empty or absent)."""
+        root = Path(root)
+        if (root / SESSION_FILE).exists():
+            raise SessionError(f"{root}: already holds a session (use --resume or another folder)")
+        if root.exists() and not root.is_dir():
+            raise SessionError(f"{root}: exists and is not a folder")
+        root.mkdir(parents=True, exist_ok=True)
+        session = cls(root, SessionState(inputs=inputs or Inputs()))
+        session.save()
+        session.log("session_created", inputs=session.state.inputs.model_dump())
+        return session
+
+    @classmethod
+    def open(cls, root: str | Path) -> "Session":
+        """Load a saved session; a folder that is not one, or a damaged file, is a SessionError."""
+        root = Path(root)
+        file = root / SESSION_FILE
+        if not root.is_dir():
+            raise SessionError(f"{root}: no such session folder")
+        if not file.is_file():
+            raise SessionError(f"{root}: not a session folder (no {SESSION_FILE})")
+        try:
+            raw = json.loads(file.read_text(encoding="utf-8"))
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise SessionError(f"{file}: damaged, not valid JSON ({exc})") from None
+        if not isinstance(raw, dict):
+            raise SessionError(f"{file}: damaged, expected a JSON object")
+        version = raw.get("schema_version")
+        if version != SCHEMA_VERSION:
+            raise SessionError(f"{file}: session schema {version!r}, this ites reads {SCHEMA_VERSION}")
+        try:
+            state = SessionState.model_validate(raw)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            where = ".".join(str(p) for p in err["loc"])
+            raise SessionError(f"{file}: damaged at {where}: {err['msg']}") from None
+        return cls(root, state)
+
+    # -- persistence ----------------------------------------------------------------------
+
+    def save(self) -> None:
+        """Write session.json atomically."""
+        self.state.updated_at = _now()
+        atomic_write_text(self.root / SESSION_FILE, self.state.model_dump_json(indent=2) + "\n")
+
+    def log(self, event: str, **data: Any) -> None:
+        """Append one event to log.jsonl (flushed at once)."""
+        from ites_agent.config import redact
+
+        line = json.dumps({"at": _now(), "event": event, **data}, ensure_ascii=False, default=str)
+        with open(self.root / LOG_FILE, "a", encoding="utf-8") as f:
+            f.write(redact(line) + "\n")
+            f.flush()
+
+    def path(self, relative: str) -> Path:
+        """A path inside the session folder."""
+        return self.root / relative
+
+    # -- state helpers --------------------------------------------------------------------
+
+    def reached(self, stage: str) -> bool:
+        """Whether the session has got at least as far as `stage`."""
+        return STAGES.index(self.state.stage) >= STAGES.index(stage)
+
+    def advance(self, stage: Stage) -> None:
+        """Mark `stage` done (never moves backwards) and save."""
+        if STAGES.index(stage) > STAGES.index(self.state.stage):
+            self.state.stage = stage
+        self.save()
+        self.log("stage", stage=stage)
+
+    def segment(self, index: int) -> SegmentRecord:
+        """The segment numbered `index` (from 1); SessionError if there is none."""
+        for seg in self.state.segments:
+            if seg.index == index:
+                return seg
+        raise SessionError(f"no segment {index} (there are {len(self.state.segments)})")
+
+    def kept_segments(self) -> list[SegmentRecord]:
+        """Segments that become steps, in time order."""
+        return [s for s in self.state.segments if s.state == "kept"]
+
+    def record_decision(self, kind: str, by: str = "user", **args: Any) -> Decision:
+        """Remember the segments as they are now, so the decision can be undone; save.
+
+        Call it *before* changing the segments.
+        """
+        decision = Decision(
+            kind=kind, args=args, by=by,
+            before=[s.model_copy(deep=True) for s in self.state.segments],
+        )
+        self.state.decisions.append(decision)
+        self.save()
+        self.log("decision", kind=kind, by=by, **args)
+        return decision
+
+    def undo(self) -> Decision | None:
+        """Revert the last decision (segments back as they were); None if there is none."""
+        if not self.state.decisions:
+            return None
+        decision = self.state.decisions.pop()
+        self.state.segments = decision.before
+        self.save()
+        self.log("undo", kind=decision.kind, **decision.args)
+        return decision

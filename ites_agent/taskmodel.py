@@ -1,0 +1,532 @@
+"""The task model: the catalogue of tasks, their skill-parameter templates, and the JSON contract.
+
+The task model is what a robot-side decoder executes, so its JSON stays compatible with the
+reference implementation (`_task`, per-parameter `value`/`default`/`type`/...), and reading also
+accepts the reference's files (a bare list of tasks, a single task, `"source": "demostration"`).
+Writing is deterministic: a model written, read and written again is byte-identical.
+
+Skill parameter `type`s: `string`, `float`, `vector` (3 numbers), `vector list` (a list of
+vectors), `labanotation` (an object mapping the four arm segments `left_upper`, `left_lower`,
+`right_upper`, `right_lower` to one of the 26 direction names, or null), `object` (free JSON).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from ites_agent.errors import TaskModelError
+
+FORMAT_VERSION = "2.0"
+PARAM_TYPES = ("string", "float", "vector", "vector list", "labanotation", "object")
+COORDINATE_SYSTEMS = ("camera", "world", "user", "body", "image")
+SOURCES = ("demonstration", "verbal", "default", "user", "inherited")
+
+LABAN_SEGMENTS = ("left_upper", "left_lower", "right_upper", "right_lower")
+LABAN_AZIMUTHS = (
+    "forward", "right-forward", "right", "right-backward",
+    "backward", "left-backward", "left", "left-forward",
+)
+LABAN_LEVELS = ("high", "middle", "low")
+#: The 26 Labanotation directions: 8 azimuths x 3 levels, plus straight up and down.
+LABAN_DIRECTIONS = tuple(f"{a}-{lv}" for lv in LABAN_LEVELS for a in LABAN_AZIMUTHS) + (
+    "place-high",
+    "place-low",
+)
+
+GRASP_TYPES = {
+    "AdductedThumb": "Power",
+    "ExtensionType": "Power",
+    "LargeDiameter": "Power",
+    "MediumWrap": "Power",
+    "PowerDisk": "Power",
+    "PowerSphere": "Power",
+    "PrecisionSphere": "Precision",
+    "Prismatic_2-finger": "Precision",
+    "Prismatic_3-finger": "Precision",
+    "Prismatic_4-finger": "Precision",
+    "Sphere_4-finger": "Precision",
+    "Tripod": "Precision",
+}
+"""The 12 grasp types of the reference, each mapped to its family (Power, Precision; Hook is a
+family the detector may also report for hooked fingers)."""
+
+
+@dataclass(frozen=True)
+class ParamTemplate:
+    """What a skill parameter is: its type, default, frame and meaning."""
+
+    type: str
+    description: str
+    default: Any = None
+    coordinate_system: str | None = None
+    unit: str | None = None
+    filled_by_daemon: bool = True
+
+
+def _vec(description: str, unit: str = "m") -> ParamTemplate:
+    return ParamTemplate("vector", description, [0.0, 0.0, 0.0], "camera", unit)
+
+
+def _dir(description: str) -> ParamTemplate:
+    return ParamTemplate("vector", description, [0.0, 0.0, 0.0], "camera", None)
+
+
+TRAJECTORY = ParamTemplate(
+    "vector list", "the hand positions along the segment (smoothed, outliers removed)", [],
+    "camera", "m",
+)
+
+COMMON_PARAMETERS: dict[str, ParamTemplate] = {
+    "hand_laterality": ParamTemplate(
+        "string", "the laterality of the manipulating hand (left or right)", "unknown"
+    ),
+    "start_position": _vec("the hand position at the start"),
+    "end_position": _vec("the hand position at the end"),
+    "start_laban": ParamTemplate(
+        "labanotation", "arm pose at the start as Labanotation directions", None
+    ),
+    "end_laban": ParamTemplate(
+        "labanotation", "arm pose at the end as Labanotation directions", None
+    ),
+    "target_object_name": ParamTemplate(
+        "string", "the name of the manipulated object, from the instruction", "unknown",
+        filled_by_daemon=False,
+    ),
+    "target_object_attribute": ParamTemplate(
+        "string", "an attribute of the object (colour, size...), from the instruction", "",
+        filled_by_daemon=False,
+    ),
+}
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One entry of the task catalogue."""
+
+    label: str
+    name: str
+    words: tuple[str, ...]
+    specific: dict[str, ParamTemplate] = field(default_factory=dict)
+
+    @property
+    def parameters(self) -> dict[str, ParamTemplate]:
+        """Common parameters first, then the task's own, in a fixed order."""
+        return {**COMMON_PARAMETERS, **self.specific}
+
+
+_HINGE = {
+    "hand_trajectory": TRAJECTORY,
+    "rotation_axis": _dir("unit normal of the plane the hand turns in (the hinge axis)"),
+    "rotation_center_position": _vec("centre of the circle the hand follows"),
+    "rotation_radius": ParamTemplate("float", "radius of the fitted circle", 0.0, None, "m"),
+    "rotation_angle": ParamTemplate("float", "angle swept about the axis", 0.0, None, "deg"),
+}
+_SLIDE = {
+    "hand_trajectory": TRAJECTORY,
+    "slide_direction": _dir("unit direction of the slide (line fit)"),
+    "slide_distance": ParamTemplate("float", "length of the slide", 0.0, None, "m"),
+}
+
+TASKS: dict[str, TaskSpec] = {
+    t.label: t
+    for t in (
+        TaskSpec("GRASP", "grasping", ("grasp", "grab", "take hold"), {
+            "approach_direction": _dir("direction of the hand's approach to the object"),
+            "prepre_grasp_position": _vec("hand position before the approach"),
+            "grasp_type": ParamTemplate(
+                "string", "grasp type, one of the 12 (its family and confidence ride along)",
+                "unknown",
+            ),
+            "target_object_position": _vec("the object's position at the grasp"),
+            "object_upright_direction": _dir("the object's upright axis"),
+        }),
+        TaskSpec("RELEASE", "releasing", ("release", "let go"), {
+            "depart_direction": _dir("direction of the hand leaving the object"),
+        }),
+        TaskSpec("PTG11", "picking", ("pick up", "lift"), {
+            "detach_direction": _dir("direction the object leaves its support"),
+        }),
+        TaskSpec("PTG12", "bringing", ("bring", "carry", "move"), {
+            "hand_trajectory": TRAJECTORY,
+        }),
+        TaskSpec("PTG13", "placing", ("place", "put down", "set"), {
+            "attach_direction": _dir("direction the object meets its support"),
+        }),
+        TaskSpec("PTG31", "sliding to open", ("open the drawer", "slide open"), dict(_SLIDE)),
+        TaskSpec("PTG33", "sliding to close", ("close the drawer", "slide shut"), dict(_SLIDE)),
+        TaskSpec("PTG51", "rotating a hinge to open", ("open the door", "open the lid"),
+                 dict(_HINGE)),
+        TaskSpec("PTG53", "rotating a hinge to close", ("close the door",), dict(_HINGE)),
+        TaskSpec("STG2", "wiping", ("wipe", "clean", "scrub"), {
+            "hand_trajectory": TRAJECTORY,
+            "surface_normal": _dir("unit normal of the wiped surface"),
+        }),
+        TaskSpec("STG3", "peeling", ("peel",), {"hand_trajectory": TRAJECTORY}),
+        TaskSpec("STG5", "pouring", ("pour", "empty into"), {
+            "hand_trajectory": TRAJECTORY,
+            "pour_tilt_angle": ParamTemplate("float", "tilt of the hand while pouring", 0.0,
+                                             None, "deg"),
+        }),
+        TaskSpec("STG6", "holding", ("hold",), {}),
+        TaskSpec("MTG1", "cutting", ("cut", "slice", "chop"), {
+            "hand_trajectory": TRAJECTORY,
+            "cut_direction": _dir("unit direction of the cutting stroke"),
+        }),
+    )
+}
+TASK_LABELS: tuple[str, ...] = tuple(TASKS)
+#: Labels that are not tasks: talk that is no step, and a step that could not be recognized.
+NON_TASK_LABELS = ("NONE", "UNKNOWN")
+END = "END"
+
+
+class SkillParameter(BaseModel):
+    """One skill parameter; `value` null means the daemon could not obtain it (see `reason`)."""
+
+    model_config = ConfigDict(extra="allow")
+
+    value: Any = None
+    default: Any = None
+    type: str
+    coordinate_system: str | None = None
+    unit: str | None = None
+    description: str = ""
+    filled_by_daemon: bool = False
+    reason: str | None = None
+    source: str | None = None
+
+    @field_validator("source", mode="before")
+    @classmethod
+    def _fix_reference_spelling(cls, v: Any) -> Any:
+        """The reference wrote `demostration`; read it, write `demonstration`."""
+        return "demonstration" if v == "demostration" else v
+
+    @field_validator("type")
+    @classmethod
+    def _known_type(cls, v: str) -> str:
+        if v not in PARAM_TYPES:
+            raise ValueError(f"unknown type {v!r} (one of {', '.join(PARAM_TYPES)})")
+        return v
+
+    def check_value(self) -> None:
+        """Raise ValueError when `value` (or `default`) does not fit `type`."""
+        for what in ("value", "default"):
+            problem = _type_problem(self.type, getattr(self, what))
+            if problem:
+                raise ValueError(f"{what} {problem}")
+
+    def to_json(self) -> dict[str, Any]:
+        """Keys in a fixed order; optional keys only when set."""
+        out: dict[str, Any] = {"value": self.value, "default": self.default, "type": self.type}
+        for key in ("coordinate_system", "unit"):
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
+        out["description"] = self.description
+        out["filled_by_daemon"] = self.filled_by_daemon
+        for key in ("reason", "source"):
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
+        out.update(self.model_extra or {})
+        return out
+
+
+def _is_number(x: Any) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+
+def _is_vector(x: Any) -> bool:
+    return isinstance(x, list) and len(x) == 3 and all(_is_number(c) for c in x)
+
+
+def _type_problem(kind: str, value: Any) -> str | None:
+    """Why `value` does not fit `kind`, or None when it does (null always fits)."""
+    if value is None:
+        return None
+    if kind == "vector" and not _is_vector(value):
+        return "must be a vector of 3 numbers"
+    if kind == "vector list" and not (
+        isinstance(value, list) and all(_is_vector(v) for v in value)
+    ):
+        return "must be a list of vectors of 3 numbers"
+    if kind == "float" and not _is_number(value):
+        return "must be a number"
+    if kind == "string" and not isinstance(value, str):
+        return "must be a string"
+    if kind == "labanotation":
+        if not isinstance(value, dict):
+            return "must be an object of arm segments"
+        for seg, direction in value.items():
+            if seg not in LABAN_SEGMENTS:
+                return f"has unknown arm segment {seg!r}"
+            if direction is not None and direction not in LABAN_DIRECTIONS:
+                return f"has unknown direction {direction!r} for {seg}"
+    return None
+
+
+class SegmentRef(BaseModel):
+    """Where in the recording a task was shown."""
+
+    start_frame: int
+    end_frame: int
+    start_s: float
+    end_s: float
+
+
+class Task(BaseModel):
+    """One step of the task model."""
+
+    task: str
+    segment: SegmentRef | None = None
+    verbal_input: str | None = None
+    recognition: dict[str, Any] | None = None
+    meta: dict[str, Any] = Field(default_factory=dict)
+    """Other `_`-prefixed metadata, kept as read."""
+    parameters: dict[str, SkillParameter] = Field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"_task": self.task}
+        if self.segment is not None:
+            out["_segment"] = self.segment.model_dump()
+        if self.verbal_input is not None:
+            out["_verbal_input"] = self.verbal_input
+        if self.recognition is not None:
+            out["_recognition"] = self.recognition
+        out.update(self.meta)
+        for name, param in self.parameters.items():
+            out[name] = param.to_json()
+        return out
+
+
+class TaskModel(BaseModel):
+    """A sequence of tasks with skill parameters (the trailing END is implicit)."""
+
+    version: str = FORMAT_VERSION
+    rawdata_path: str | None = None
+    tasks: list[Task] = Field(default_factory=list)
+    meta: dict[str, Any] = Field(default_factory=dict)
+
+    def to_json(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"version": self.version}
+        if self.rawdata_path is not None:
+            out["rawdata_path"] = self.rawdata_path
+        out.update(self.meta)
+        out["task_models"] = [t.to_json() for t in self.tasks] + [{"_task": END}]
+        return out
+
+    def dumps(self) -> str:
+        """The JSON text, deterministic (2-space indent, UTF-8, trailing newline)."""
+        return json.dumps(self.to_json(), indent=2, ensure_ascii=False) + "\n"
+
+    def write(self, path: str | Path) -> Path:
+        """Write atomically (a reader never sees half a file)."""
+        from ites_agent.session import atomic_write_text
+
+        self.validate_model()
+        return atomic_write_text(Path(path), self.dumps())
+
+    def validate_model(self) -> None:
+        """Raise TaskModelError naming the task and field when anything breaks the contract."""
+        for i, task in enumerate(self.tasks, start=1):
+            if task.task not in TASKS and task.task not in NON_TASK_LABELS:
+                raise TaskModelError(f"task {i}: unknown task {task.task!r}")
+            for name, param in task.parameters.items():
+                try:
+                    param.check_value()
+                except ValueError as exc:
+                    raise TaskModelError(f"task {i} ({task.task}): {name}: {exc}") from None
+
+
+def new_task(label: str, **meta: Any) -> Task:
+    """A task of `label` with every template parameter at null (to be filled)."""
+    if label not in TASKS:
+        raise TaskModelError(f"unknown task {label!r} (one of {', '.join(TASK_LABELS)})")
+    params = {
+        name: SkillParameter(
+            value=None,
+            default=tpl.default,
+            type=tpl.type,
+            coordinate_system=tpl.coordinate_system,
+            unit=tpl.unit,
+            description=tpl.description,
+            filled_by_daemon=False,
+        )
+        for name, tpl in TASKS[label].parameters.items()
+    }
+    return Task(task=label, parameters=params, **meta)
+
+
+def _task_from_json(raw: Any, index: int) -> Task | None:
+    if not isinstance(raw, dict):
+        raise TaskModelError(f"task {index}: must be a JSON object")
+    label = raw.get("_task")
+    if not isinstance(label, str):
+        raise TaskModelError(f"task {index}: missing _task")
+    if label == END:
+        return None
+    if label not in TASKS and label not in NON_TASK_LABELS:
+        raise TaskModelError(f"task {index}: unknown task {label!r}")
+    meta = {k: v for k, v in raw.items() if k.startswith("_")}
+    params: dict[str, SkillParameter] = {}
+    for name, value in raw.items():
+        if name.startswith("_"):
+            continue
+        if not isinstance(value, dict):
+            raise TaskModelError(f"task {index} ({label}): {name}: must be an object")
+        try:
+            param = SkillParameter.model_validate(value)
+            param.check_value()
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            where = ".".join(str(p) for p in err["loc"])
+            raise TaskModelError(f"task {index} ({label}): {name}.{where}: {err['msg']}") from None
+        except ValueError as exc:
+            raise TaskModelError(f"task {index} ({label}): {name}: {exc}") from None
+        params[name] = param
+    try:
+        segment = SegmentRef.model_validate(meta.pop("_segment")) if "_segment" in meta else None
+    except ValidationError as exc:
+        raise TaskModelError(f"task {index} ({label}): _segment: {exc.errors()[0]['msg']}") from None
+    return Task(
+        task=label,
+        segment=segment,
+        verbal_input=meta.pop("_verbal_input", None),
+        recognition=meta.pop("_recognition", None),
+        meta={k: v for k, v in meta.items() if k != "_task"},
+        parameters=params,
+    )
+
+
+def from_json(data: Any) -> TaskModel:
+    """A TaskModel from our JSON or the reference's (a list of tasks, or one task)."""
+    if isinstance(data, list):
+        data = {"task_models": data}
+    elif isinstance(data, dict) and "_task" in data:
+        data = {"task_models": [data]}
+    if not isinstance(data, dict) or not isinstance(data.get("task_models"), list):
+        raise TaskModelError("not a task model: expected an object with a task_models list")
+    tasks = []
+    for i, raw in enumerate(data["task_models"], start=1):
+        task = _task_from_json(raw, i)
+        if task is not None:
+            tasks.append(task)
+    meta = {k: v for k, v in data.items() if k not in ("version", "rawdata_path", "task_models")}
+    return TaskModel(
+        version=str(data.get("version", FORMAT_VERSION)),
+        rawdata_path=data.get("rawdata_path"),
+        tasks=tasks,
+        meta=meta,
+    )
+
+
+def read(path: str | Path) -> TaskModel:
+    """Read a task-model file; errors name the file, the task and the field."""
+    path = Path(path)
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise TaskModelError(f"{path}: file not found") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise TaskModelError(f"{path}: not valid JSON ({exc})") from None
+    try:
+        return from_json(data)
+    except TaskModelError as exc:
+        raise TaskModelError(f"{path}: {exc}") from None
+
+
+# ---------------------------------------------------------------------------------------------
+# JSON Schema
+
+
+def _value_schema(kind: str) -> dict[str, Any]:
+    number = {"type": "number"}
+    vector = {"type": "array", "items": number, "minItems": 3, "maxItems": 3}
+    schemas: dict[str, dict[str, Any]] = {
+        "string": {"type": ["string", "null"]},
+        "float": {"type": ["number", "null"]},
+        "vector": {"oneOf": [{"type": "null"}, vector]},
+        "vector list": {"oneOf": [{"type": "null"}, {"type": "array", "items": vector}]},
+        "labanotation": {
+            "oneOf": [
+                {"type": "null"},
+                {
+                    "type": "object",
+                    "propertyNames": {"enum": list(LABAN_SEGMENTS)},
+                    "additionalProperties": {
+                        "oneOf": [{"type": "null"}, {"enum": list(LABAN_DIRECTIONS)}]
+                    },
+                },
+            ]
+        },
+        "object": {},
+    }
+    return schemas[kind]
+
+
+def json_schema() -> dict[str, Any]:
+    """The JSON Schema (draft 2020-12) of a task-model file."""
+    typed = [
+        {
+            "if": {"properties": {"type": {"const": kind}}, "required": ["type"]},
+            "then": {"properties": {"value": _value_schema(kind), "default": _value_schema(kind)}},
+        }
+        for kind in PARAM_TYPES
+    ]
+    skill_parameter = {
+        "type": "object",
+        "required": ["value", "type"],
+        "properties": {
+            "value": {},
+            "default": {},
+            "type": {"enum": list(PARAM_TYPES)},
+            "coordinate_system": {"enum": list(COORDINATE_SYSTEMS)},
+            "unit": {"type": "string"},
+            "description": {"type": "string"},
+            "filled_by_daemon": {"type": "boolean"},
+            "reason": {"type": "string"},
+            "source": {"enum": list(SOURCES) + ["demostration"]},
+        },
+        "allOf": typed,
+    }
+    segment = {
+        "type": "object",
+        "required": ["start_frame", "end_frame", "start_s", "end_s"],
+        "properties": {
+            "start_frame": {"type": "integer", "minimum": 0},
+            "end_frame": {"type": "integer", "minimum": 0},
+            "start_s": {"type": "number", "minimum": 0},
+            "end_s": {"type": "number", "minimum": 0},
+        },
+    }
+    task = {
+        "type": "object",
+        "required": ["_task"],
+        "properties": {
+            "_task": {"enum": [*TASK_LABELS, *NON_TASK_LABELS, END]},
+            "_segment": {"$ref": "#/$defs/segment"},
+            "_verbal_input": {"type": "string"},
+            "_recognition": {"type": "object"},
+        },
+        "patternProperties": {"^[^_]": {"$ref": "#/$defs/skill_parameter"}},
+    }
+    return {
+        "$schema": "https://json-schema.org/draft/2020-12/schema",
+        "$id": "https://github.com/ites-agent/ites-agent/taskmodel.schema.json",
+        "title": "ITES task model",
+        "description": "A sequence of tasks with skill parameters that a robot-side decoder executes.",
+        "type": "object",
+        "required": ["task_models"],
+        "properties": {
+            "version": {"type": "string"},
+            "rawdata_path": {"type": "string"},
+            "task_models": {"type": "array", "items": {"$ref": "#/$defs/task"}},
+        },
+        "$defs": {"task": task, "skill_parameter": skill_parameter, "segment": segment},
+    }
+
+
+SCHEMA_FILE = Path(__file__).with_name("taskmodel.schema.json")

@@ -1,0 +1,55 @@
+"""The `ites` command as a user runs it: a real subprocess, stdout JSON, one-line errors."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import jsonschema
+
+SECRET = "0123456789abcdefSECRETKEY"
+
+
+def run(*args: str, env: dict | None = None, stdin: str | None = None):
+    full_env = {**os.environ, **(env or {})}
+    return subprocess.run(
+        [sys.executable, "-m", "ites_agent.cli", *args],
+        capture_output=True, text=True, env=full_env, input=stdin, timeout=120,
+    )
+
+
+def test_version_and_help():
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.startswith("ites ")
+    r = run("--help")
+    assert r.returncode == 0
+    for command in ("demo", "encode", "segment", "transcribe", "recognize", "intent", "train",
+                    "schema", "devices", "teach", "review"):
+        assert command in r.stdout
+
+
+def test_schema_prints_valid_json_schema():
+    r = run("schema")
+    assert r.returncode == 0
+    jsonschema.Draft202012Validator.check_schema(json.loads(r.stdout))
+
+
+def test_user_errors_are_one_line_without_traceback(tmp_path):
+    bad = tmp_path / "c.toml"
+    bad.write_text("[asr\n")
+    r = run("--config", str(bad), "schema")
+    assert r.returncode == 1
+    assert r.stderr.strip().startswith("ites: error:") and "c.toml" in r.stderr
+    assert "Traceback" not in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    r = run("review", str(tmp_path / "nowhere"))
+    assert r.returncode in (1, 2) and "Traceback" not in r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+def test_azure_key_never_printed(tmp_path):
+    env = {"AZURE_SPEECH_KEY": SECRET, "AZURE_SPEECH_REGION": "westus", "HOME": str(tmp_path)}
+    for args in (("--help",), ("schema",), ("-vv", "review", str(tmp_path / "x"))):
+        r = run(*args, env=env)
+        assert SECRET not in r.stdout and SECRET not in r.stderr

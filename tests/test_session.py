@@ -1,0 +1,71 @@
+"""Session folders: atomic saves, resume, undo, clear errors for what is not a session."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from ites_agent.errors import SessionError
+from ites_agent.session import Inputs, SegmentRecord, Session
+
+
+def _seg(i: int) -> SegmentRecord:
+    return SegmentRecord(index=i, start_frame=i * 10, end_frame=i * 10 + 9,
+                         start_s=i / 3, end_s=(i * 10 + 9) / 30)
+
+
+def test_create_save_and_reopen(tmp_path):
+    s = Session.create(tmp_path / "s", Inputs(video="/x/place.webm"))
+    s.state.segments = [_seg(1), _seg(2)]
+    s.advance("segmented")
+    again = Session.open(tmp_path / "s")
+    assert again.state.stage == "segmented"
+    assert again.state.inputs.video == "/x/place.webm"
+    assert [seg.index for seg in again.state.segments] == [1, 2]
+    assert again.reached("new") and not again.reached("transcribed")
+    log = [json.loads(line) for line in (tmp_path / "s" / "log.jsonl").read_text().splitlines()]
+    assert [e["event"] for e in log] == ["session_created", "stage"]
+
+
+def test_decision_then_undo_restores_segments(tmp_path):
+    s = Session.create(tmp_path / "s")
+    s.state.segments = [_seg(1), _seg(2)]
+    s.save()
+    s.record_decision("ignore", segment=1)
+    s.segment(1).state = "ignored"
+    s.save()
+    assert Session.open(tmp_path / "s").segment(1).state == "ignored"
+    undone = s.undo()
+    assert undone.kind == "ignore"
+    reopened = Session.open(tmp_path / "s")
+    assert reopened.segment(1).state == "kept" and not reopened.state.decisions
+    assert s.undo() is None
+
+
+def test_not_a_session_and_damaged(tmp_path):
+    with pytest.raises(SessionError, match="no such session folder"):
+        Session.open(tmp_path / "nope")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SessionError, match="not a session folder"):
+        Session.open(tmp_path / "empty")
+    s = Session.create(tmp_path / "s")
+    (s.root / "session.json").write_text('{"schema_version": 1, "stage": "flying"}')
+    with pytest.raises(SessionError, match=r"session.json: damaged at stage"):
+        Session.open(s.root)
+    (s.root / "session.json").write_text('{"schema_ver')
+    with pytest.raises(SessionError, match="session.json: damaged, not valid JSON"):
+        Session.open(s.root)
+
+
+def test_create_refuses_existing_session(tmp_path):
+    Session.create(tmp_path / "s")
+    with pytest.raises(SessionError, match="already holds a session"):
+        Session.create(tmp_path / "s")
+
+
+def test_save_leaves_no_temp_files(tmp_path):
+    s = Session.create(tmp_path / "s")
+    for _ in range(5):
+        s.save()
+    assert sorted(p.name for p in s.root.iterdir()) == ["log.jsonl", "session.json"]
