@@ -74,7 +74,18 @@ def demo(
     ] = None,
 ) -> None:
     """Run the whole job offline on a bundled sample demonstration; print the task model's path."""
-    raise NotBuiltYet("ites demo: the sample pipeline is not built yet")
+    import datetime as dt
+
+    from ites_agent.config import get_settings
+    from ites_agent.sample import ensure_sample
+
+    settings = get_settings()
+    typer.echo("ites: rendering the sample demonstration (first run only)...", err=True)
+    video = ensure_sample(settings.paths.cache_dir)
+    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    root = output_dir or settings.paths.sessions_dir / f"demo-{stamp}"
+    path, _ = _encode(video, None, None, None, True, None, root, None)
+    typer.echo(str(path))
 
 
 @app.command()
@@ -89,7 +100,61 @@ def encode(
     resume: Annotated[Optional[Path], typer.Option(help="Continue this session folder.")] = None,
 ) -> None:
     """Encode a recorded demonstration into a task model (batch, no app)."""
-    raise NotBuiltYet("ites encode: the end-to-end pipeline is not built yet")
+    path, root = _encode(video, audio, depth, intrinsics, yes, output, session, resume)
+    _emit({"taskmodel": str(path), "session": str(root)})
+
+
+def _progress_printer():
+    """A progress callback for stderr: a bar on a terminal, a line per step otherwise."""
+    if sys.stderr.isatty():
+        from rich.progress import Progress
+
+        bar = Progress(transient=True, console=None)
+        tasks: dict[str, int] = {}
+
+        def show(stage: str, done: int, total: int) -> None:
+            if stage not in tasks:
+                if not bar.live.is_started:
+                    bar.start()
+                tasks[stage] = bar.add_task(stage, total=total or 1)
+            bar.update(tasks[stage], completed=done, total=total or 1)
+            if all(bar.tasks[i].finished for i in tasks.values()):
+                bar.stop()
+
+        return show
+
+    def line(stage: str, done: int, total: int) -> None:
+        if done == total or done == 0:
+            sys.stderr.write(f"ites: {stage} {done}/{total}\n")
+
+    return line
+
+
+def _encode(video, audio, depth, intrinsics, yes, output, session_dir, resume) -> tuple[Path, Path]:
+    """Stage 1, review (proposals accepted or asked), stage 2; summary on stderr."""
+    from ites_agent import editing, pipeline, taskmodel
+    from ites_agent.config import get_settings
+    from ites_agent.terminal_review import review_proposals
+
+    settings = get_settings()
+    session = pipeline.open_or_create_session(
+        video, audio, depth, intrinsics, session_dir=session_dir, resume=resume,
+        settings=settings,
+    )
+    typer.echo(f"ites: session {session.root}", err=True)
+    progress = _progress_printer()
+    pipeline.run_stage1(session, settings, progress)
+    if not session.reached("reviewed"):
+        done = editing.accept_proposals(session) if yes else review_proposals(session)
+        for line in done:
+            typer.echo(f"ites: {line}", err=True)
+        session.advance("reviewed")
+    path = pipeline.run_stage2(session, settings, output, progress)
+    for warning in session.state.extra.get("sequence_warnings", []):
+        typer.echo(f"ites: warning: {warning}", err=True)
+    for line in pipeline.summary_lines(session, taskmodel.read(path)):
+        typer.echo(line, err=True)
+    return path, session.root
 
 
 # ---------------------------------------------------------------------------------------------

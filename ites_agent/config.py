@@ -99,6 +99,33 @@ class PerceptionSettings(BaseModel):
     """Analyse every n-th frame for trajectories."""
     workers: int = 2
     """Parallel daemons (bounded by the machine's cores)."""
+    min_hand_confidence: float = 0.5
+    """MediaPipe Hands' palm-detection confidence below which a hand is not reported."""
+    pose_model_complexity: Literal[1] = 1
+    """MediaPipe Pose complexity; only 1 ships offline (0 and 2 try to download)."""
+    pose_seed_attempts: int = 12
+    """Frames tried, beyond the ones a task needs, to find a person to track the pose from
+    when the pose detector fails (it needs a face; the demonstrator's head is often cut off)."""
+    positions_without_depth: Literal["body", "hand_model"] = "body"
+    """Hand positions without depth: `body` = MediaPipe Pose's metric world landmarks (hip
+    centred); `hand_model` = camera frame from MediaPipe's metric hand model and the intrinsics
+    (an average-sized hand, so depth is only roughly right; turned into the marker's world
+    frame when there is one)."""
+    boundary_search_frames: int = 6
+    """How far inside the segment to look for the hand when it is not found in the very first
+    or last frame (the ends are stops, so nearby frames show the same pose)."""
+    direction_span_m: float = 0.08
+    """Approach/depart/detach/attach directions: the line fitted to this much of the hand's
+    path nearest the segment's end (or start)."""
+    prepre_grasp_distance_m: float = 0.10
+    """The pre-pre-grasp position is where the demonstrated hand was this far from the grasp."""
+    min_motion_m: float = 0.01
+    """A hand that moved less than this gives no direction (it did not move)."""
+    smoothing_window: int = 5
+    """Savitzky-Golay window (samples) applied to trajectories after outlier rejection."""
+    outlier_threshold: float = 3.5
+    """Trajectory samples farther than this many robust deviations from their neighbours'
+    median are rejected as outliers."""
 
 
 class CameraSettings(BaseModel):
@@ -113,7 +140,54 @@ class CameraSettings(BaseModel):
     marker_dictionary: str = "DICT_4X4_50"
     """ArUco dictionary of the world-frame marker."""
     marker_id: int = 0
+    """Id of the world-frame marker."""
     marker_side_m: float = 0.10
+    """Side of the marker's black square in metres."""
+    mirrored: bool = False
+    """The video is mirrored (a selfie view). MediaPipe's handedness assumes mirrored images, so
+    for an ordinary camera facing the demonstrator its label is flipped; set True to keep it."""
+
+
+class CaptureSettings(BaseModel):
+    """Live sources (Kinect, webcam, files played as a camera) and the recorder."""
+
+    webcam_index: int = 0
+    """OpenCV camera index that `--source webcam` opens (`webcam:N` picks another)."""
+    webcam_width: int = 1280
+    """Frame width asked of the webcam (it may give another; the frames say what it gave)."""
+    webcam_height: int = 720
+    """Frame height asked of the webcam."""
+    webcam_fps: float = 30.0
+    """Frame rate asked of the webcam; frames are put on this clock (late ones fill gaps)."""
+    kinect_device: int = 0
+    """Azure Kinect device index (pyk4a) for `--source kinect`."""
+    kinect_depth: bool = True
+    """Capture depth with the Kinect (NFOV unbinned), transformed to the colour camera."""
+    microphone: str | None = None
+    """Input device for sounddevice: an index or part of its name; None takes the Kinect's array
+    for `kinect`, else the system default. `none` captures no audio."""
+    require_microphone: bool = True
+    """Refuse a live source when no microphone is found (teaching is by voice)."""
+    sample_rate: int = 48000
+    """Rate at which audio is captured, recorded (WAV) and delivered in chunks."""
+    audio_chunk_s: float = 0.032
+    """Length of the audio chunks a source delivers (32 ms: one VAD frame)."""
+    realtime: bool = True
+    """Play FILE sources at recorded speed, as a camera would; False reads as fast as possible."""
+    buffer_frames: int = 8
+    """Frames a live source holds for a slow reader before it drops the oldest (a driver ring)."""
+    open_timeout_s: float = 5.0
+    """Give up on a camera that delivers no first frame within this time."""
+    recorder_codec: str = "libx264"
+    """Video encoder of the recorder (PyAV name: libx264, mpeg4, mjpeg, ffv1)."""
+    recorder_preset: str = "ultrafast"
+    """x264 preset; ultrafast keeps 1280x720 at 30 Hz within one core."""
+    recorder_crf: int = 20
+    """x264 quality (lower is better; 20 is close to transparent for motion analysis)."""
+    recorder_queue_s: float = 2.0
+    """Seconds of frames the recorder queues for its writer thread before it drops frames."""
+    flush_interval_s: float = 1.0
+    """The recorder flushes video, audio, depth and timestamps at least this often."""
 
 
 class LanguageSettings(BaseModel):
@@ -154,6 +228,7 @@ class Settings(BaseSettings):
     segmentation: SegmentationSettings = Field(default_factory=SegmentationSettings)
     perception: PerceptionSettings = Field(default_factory=PerceptionSettings)
     camera: CameraSettings = Field(default_factory=CameraSettings)
+    capture: CaptureSettings = Field(default_factory=CaptureSettings)
     language: LanguageSettings = Field(default_factory=LanguageSettings)
     paths: PathSettings = Field(default_factory=PathSettings)
     log_level: str = "WARNING"

@@ -1,0 +1,373 @@
+"""Segmentation figures: stop-detection errors per demonstration and motion-signal throughput.
+
+Run: `.venv/bin/python benchmarks/segmentation.py` (about 2-4 minutes on 2 cores).
+
+Errors (issue 3): a stop outside every annotated pause, an annotated instruction pause with no
+stop, or a second stop in the same pause (which would split a step in two, so the segment count
+would differ from the number of steps). Counted for the `ites` default and the `paper` baseline
+on each real demonstration and on copies generated here, in a temporary folder:
+  0.7x / 1.5x  played slower / faster (frames blended at the new times, audio tempo-changed with
+               its pitch kept), annotations scaled by the speed;
+  dark         darkened to 45 %, per-frame flicker (+-6 %), auto-exposure jumps (+-20 % every
+               4-6 s), Gaussian sensor noise (sigma 4 levels), re-encoded with x264;
+  720p         resized to 1280x720.
+Throughput: frames per second on one core (the process is pinned to one CPU and OpenCV to one
+thread) at 1280x720 for decoding alone, for the motion signal alone on decoded frames, and
+for both. Timing figures on a shared machine are noisy.
+
+`--workdir DIR` keeps the generated copies in DIR (reused when present) instead of a temporary
+folder that is deleted at the end; `--only NAME` runs one demonstration.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO_ROOT))
+
+from ites_agent.config import SegmentationSettings  # noqa: E402
+from ites_agent.perception.segmentation import segment_video  # noqa: E402
+
+DEFAULT_DEMOS = REPO_ROOT.parent / "shared" / "data" / "demos"
+VARIANTS = ("original", "0.7x", "1.5x", "dark", "720p")
+
+
+# ----------------------------------------------------------------------------- variants
+
+
+def _read_video(path: Path) -> tuple[list[np.ndarray], float]:
+    import cv2
+
+    cap = cv2.VideoCapture(str(path))
+    fps = cap.get(cv2.CAP_PROP_FPS) or 30.0
+    frames = []
+    while True:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        frames.append(frame)
+    cap.release()
+    return frames, fps
+
+
+def _audio_filtered(path: Path, tempo: float | None) -> tuple[np.ndarray, int]:
+    """The audio track (float32, channels x samples), tempo-changed with its pitch kept."""
+    import av
+
+    with av.open(str(path)) as container:
+        stream = container.streams.audio[0]
+        rate = stream.rate
+        graph = av.filter.Graph()
+        nodes = [graph.add_abuffer(template=stream)]
+        if tempo is not None:
+            nodes.append(graph.add("atempo", f"{tempo}"))
+        nodes.append(graph.add("aformat", f"sample_fmts=fltp:sample_rates={rate}:channel_layouts=stereo"))
+        nodes.append(graph.add("abuffersink"))
+        for a, b in zip(nodes, nodes[1:]):
+            a.link_to(b)
+        graph.configure()
+        chunks: list[np.ndarray] = []
+
+        def drain() -> None:
+            while True:
+                try:
+                    chunks.append(graph.pull().to_ndarray())
+                except (av.BlockingIOError, av.EOFError):
+                    return
+
+        for frame in container.decode(stream):
+            graph.push(frame)
+            drain()
+        graph.push(None)
+        drain()
+    return np.concatenate(chunks, axis=1).astype(np.float32), rate
+
+
+def _write_video(
+    path: Path, frames, fps: float, size: tuple[int, int], audio: np.ndarray, rate: int
+) -> None:
+    """H.264 (x264 ultrafast, crf 20) + AAC in Matroska."""
+    import av
+
+    with av.open(str(path), "w") as out:
+        vs = out.add_stream("libx264", rate=int(round(fps)))
+        vs.width, vs.height = size
+        vs.pix_fmt = "yuv420p"
+        vs.options = {"preset": "ultrafast", "crf": "20"}
+        aus = out.add_stream("aac", rate=rate)
+        aus.layout = "stereo"
+        for frame in frames:
+            for packet in vs.encode(av.VideoFrame.from_ndarray(frame, format="bgr24")):
+                out.mux(packet)
+        for packet in vs.encode(None):
+            out.mux(packet)
+        step = 1024 * 8
+        for i in range(0, audio.shape[1], step):
+            chunk = np.ascontiguousarray(audio[:, i : i + step])
+            af = av.AudioFrame.from_ndarray(chunk, format="fltp", layout="stereo")
+            af.sample_rate = rate
+            for packet in aus.encode(af):
+                out.mux(packet)
+        for packet in aus.encode(None):
+            out.mux(packet)
+
+
+def _retimed(frames: list[np.ndarray], speed: float):
+    """Frames of the video played `speed` times as fast, blended at the new sampling times."""
+    import cv2
+
+    n_out = int(len(frames) / speed)
+    for j in range(n_out):
+        t = j * speed
+        i = int(t)
+        w = t - i
+        if w < 1e-3 or i + 1 >= len(frames):
+            yield frames[min(i, len(frames) - 1)]
+        else:
+            yield cv2.addWeighted(frames[i], 1.0 - w, frames[i + 1], w, 0.0)
+
+
+def _darkened(frames: list[np.ndarray], fps: float, seed: int = 0):
+    """Darker, flickering, exposure-jumping, noisy frames (deterministic for a seed)."""
+    rng = np.random.default_rng(seed)
+    exposure = 1.0
+    next_jump = int(4 * fps)
+    for k, frame in enumerate(frames):
+        if k == next_jump:
+            exposure = float(rng.choice([0.8, 1.2])) if exposure == 1.0 else 1.0
+            next_jump = k + int(rng.uniform(4, 6) * fps)
+        flicker = 1.0 + 0.06 * np.sin(2 * np.pi * k * 0.37) * rng.uniform(0.5, 1.0)
+        gain = 0.45 * exposure * flicker
+        noisy = frame.astype(np.float32) * gain + rng.normal(0.0, 4.0, frame.shape).astype(np.float32)
+        yield np.clip(noisy, 0, 255).astype(np.uint8)
+
+
+def make_variant(src: Path, dst: Path, kind: str) -> Path:
+    """Write the `kind` copy of `src` to `dst` (see the module docstring)."""
+    import cv2
+
+    frames, fps = _read_video(src)
+    h, w = frames[0].shape[:2]
+    tempo = {"0.7x": 0.7, "1.5x": 1.5}.get(kind)
+    audio, rate = _audio_filtered(src, tempo)
+    if tempo is not None:
+        out = _retimed(frames, tempo)
+        size = (w, h)
+    elif kind == "dark":
+        out = _darkened(frames, fps)
+        size = (w, h)
+    elif kind == "720p":
+        out = (cv2.resize(f, (1280, 720), interpolation=cv2.INTER_CUBIC) for f in frames)
+        size = (1280, 720)
+    else:
+        raise ValueError(kind)
+    _write_video(dst, out, fps, size, audio, rate)
+    return dst
+
+
+def scaled_truth(video: dict, kind: str) -> dict:
+    """The annotations of a copy: frame numbers divided by the speed for the retimed ones."""
+    speed = {"0.7x": 0.7, "1.5x": 1.5}.get(kind, 1.0)
+    keys = ("pause_start", "pause_end", "stop_frame", "speech_start", "speech_end")
+    steps = [{k: int(round(s[k] / speed)) for k in keys} for s in video["steps"]]
+    return {"name": video["name"], "steps": steps, "n_frames": int(video["n_frames"] / speed)}
+
+
+# ----------------------------------------------------------------------------- errors
+
+
+@dataclass
+class Errors:
+    outside: int
+    missed: int
+    duplicate: int
+
+    @property
+    def total(self) -> int:
+        return self.outside + self.missed + self.duplicate
+
+    def __str__(self) -> str:
+        detail = []
+        if self.outside:
+            detail.append(f"{self.outside} outside")
+        if self.missed:
+            detail.append(f"{self.missed} missed")
+        if self.duplicate:
+            detail.append(f"{self.duplicate} extra")
+        return f"{self.total}" + (f" ({', '.join(detail)})" if detail else "")
+
+
+def count_errors(stops: list[int], truth: dict, tolerance: int = 0) -> Errors:
+    """Stops outside every pause, pauses with no stop, and extra stops inside a pause."""
+    pauses = [(s["pause_start"] - tolerance, s["pause_end"] + tolerance) for s in truth["steps"]]
+    hits = [0] * len(pauses)
+    outside = 0
+    for f in stops:
+        inside = [i for i, (a, b) in enumerate(pauses) if a <= f <= b]
+        if not inside:
+            outside += 1
+        for i in inside:
+            hits[i] += 1
+    missed = sum(1 for h in hits if h == 0)
+    duplicate = sum(h - 1 for h in hits if h > 1)
+    return Errors(outside, missed, duplicate)
+
+
+def speech_inside_pauses(result, truth: dict) -> int:
+    """Segments whose pause does not contain that step's annotated speech midpoint."""
+    bad = 0
+    steps = truth["steps"]
+    if len(result.segments) != len(steps):
+        return max(len(result.segments), len(steps))
+    for seg, step in zip(result.segments, steps):
+        mid = (step["speech_start"] + step["speech_end"]) / 2
+        if not seg.pause[0] <= mid <= seg.pause[1]:
+            bad += 1
+    return bad
+
+
+# ----------------------------------------------------------------------------- throughput
+
+
+def throughput(video_720p: Path, n_frames: int = 300) -> dict[str, float]:
+    """Frames per second on one core: decoding alone, motion alone, both."""
+    import cv2
+
+    from ites_agent.perception.motion import MotionMeter
+
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+    cv2.setNumThreads(1)
+
+    cap = cv2.VideoCapture(str(video_720p))
+    frames = []
+    t0 = time.perf_counter()
+    while len(frames) < n_frames:
+        ok, frame = cap.read()
+        if not ok:
+            break
+        frames.append(frame)
+    decode_s = time.perf_counter() - t0
+    cap.release()
+    n = len(frames)
+
+    meter = MotionMeter(frames[0].shape, compensate=True)
+    t0 = time.perf_counter()
+    for frame in frames:
+        meter.push(frame)
+    motion_s = time.perf_counter() - t0
+
+    paper = MotionMeter(frames[0].shape, compensate=False)
+    t0 = time.perf_counter()
+    for frame in frames:
+        paper.push(frame)
+    paper_s = time.perf_counter() - t0
+
+    return {
+        "frames": n,
+        "size": f"{frames[0].shape[1]}x{frames[0].shape[0]}",
+        "decode_fps": n / decode_s,
+        "motion_fps": n / motion_s,
+        "motion_paper_fps": n / paper_s,
+        "decode_and_motion_fps": n / (decode_s + motion_s),
+        "decode_ms": 1000 * decode_s / n,
+        "motion_ms": 1000 * motion_s / n,
+    }
+
+
+# ----------------------------------------------------------------------------- main
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--demos", type=Path, default=Path(os.environ.get("ITES_DEMOS_DIR", DEFAULT_DEMOS)))
+    parser.add_argument("--workdir", type=Path, default=None)
+    parser.add_argument("--only", default=None)
+    parser.add_argument("--variants", default=",".join(VARIANTS))
+    parser.add_argument("--no-throughput", action="store_true")
+    args = parser.parse_args()
+
+    truth_file = args.demos / "ground_truth.json"
+    if not truth_file.is_file():
+        print(f"no demonstrations in {args.demos} (ground_truth.json missing)", file=sys.stderr)
+        return 1
+    videos = json.loads(truth_file.read_text())["videos"]
+    if args.only:
+        videos = [v for v in videos if v["name"] == args.only]
+    kinds = [k for k in args.variants.split(",") if k]
+
+    tmp = None
+    if args.workdir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="ites-seg-bench-")
+        workdir = Path(tmp.name)
+    else:
+        workdir = args.workdir
+        workdir.mkdir(parents=True, exist_ok=True)
+
+    print(f"{'demo':7} {'copy':9} {'steps':>5} | {'ites errors':14} {'segs':>4} {'speech':>6} | {'paper errors':22} {'segs':>4}")
+    totals = {"ites": 0, "paper": 0}
+    last_720p: Path | None = None
+    try:
+        for video in videos:
+            src = args.demos / video["file"]
+            for kind in kinds:
+                if kind == "original":
+                    path = src
+                else:
+                    path = workdir / f"{video['name']}_{kind}.mkv"
+                    if not path.is_file():
+                        t0 = time.perf_counter()
+                        make_variant(src, path, kind)
+                        print(f"  (made {path.name} in {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+                if kind == "720p":
+                    last_720p = path
+                truth = scaled_truth(video, kind)
+                row = {}
+                for method in ("ites", "paper"):
+                    result = segment_video(path, settings=SegmentationSettings(method=method))
+                    errors = count_errors(result.stops, truth)
+                    totals[method] += errors.total
+                    row[method] = (errors, result)
+                ites_err, ites_res = row["ites"]
+                paper_err, paper_res = row["paper"]
+                speech_bad = speech_inside_pauses(ites_res, truth)
+                print(
+                    f"{video['name']:7} {kind:9} {len(truth['steps']):>5} | {str(ites_err):14} "
+                    f"{len(ites_res.segments):>4} {speech_bad:>6} | {str(paper_err):22} {len(paper_res.segments):>4}",
+                    flush=True,
+                )
+        print(f"total errors: ites {totals['ites']}, paper {totals['paper']}")
+        print("(segs: segments found; speech: segments whose pause misses the step's speech)")
+
+        if not args.no_throughput:
+            target = last_720p
+            if target is None:
+                target = workdir / f"{videos[0]['name']}_720p.mkv"
+                if not target.is_file():
+                    make_variant(args.demos / videos[0]["file"], target, "720p")
+            figures = throughput(target)
+            print(
+                "throughput at {size}, one core, {frames} frames: decode {decode_fps:.0f} fps "
+                "({decode_ms:.2f} ms/frame), motion {motion_fps:.0f} fps ({motion_ms:.2f} ms/frame; "
+                "paper signal {motion_paper_fps:.0f} fps), decode+motion {decode_and_motion_fps:.0f} fps".format(**figures)
+            )
+            verdict = "cheaper" if figures["motion_ms"] < figures["decode_ms"] else "NOT cheaper"
+            print(f"motion signal is {verdict} than decoding")
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

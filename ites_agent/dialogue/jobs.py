@@ -1,0 +1,59 @@
+"""The one adapter between the dialogue and the pipeline: runs the jobs the manager asks for.
+
+Why an adapter: the manager only says `Run("stage1")`, `Run("recognize")` or `Emit(path)`;
+the Textual app runs this in a worker thread and the scripted runner inline, and both get the
+same `JobDone` back. Pipeline imports are lazy, so importing the dialogue stays light.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from ites_agent.config import Settings, get_settings
+from ites_agent.dialogue.actions import Action, Emit, Run
+from ites_agent.dialogue.events import JobDone
+from ites_agent.errors import ItesError
+from ites_agent.session import Session
+
+_STEP = re.compile(r"^step (\d+)\b")
+
+
+def number_warnings(session: Session, warnings: list[str]) -> list[str]:
+    """Sequence warnings name steps by position among the kept segments ("step 2: ..."); the
+    user sees segment numbers, so say "segment N" with the number shown on screen."""
+    kept = session.kept_segments()
+
+    def renumber(match: re.Match[str]) -> str:
+        pos = int(match.group(1))
+        return f"segment {kept[pos - 1].index}" if 0 < pos <= len(kept) else match.group(0)
+
+    return [_STEP.sub(renumber, w) for w in warnings]
+
+
+def run_job(action: Action, session: Session, settings: Settings | None = None,
+            progress=None) -> JobDone:
+    """Do the work of a `Run` or `Emit` action; failures come back as `JobDone(error=...)`."""
+    from ites_agent import pipeline
+
+    settings = settings or get_settings()
+    if isinstance(action, Run):
+        name = action.job
+    elif isinstance(action, Emit):
+        name = "stage2"
+    else:
+        raise TypeError(f"not a job: {action!r}")
+    try:
+        if name == "stage1":
+            pipeline.run_stage1(session, settings, progress=progress)
+            return JobDone(job=name, warnings=tuple(session.state.warnings))
+        if name == "recognize":
+            warnings = pipeline.recognize_tasks(session, settings)
+            return JobDone(job=name, warnings=tuple(number_warnings(session, warnings)))
+        assert isinstance(action, Emit)
+        path = pipeline.run_stage2(session, settings, output=action.path, progress=progress)
+        warnings = session.state.extra.get("sequence_warnings", [])
+        return JobDone(job=name, path=Path(path),
+                       warnings=tuple(number_warnings(session, list(warnings))))
+    except ItesError as exc:
+        return JobDone(job=name, error=str(exc))

@@ -1,0 +1,564 @@
+"""Stage 1 and stage 2 as plain functions over a session: the spine the dialogue drives.
+
+Stage 1 (before the user is asked): stops and segments, each segment's instruction clip,
+transcripts, and proposals for review. Stage 2: tasks recognized in sequence, skill parameters
+extracted per task, the task model written. Each step saves the session when it finishes a
+unit of work (a segment transcribed, a task encoded), so a killed run resumed with
+`ites encode --resume DIR` redoes nothing that was finished.
+
+Nothing here talks to a person: proposals are written into the session and applied by
+`editing.accept_proposals` (`--yes`), the terminal prompts of `ites encode`, or the dialogue.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import logging
+import re
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ites_agent import media
+from ites_agent.config import Settings, get_settings
+from ites_agent.errors import ItesError, MediaError
+from ites_agent.session import Inputs, SegmentRecord, Session
+from ites_agent.taskmodel import TASKS, SegmentRef, Task, TaskModel, new_task
+
+log = logging.getLogger(__name__)
+
+#: progress(stage, done, total): called as long steps advance.
+Progress = Callable[[str, int, int], None]
+
+AUDIO_RATE = 16000
+
+
+def _no_progress(stage: str, done: int, total: int) -> None:
+    return None
+
+
+# ---------------------------------------------------------------------------------------------
+# inputs and the session
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics of the colour camera at `width` x `height`."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+
+def load_intrinsics(path: Path | None, settings: Settings) -> Intrinsics:
+    """Intrinsics from a JSON file (`fx, fy, cx, cy, width, height`), else the settings'."""
+    if path is None:
+        c = settings.camera
+        return Intrinsics(c.fx, c.fy, c.cx, c.cy, c.width, c.height)
+    try:
+        raw = json.loads(Path(path).read_text(encoding="utf-8"))
+        return Intrinsics(*(float(raw[k]) for k in ("fx", "fy", "cx", "cy")),
+                          int(raw["width"]), int(raw["height"]))
+    except FileNotFoundError:
+        raise ItesError(f"{path}: intrinsics file not found") from None
+    except (json.JSONDecodeError, UnicodeDecodeError):
+        raise ItesError(f"{path}: intrinsics file is not valid JSON") from None
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ItesError(
+            f"{path}: intrinsics need numbers fx, fy, cx, cy, width, height (bad or missing {exc})"
+        ) from None
+
+
+def load_depth(path: Path, n_frames: int) -> np.ndarray:
+    """Depth frames (frames x H x W, millimetres), memory-mapped; the count must match the video."""
+    try:
+        depth = np.load(path, mmap_mode="r", allow_pickle=False)
+    except FileNotFoundError:
+        raise ItesError(f"{path}: depth file not found") from None
+    except (ValueError, OSError) as exc:
+        raise ItesError(f"{path}: not a numpy depth array ({exc})") from None
+    if depth.ndim != 3:
+        raise ItesError(f"{path}: depth must be frames x height x width, got shape {depth.shape}")
+    if depth.shape[0] != n_frames:
+        raise ItesError(
+            f"{path}: {depth.shape[0]} depth frames, but the video has {n_frames}"
+        )
+    return depth
+
+
+def default_session_dir(video: Path, settings: Settings) -> Path:
+    """A new folder under the sessions directory, named after the video and the time."""
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return settings.paths.sessions_dir / f"{video.stem}-{stamp}"
+
+
+def open_or_create_session(
+    video: Path | None = None,
+    audio: Path | None = None,
+    depth: Path | None = None,
+    intrinsics: Path | None = None,
+    session_dir: Path | None = None,
+    resume: Path | None = None,
+    settings: Settings | None = None,
+) -> Session:
+    """Check the inputs and create a session for them, or reopen `resume`.
+
+    Inputs are checked before anything is written, so a bad file costs nothing: the video must
+    decode, its audio (or `audio`) must exist, depth must have one frame per video frame.
+    """
+    settings = settings or get_settings()
+    if resume is not None:
+        return Session.open(resume)
+    if video is None:
+        raise ItesError("no video given (ites encode VIDEO, or --resume SESSION_DIR)")
+    video = Path(video).resolve()
+    info = media.probe_video(video)
+    if audio is not None:
+        audio = Path(audio).resolve()
+        if not audio.exists():
+            raise MediaError(audio, "file not found")
+        if not media.has_audio(audio):
+            raise MediaError(audio, "has no audio")
+    elif not media.has_audio(video):
+        raise MediaError(video, "has no audio track; give the instructions' audio with --audio WAV")
+    if depth is not None:
+        depth = Path(depth).resolve()
+        load_depth(depth, info.n_frames)
+    if intrinsics is not None:
+        intrinsics = Path(intrinsics).resolve()
+        load_intrinsics(intrinsics, settings)
+    root = Path(session_dir) if session_dir else default_session_dir(video, settings)
+    inputs = Inputs(
+        video=str(video),
+        audio=str(audio) if audio else None,
+        depth=str(depth) if depth else None,
+        intrinsics=str(intrinsics) if intrinsics else None,
+    )
+    session = Session.create(root, inputs)
+    session.state.fps = info.fps
+    session.state.n_frames = info.n_frames
+    session.state.frame_size = (info.width, info.height)
+    session.save()
+    return session
+
+
+def _audio_source(session: Session) -> Path:
+    inputs = session.state.inputs
+    return Path(inputs.audio or inputs.video)
+
+
+# ---------------------------------------------------------------------------------------------
+# stage 1
+
+
+def segment_session(session: Session, settings: Settings) -> None:
+    """Stops, segments and one instruction clip per segment (16 kHz WAV in audio/)."""
+    from ites_agent.perception.segmentation import segment_video
+    from ites_agent.speech.cutting import instruction_audio
+
+    video = Path(session.state.inputs.video)
+    audio_path = _audio_source(session)
+    samples = media.read_audio(audio_path, AUDIO_RATE)
+    duration = session.state.n_frames / session.state.fps
+    if len(samples) < 0.98 * duration * AUDIO_RATE:
+        message = (f"{audio_path}: audio is {len(samples) / AUDIO_RATE:.1f} s, shorter than "
+                   f"the video ({duration:.1f} s); segments past its end have no instruction")
+        log.warning(message)
+        session.state.warnings.append(message)
+    result = segment_video(
+        video, audio=Path(session.state.inputs.audio) if session.state.inputs.audio else None,
+        settings=settings,
+    )
+    records = []
+    for seg in result.segments:
+        clip = instruction_audio(samples, result, seg)
+        record = SegmentRecord(
+            index=seg.index, start_frame=seg.start_frame, end_frame=seg.end_frame,
+            start_s=seg.start_s, end_s=seg.end_s, pause=tuple(seg.pause),
+        )
+        if clip.size:
+            rel = f"audio/segment_{seg.index:02d}.wav"
+            media.write_wav(session.path(rel), clip, AUDIO_RATE)
+            record.audio_file = rel
+        records.append(record)
+    session.state.stops = list(result.stops)
+    session.state.segments = records
+    session.state.segmentation_method = result.method
+    session.state.extra["segmentation"] = {
+        "speech": [list(map(float, s)) for s in result.speech],
+        "signal": [round(float(v), 5) for v in result.signal],
+    }
+    session.advance("segmented")
+
+
+def transcribe_session(session: Session, settings: Settings, progress: Progress) -> None:
+    """Transcribe each segment's clip that has no transcript yet, saving after each one."""
+    from ites_agent.speech.recognizers import make_recognizer
+
+    todo = [s for s in session.state.segments if s.transcript is None and s.audio_file]
+    if not todo:
+        return
+    recognizer = make_recognizer(settings, purpose="instruction")
+    hints: list[str] = sorted({s.object for s in session.state.segments if s.object})
+    for n, seg in enumerate(todo, start=1):
+        progress("transcribing", n - 1, len(todo))
+        samples = media.read_audio(session.path(seg.audio_file), AUDIO_RATE)
+        transcript = recognizer.transcribe(samples, AUDIO_RATE, hints=hints)
+        seg.transcript = transcript.text.strip()
+        seg.transcript_engine = transcript.engine
+        seg.transcript_confidence = round(float(transcript.confidence), 4)
+        session.save()
+        session.log("transcribed", segment=seg.index, text=seg.transcript,
+                    engine=transcript.engine)
+    progress("transcribing", len(todo), len(todo))
+
+
+_SENTENCE_END = re.compile(r"[.!?]\s*$")
+
+
+def _has_words(text: str | None) -> bool:
+    return bool(text and re.search(r"[A-Za-z]", text))
+
+
+def propose(session: Session, settings: Settings) -> None:
+    """Write review proposals into the segments.
+
+    - no speech before the first or after the last instruction: ignore (a movement that is no
+      step of the operation);
+    - no speech between instructions, or a sentence spoken across two pauses: merge with the
+      next segment;
+    - two instructions in one segment: flag it as under-segmented (`split`).
+    """
+    segs = [s for s in session.state.segments if s.state == "kept"]
+    spoken = [i for i, s in enumerate(segs) if _has_words(s.transcript)]
+    for i, seg in enumerate(segs):
+        seg.proposal, seg.proposal_reason = None, None
+        if not _has_words(seg.transcript):
+            if not spoken or i < spoken[0] or i > spoken[-1]:
+                seg.proposal, seg.proposal_reason = "ignore", "no instruction was spoken"
+            else:
+                seg.proposal = "merge_next"
+                seg.proposal_reason = "no instruction in its pause: part of the next step"
+        elif i + 1 < len(segs) and _continues(seg.transcript, segs[i + 1].transcript):
+            seg.proposal = "merge_next"
+            seg.proposal_reason = "its sentence goes on in the next pause"
+    for seg in segs:
+        if seg.proposal is None and _count_instructions(seg.transcript, settings) > 1:
+            seg.proposal = "split"
+            seg.proposal_reason = "two instructions in one segment: redo, or split it"
+    session.save()
+
+
+def _continues(text: str | None, following: str | None) -> bool:
+    """Whether `following` completes the unfinished sentence `text`."""
+    if not _has_words(text) or not _has_words(following):
+        return False
+    return not _SENTENCE_END.search(text.strip()) and following.strip()[:1].islower()
+
+
+def _count_instructions(text: str | None, settings: Settings) -> int:
+    """How many of the text's sentences are task instructions (not NONE/UNKNOWN)."""
+    if not _has_words(text):
+        return 0
+    sentences = [s for s in re.split(r"(?<=[.!?])\s+", text.strip()) if _has_words(s)]
+    if len(sentences) < 2:
+        return len(sentences)
+    recognizer = _task_recognizer(settings)
+    return sum(1 for r in recognizer.recognize_many(sentences) if r.task in TASKS)
+
+
+_recognizer_cache: dict[Path, Any] = {}
+
+
+def _task_recognizer(settings: Settings):
+    """The task recognizer, loaded once per process (loading takes about a second)."""
+    from ites_agent.language.tasks import TaskRecognizer
+
+    path = Path(settings.language.model_file)
+    if path not in _recognizer_cache:
+        _recognizer_cache[path] = TaskRecognizer.load(path)
+    return _recognizer_cache[path]
+
+
+def run_stage1(
+    session: Session, settings: Settings | None = None, progress: Progress | None = None
+) -> None:
+    """Segments, clips, transcripts and proposals; skips what the session already has."""
+    settings = settings or get_settings()
+    progress = progress or _no_progress
+    if not session.reached("segmented"):
+        progress("segmenting", 0, 1)
+        segment_session(session, settings)
+        progress("segmenting", 1, 1)
+    if not session.reached("transcribed"):
+        transcribe_session(session, settings, progress)
+        propose(session, settings)
+        session.advance("transcribed")
+
+
+# ---------------------------------------------------------------------------------------------
+# stage 2
+
+
+def recognize_tasks(session: Session, settings: Settings | None = None) -> list[str]:
+    """Recognize the kept segments' tasks in sequence; returns the sequence warnings.
+
+    A task the user set (`task_from_user`) is kept as it is; objects carry across steps.
+    """
+    from ites_agent.language.sequence import recognize_sequence
+
+    settings = settings or get_settings()
+    kept = session.kept_segments()
+    texts = [s.transcript or "" for s in kept]
+    result = recognize_sequence(texts, recognizer=_task_recognizer(settings))
+    for seg, step in zip(kept, result.steps, strict=True):
+        if not seg.task_from_user:
+            seg.task = step.task
+            seg.task_confidence = round(float(step.confidence), 4)
+        seg.object, seg.attribute = step.object, step.attribute
+    warnings = [f"step {w.step_index + 1}: {w.message}" for w in result.warnings]
+    session.state.extra["sequence_warnings"] = warnings
+    session.save()
+    return warnings
+
+
+def _steps(session: Session) -> list[SegmentRecord]:
+    """Kept segments that are steps (talk recognized as NONE is not)."""
+    return [s for s in session.kept_segments() if s.task and s.task != "NONE"]
+
+
+def _operations(steps: list[SegmentRecord]) -> list[list[int]]:
+    """Group step positions into grasp-manipulation-release operations.
+
+    An operation runs from the approach before a GRASP to the retreat after its RELEASE.
+    """
+    groups: list[list[int]] = []
+    current: list[int] = []
+    released = False
+    for i, seg in enumerate(steps):
+        if seg.task == "GRASP" and any(steps[j].task == "GRASP" for j in current):
+            groups.append(current)
+            current = []
+            released = False
+        elif released and seg.task != "PTG12":
+            groups.append(current)
+            current = []
+            released = False
+        current.append(i)
+        if seg.task == "RELEASE":
+            released = True
+    if current:
+        groups.append(current)
+    return groups
+
+
+def _skill_parameters(
+    session: Session, settings: Settings, progress: Progress
+) -> dict[int, dict[str, Any]]:
+    """Per step (segment index): {parameter: ParamValue}; cached in the session for resume."""
+    from ites_agent.perception import daemons
+
+    steps = _steps(session)
+    cache: dict[str, Any] = session.state.extra.setdefault("skills", {})
+    video = Path(session.state.inputs.video)
+    fps = float(session.state.fps)
+    size = tuple(session.state.frame_size)
+    intr = load_intrinsics(
+        Path(session.state.inputs.intrinsics) if session.state.inputs.intrinsics else None,
+        settings,
+    )
+    depth = (load_depth(Path(session.state.inputs.depth), session.state.n_frames)
+             if session.state.inputs.depth else None)
+    world = daemons.find_world_frame(video, [s.start_frame for s in steps[:3]], settings.camera)
+
+    laterality: dict[int, Any] = {}
+    for group in _operations(steps):
+        grasp_ends = [steps[i].end_frame for i in group if steps[i].task == "GRASP"]
+        span = (steps[group[0]].start_frame, steps[group[-1]].end_frame)
+        value = daemons.determine_laterality(video, grasp_ends, span)
+        for i in group:
+            laterality[steps[i].index] = value
+
+    def key(seg: SegmentRecord) -> str:
+        return f"{seg.index}:{seg.task}:{seg.start_frame}-{seg.end_frame}"
+
+    def work(seg: SegmentRecord) -> tuple[SegmentRecord, dict[str, Any]]:
+        lat = laterality.get(seg.index)
+        ctx = daemons.SegmentContext(
+            video=video, task=seg.task, start_frame=seg.start_frame, end_frame=seg.end_frame,
+            fps=fps, frame_size=size, text=seg.transcript or "", object_name=seg.object,
+            object_attribute=seg.attribute,
+            laterality=lat.value if lat is not None else None,
+            depth=depth, intrinsics=_daemon_intrinsics(intr), world=world,
+        )
+        params = daemons.extract_skill_parameters(ctx)
+        if lat is not None:
+            params["hand_laterality"] = lat
+        return seg, {name: _param_json(v) for name, v in params.items()}
+
+    todo = [s for s in steps if key(s) not in cache and s.task in TASKS]
+    done = 0
+    progress("extracting skill parameters", 0, len(todo))
+    workers = max(1, min(settings.perception.workers, len(todo) or 1))
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        for seg, params in pool.map(work, todo):
+            cache[key(seg)] = params
+            session.save()
+            done += 1
+            progress("extracting skill parameters", done, len(todo))
+    return {s.index: cache.get(key(s), {}) for s in steps}
+
+
+def _daemon_intrinsics(intr: Intrinsics):
+    """Our intrinsics in the perception package's own type."""
+    from ites_agent.perception import geometry
+
+    return geometry.Intrinsics(fx=intr.fx, fy=intr.fy, cx=intr.cx, cy=intr.cy,
+                               width=intr.width, height=intr.height)
+
+
+def _param_json(value: Any) -> dict[str, Any]:
+    """A ParamValue as plain JSON for the session cache."""
+    out = {"value": _plain(value.value), "reason": value.reason,
+           "coordinate_system": value.coordinate_system}
+    extra = getattr(value, "extra", None)
+    if extra:
+        out["extra"] = _plain(extra)
+    return out
+
+
+def _plain(value: Any) -> Any:
+    """numpy scalars and arrays to JSON-ready Python values."""
+    if isinstance(value, np.ndarray):
+        return _plain(value.tolist())
+    if isinstance(value, (np.floating, np.integer)):
+        return value.item()
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+def build_task_model(session: Session, skills: dict[int, dict[str, Any]]) -> TaskModel:
+    """The task model of the session's steps, with inheritable parameters filled.
+
+    A GRASP's prepre_grasp_position comes from the approach before it; a task's start_position,
+    when its own daemon found none, from the previous task's end_position.
+    """
+    fps = float(session.state.fps)
+    tasks: list[Task] = []
+    for seg in _steps(session):
+        if seg.task not in TASKS:
+            continue
+        task = new_task(
+            seg.task,
+            segment=SegmentRef(start_frame=seg.start_frame, end_frame=seg.end_frame,
+                               start_s=round(seg.start_frame / fps, 3),
+                               end_s=round(seg.end_frame / fps, 3)),
+            verbal_input=seg.transcript,
+            recognition={"confidence": seg.task_confidence,
+                         "engine": "user" if seg.task_from_user else "minilm",
+                         "transcript_engine": seg.transcript_engine},
+        )
+        found = skills.get(seg.index, {})
+        for name, param in task.parameters.items():
+            got = found.get(name)
+            if name == "target_object_name":
+                param.value, param.source = seg.object, "verbal"
+                param.reason = None if seg.object else "the instruction names no object"
+                continue
+            if name == "target_object_attribute":
+                param.value, param.source = seg.attribute, "verbal"
+                param.reason = None if seg.attribute else "the instruction gives no attribute"
+                continue
+            if got is None:
+                param.reason = "no daemon extracts this parameter yet"
+                continue
+            param.value = got["value"]
+            param.reason = got.get("reason") if got["value"] is None else None
+            param.filled_by_daemon = got["value"] is not None
+            param.source = "demonstration"
+            if got.get("coordinate_system"):
+                param.coordinate_system = got["coordinate_system"]
+            for k, v in (got.get("extra") or {}).items():
+                setattr(param, k, v)
+        tasks.append(task)
+    _inherit(tasks)
+    return TaskModel(rawdata_path=session.state.inputs.video, tasks=tasks)
+
+
+def _inherit(tasks: list[Task]) -> None:
+    """Fill parameters that follow from neighbouring tasks."""
+    for prev, task in zip(tasks, tasks[1:]):
+        start, end = task.parameters["start_position"], prev.parameters["end_position"]
+        if start.value is None and end.value is not None:
+            start.value, start.coordinate_system = end.value, end.coordinate_system
+            start.source, start.reason = "inherited", None
+        if task.task == "GRASP" and prev.task == "PTG12":
+            pre, src = task.parameters["prepre_grasp_position"], prev.parameters["start_position"]
+            if pre.value is None and src.value is not None:
+                pre.value, pre.coordinate_system = src.value, src.coordinate_system
+                pre.source, pre.reason = "inherited", None
+
+
+def run_stage2(
+    session: Session,
+    settings: Settings | None = None,
+    output: Path | None = None,
+    progress: Progress | None = None,
+) -> Path:
+    """Recognize tasks, extract skill parameters, write the task model; returns its path."""
+    settings = settings or get_settings()
+    progress = progress or _no_progress
+    recognize_tasks(session, settings)
+    session.advance("recognized")
+    skills = _skill_parameters(session, settings, progress)
+    model = build_task_model(session, skills)
+    out = Path(output) if output else session.path("taskmodel.json")
+    model.write(out)
+    if out.resolve() != session.path("taskmodel.json").resolve():
+        model.write(session.path("taskmodel.json"))
+    session.state.taskmodel_file = str(out.resolve())
+    session.advance("encoded")
+    session.log("emitted", path=str(out))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the summary a person reads
+
+
+def summary_lines(session: Session, model: TaskModel | None = None) -> list[str]:
+    """One line per step: span, transcript, task, object, parameters that stayed empty and why."""
+    lines = []
+    tasks = iter(model.tasks) if model else iter(())
+    for seg in session.state.segments:
+        span = f"{seg.start_s:6.2f}-{seg.end_s:6.2f}s"
+        said = f'"{seg.transcript}"' if seg.transcript else "(no speech)"
+        if seg.state != "kept":
+            lines.append(f"{seg.index:2d} {span} {said} -> {seg.state}")
+            continue
+        if seg.task not in TASKS:
+            lines.append(f"{seg.index:2d} {span} {said} -> not encoded ({seg.task or 'no task'})")
+            continue
+        task = next(tasks, None)
+        empty = []
+        if task is not None:
+            empty = [f"{n} ({p.reason})" for n, p in task.parameters.items()
+                     if p.value is None and n != "target_object_attribute"]
+        obj = seg.object or "-"
+        conf = f"{seg.task_confidence:.2f}" if seg.task_confidence is not None else "?"
+        line = f"{seg.index:2d} {span} {said} -> {seg.task} ({conf}) object={obj}"
+        if empty:
+            line += "; empty: " + "; ".join(empty)
+        lines.append(line)
+    return lines
