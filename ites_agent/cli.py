@@ -179,7 +179,13 @@ def transcribe(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """Transcribe speech in a media file (or a part of it)."""
-    raise NotBuiltYet("ites transcribe: the recognizers are not built yet")
+    from ites_agent.speech.recognizers.media import transcribe_media, transcript_json
+
+    transcript = transcribe_media(media, start, end)
+    if as_json:
+        _emit(transcript_json(transcript))
+    else:
+        typer.echo(transcript.text)
 
 
 def _texts(texts: list[str] | None) -> list[str]:
@@ -195,7 +201,17 @@ def recognize(
     as_json: Annotated[bool, typer.Option("--json", help="One JSON object per line.")] = False,
 ) -> None:
     """Recognize the task, object and attribute of each instruction."""
-    raise NotBuiltYet("ites recognize: the task recognizer is not built yet")
+    from ites_agent.language.tasks import TaskRecognizer
+
+    recognizer = TaskRecognizer.load()
+    lines = _texts(texts)
+    for rec in recognizer.recognize_many(lines) if lines else []:
+        if as_json:
+            _emit({"text": rec.text, "task": rec.task, "confidence": round(rec.confidence, 4),
+                   "object": rec.object, "attribute": rec.attribute})
+        else:
+            what = " ".join(x for x in (rec.attribute, rec.object) if x) or "-"
+            typer.echo(f"{rec.task}\t{rec.confidence:.2f}\t{what}\t{rec.text}")
 
 
 @app.command()
@@ -204,13 +220,32 @@ def intent(
     as_json: Annotated[bool, typer.Option("--json", help="One JSON object per line.")] = False,
 ) -> None:
     """Say what the agent understands from each reply."""
-    raise NotBuiltYet("ites intent: the reply parser is not built yet")
+    from ites_agent.language.intents import parse_intent
+
+    for line in _texts(texts):
+        parsed = parse_intent(line)
+        if as_json:
+            _emit(parsed.to_dict())
+        else:
+            extra = " ".join(f"{k}={v}" for k, v in parsed.to_dict().items()
+                             if k not in ("text", "intent") and v is not None)
+            typer.echo(f"{parsed.intent}\t{extra}\t{line}")
 
 
 @app.command()
 def train() -> None:
     """Rebuild the task recognizer from the corpus in models/."""
-    raise NotBuiltYet("ites train: the task recognizer is not built yet")
+    from ites_agent.language.tasks import train as train_recognizer
+
+    typer.echo("ites: training the task recognizer (embedding the corpus)...", err=True)
+    report = train_recognizer()
+    typer.echo(f"ites: {report.n_sentences} sentences, {report.n_word_features} word features, "
+               f"{report.size_bytes / 1024:.0f} KiB in {report.seconds:.1f} s -> {report.out}",
+               err=True)
+    _emit({"model": str(report.out), "sentences": report.n_sentences,
+           "per_label": report.per_label, "size_bytes": report.size_bytes,
+           "seconds": report.seconds, "train_accuracy": report.train_accuracy,
+           "corpus_sha256": report.corpus_sha256})
 
 
 @app.command()
@@ -226,7 +261,23 @@ def devices(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """List the cameras and microphones found."""
-    raise NotBuiltYet("ites devices: device discovery is not built yet")
+    from ites_agent.capture.devices import devices_report
+
+    report = devices_report()
+    if as_json:
+        _emit(report)
+        return
+    cameras, mics = report["cameras"], report["microphones"]
+    typer.echo(f"cameras ({len(cameras)}):")
+    for cam in cameras:
+        size = f" {cam['width']}x{cam['height']}" if cam.get("width") else ""
+        typer.echo(f"  --source {cam['spec']:<10} {cam['name']}{size}")
+    typer.echo(f"microphones ({len(mics)}):")
+    for mic in mics:
+        mark = " (default)" if mic["is_default"] else ""
+        typer.echo(f"  {mic['index']:>3}  {mic['name']}, {mic['channels']} ch{mark}")
+    for note in report.get("notes", []):
+        typer.echo(f"note: {note}", err=True)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -243,7 +294,66 @@ def teach(
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Task model file.")] = None,
 ) -> None:
     """Teach interactively: demonstrate, talk it through, review."""
-    raise NotBuiltYet("ites teach: the teaching app is not built yet")
+    from ites_agent.config import get_settings
+    from ites_agent.session import SESSION_FILE, Session
+
+    settings = get_settings()
+    if source in ("webcam", "kinect"):
+        raise NotBuiltYet(f"ites teach --source {source}: live capture is not built yet")
+    src = Path(source)
+    if src.is_dir() and not (src / SESSION_FILE).is_file():
+        raise ItesError(f"{src}: a folder that is not a session (give a video or a session)")
+
+    def open_source() -> Session:
+        from ites_agent.pipeline import open_or_create_session
+
+        if src.is_dir():
+            return Session.open(src)
+        return open_or_create_session(video=src, settings=settings)
+
+    if not headless:
+        if replies is not None:
+            raise ItesError("--replies drives the headless dialogue: add --headless")
+        from ites_agent.tui.app import ItesApp
+
+        if src.is_dir():
+            app_ = ItesApp(session=Session.open(src), output=output, settings=settings,
+                           start_view="review", speak=settings.tts.engine != "none")
+        else:
+            app_ = ItesApp(video=src, output=output, settings=settings,
+                           speak=settings.tts.engine != "none")
+        app_.run()
+        return
+    if replies is None:
+        raise ItesError("ites teach --headless needs --replies FILE (JSON lines)")
+    from ites_agent.dialogue.script import (
+        EXIT_NO_END,
+        EXIT_REPLIES_RAN_OUT,
+        dialogue_log_path,
+        load_replies,
+        run_script,
+    )
+
+    script = load_replies(replies)
+    session = open_source()
+    result = run_script(session, script, output=output, settings=settings)
+    log_file = dialogue_log_path(output, session)
+    _emit({
+        "exit_code": result.code,
+        "taskmodel": str(result.taskmodel) if result.taskmodel else None,
+        "dialogue_log": str(log_file),
+        "session": str(session.root),
+        "unanswered": result.unanswered,
+    })
+    if result.code == EXIT_REPLIES_RAN_OUT:
+        sys.stderr.write(f"ites: replies ran out; unanswered question: {result.unanswered}\n"
+                         f"ites: session saved in {session.root}\n")
+    elif result.code == EXIT_NO_END:
+        sys.stderr.write(f"ites: {'; '.join(result.messages)}; last question: "
+                         f"{result.unanswered}\n")
+    elif result.code:
+        sys.stderr.write(f"ites: error: {'; '.join(result.messages)}\n")
+    raise typer.Exit(result.code)
 
 
 @app.command()
@@ -251,7 +361,14 @@ def review(
     session_dir: Annotated[Path, typer.Argument(help="A saved session folder.")],
 ) -> None:
     """Reopen a saved session on the review screen."""
-    raise NotBuiltYet("ites review: the review app is not built yet")
+    from ites_agent.config import get_settings
+    from ites_agent.session import Session
+    from ites_agent.tui.app import ItesApp
+
+    settings = get_settings()
+    session = Session.open(session_dir)
+    ItesApp(session=session, settings=settings, start_view="review",
+            speak=settings.tts.engine != "none").run()
 
 
 def main() -> None:

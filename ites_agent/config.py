@@ -48,6 +48,25 @@ class AsrSettings(BaseModel):
     """Tell the recognizer the teaching vocabulary (whisper prompt, Azure phrase list)."""
     command_engine: Literal["same", "pocketsphinx"] = "same"
     """Recognizer for short command replies (yes/no/merge...)."""
+    whisper_compute_type: str = "int8"
+    """CTranslate2 compute type of whisper on the CPU (int8 is fastest at the same accuracy)."""
+    whisper_threads: int = 2
+    """CPU threads whisper decodes with."""
+    leak_guard: bool = True
+    """Drop prompted words with no audio behind them, filling in the unprompted pass's words."""
+    utterance_pad_s: float = 0.3
+    """The speech voice activity found is widened by this much before it is decoded."""
+    microphone: str | None = None
+    """Input device: an index or part of its name; None prefers an Azure Kinect array, else the
+    system default."""
+    end_of_turn_s: float = 0.35
+    """Silence after speech that ends a live turn (the turn ends within 0.6 s of the speech)."""
+    listen_timeout_s: float = 10.0
+    """A live turn with no speech at all gives up after this long."""
+    max_turn_s: float = 20.0
+    """A live turn is cut after this much speech even if the speaker goes on."""
+    echo_tail_s: float = 0.3
+    """The microphone stays gated this long after the agent stops speaking (room echo)."""
 
 
 class TtsSettings(BaseModel):
@@ -57,6 +76,8 @@ class TtsSettings(BaseModel):
     """Voice the agent speaks with; `none` prints only."""
     voice: str | None = None
     """Engine-specific voice name; None takes the bundled one."""
+    output_device: str | None = None
+    """Output device: an index or part of its name; None is the system default."""
 
 
 class AzureSettings(BaseModel):
@@ -86,6 +107,44 @@ class SegmentationSettings(BaseModel):
     """Cut-off of the low-pass filter applied to the motion signal."""
     use_speech: bool = True
     """Use voice activity as a second signal when the video has audio."""
+    outlier_s: float = 0.1
+    """ites: median filter over this long on the log signal (what overlays leave of flashes)."""
+    smooth_s: float = 0.1
+    """ites: moving average over this long after the median."""
+    still_confirm_s: float = 0.167
+    """ites: the signal must stay low this long before the hand counts as stopped."""
+    move_confirm_s: float = 0.067
+    """ites: the signal must stay high this long before the hand counts as moving again."""
+    move_confirm_speaking_s: float = 0.3
+    """ites: ...and this long while someone speaks (gestures during an instruction are no move)."""
+    history_s: float = 60.0
+    """ites: the level of stillness is learnt from this much of the recent past."""
+    min_spread: float = 0.05
+    """ites: lower bound of the stillness spread (log10 units), for very clean video."""
+    max_spread: float = 0.2
+    """ites: upper bound of the stillness spread, so a restless start cannot blind the detector."""
+    max_still_level: float = 0.03
+    """ites: cap on the learnt stillness level (percent of brightness), for videos that start moving."""
+    still_margin_sigmas: float = 2.0
+    """ites: "still" below the stillness level plus this many spreads..."""
+    min_still_margin: float = 0.3
+    """ites: ...and at least this much (log10; 0.3 is 2x the level)."""
+    move_margin_sigmas: float = 3.0
+    """ites: "moving" above the stillness level plus this many spreads..."""
+    min_move_margin: float = 0.3
+    """ites: ...and at least this much (log10; 0.3 is 2x the level)."""
+    still_fraction: float = 0.5
+    """ites: ...or this fraction of the way from stillness to movement (90th percentile)."""
+    move_fraction: float = 0.2
+    """ites: ...or this fraction of the way from stillness to movement."""
+    min_pause_s: float = 0.3
+    """ites: shortest still stretch that can be an instruction pause."""
+    min_speech_in_pause_s: float = 0.15
+    """ites: a pause with at least this much speech inside is an instruction pause."""
+    long_silent_pause_s: float = 3.0
+    """ites, with audio: a pause without speech is still a stop when it lasts this long."""
+    min_silent_pause_s: float = 0.8
+    """ites, without audio: shortest still stretch that counts as a stop."""
 
 
 class PerceptionSettings(BaseModel):
@@ -103,7 +162,7 @@ class PerceptionSettings(BaseModel):
     """MediaPipe Hands' palm-detection confidence below which a hand is not reported."""
     pose_model_complexity: Literal[1] = 1
     """MediaPipe Pose complexity; only 1 ships offline (0 and 2 try to download)."""
-    pose_seed_attempts: int = 12
+    pose_seed_attempts: int = 24
     """Frames tried, beyond the ones a task needs, to find a person to track the pose from
     when the pose detector fails (it needs a face; the demonstrator's head is often cut off)."""
     positions_without_depth: Literal["body", "hand_model"] = "body"
@@ -197,6 +256,10 @@ class LanguageSettings(BaseModel):
     """Trained classifier (numpy arrays and JSON, no pickle); rebuilt by `ites train`."""
     abstain_below: float = 0.5
     """Below this confidence the recognizer answers UNKNOWN and the dialogue asks."""
+    corpus_dir: Path = PROJECT_ROOT / "models" / "corpus"
+    """Training corpus of the task recognizer (`*.jsonl`, one `{"text", "task"}` per line)."""
+    intents_file: Path = PROJECT_ROOT / "prompts" / "intents.toml"
+    """The phrases listened for in the user's replies (confirm, merge, ignore...), as data."""
 
 
 class PathSettings(BaseModel):

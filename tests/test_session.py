@@ -69,3 +69,18 @@ def test_save_leaves_no_temp_files(tmp_path):
     for _ in range(5):
         s.save()
     assert sorted(p.name for p in s.root.iterdir()) == ["log.jsonl", "session.json"]
+
+
+def test_azure_key_never_reaches_session_files(tmp_path, monkeypatch):
+    secret = "0123456789abcdefSECRETKEY"
+    monkeypatch.setenv("AZURE_SPEECH_KEY", secret)
+    from ites_agent import config
+
+    monkeypatch.setattr(config, "_current", config.load_settings())
+    s = Session.create(tmp_path / "s")
+    s.log("azure_failed", reason=f"401 for key {secret}")
+    s.record_decision("correct", segment=1, text="x")
+    for f in s.root.rglob("*"):
+        if f.is_file():
+            assert secret not in f.read_text()
+    assert "***" in (s.root / "log.jsonl").read_text()

@@ -174,14 +174,19 @@ class PacketBuffer:
         self.closed = False
         self.error: BaseException | None = None
 
-    def put(self, packet: Packet) -> None:
+    def put(self, packet: Packet, block: bool = False) -> None:
+        """Queue `packet`; when full, drop the oldest frame, or with `block` wait for room
+        (a reader of files that must lose nothing)."""
         with self._cond:
             if isinstance(packet, FramePacket):
-                if self._frames >= self.max_frames:
+                if block:
+                    while self._frames >= self.max_frames and not self.closed:
+                        self._cond.wait(0.5)
+                elif self._frames >= self.max_frames:
                     self._drop_oldest_frame()
                 self._frames += 1
             self._items.append(packet)
-            self._cond.notify()
+            self._cond.notify_all()
 
     def _drop_oldest_frame(self) -> None:
         for i, item in enumerate(self._items):
@@ -210,6 +215,7 @@ class PacketBuffer:
             packet = self._items.popleft()
             if isinstance(packet, FramePacket):
                 self._frames -= 1
+                self._cond.notify_all()
             return packet
 
     def close(self, error: BaseException | None = None) -> None:

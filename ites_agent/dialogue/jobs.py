@@ -16,7 +16,8 @@ from ites_agent.dialogue.events import JobDone
 from ites_agent.errors import ItesError
 from ites_agent.session import Session
 
-_STEP = re.compile(r"^step (\d+)\b")
+_STEP = re.compile(r"\bstep (\d+)\b")
+_REPEATED = re.compile(r"^(segment \d+): \1\b")
 
 
 def number_warnings(session: Session, warnings: list[str]) -> list[str]:
@@ -28,7 +29,19 @@ def number_warnings(session: Session, warnings: list[str]) -> list[str]:
         pos = int(match.group(1))
         return f"segment {kept[pos - 1].index}" if 0 < pos <= len(kept) else match.group(0)
 
-    return [_STEP.sub(renumber, w) for w in warnings]
+    return [_REPEATED.sub(r"\1", _STEP.sub(renumber, w)) for w in warnings]
+
+
+def warm_up(settings: Settings | None = None) -> None:
+    """Load the task recognizer and the reply parser before the first question needs them
+    (about 4 s on this machine), so answers come back at once."""
+    from ites_agent import pipeline
+    from ites_agent.language.intents import parse_intent
+    from ites_agent.language.sequence import recognize_sequence
+
+    settings = settings or get_settings()
+    parse_intent("yes")
+    recognize_sequence(["Grasp the cup."], recognizer=pipeline._task_recognizer(settings))
 
 
 def run_job(action: Action, session: Session, settings: Settings | None = None,

@@ -11,14 +11,23 @@ only keeps detail coarser than the box, so the frame is first area-averaged down
 frame instead of about 6 ms, and it makes the signal identical in scale for every frame size
 (the window is specified at 720p and scales with the frame height).
 
-Why `compensate=True` (the default; the paper's baseline uses `False`): auto-exposure, flicker
-and light changes alter every pixel at once. Brightness in gamma-encoded video changes by a
-common factor (a gain) plus a small offset, so the previous frame is scaled by the median
-per-cell brightness ratio and the median signed difference is subtracted before taking the
-absolute difference; a hand covers a small part of the frame, so medians are not moved by it.
-The result is expressed in percent of the frame's mean brightness, so a darkened copy of a
-video gives the same signal. The difference is taken in float32, never on unsigned integers
-(the reference wrapped a small darkening to a huge change).
+Why `compensate=True` (the default; the paper's baseline uses `False`), four robustness steps:
+- Exposure: auto-exposure, flicker and light changes alter every pixel at once. Brightness in
+  gamma-encoded video changes by a common factor (a gain) plus a small offset, so the previous
+  frame is scaled by the median per-cell brightness ratio and the median signed difference is
+  subtracted before taking the absolute difference; a hand covers a small part of the frame, so
+  the medians are not moved by it.
+- Overlays: a burned-in subtitle or an on-screen clock changes in one step and then stays, while
+  a moving hand changes a cell over several frames. Each cell keeps the smallest of its last
+  `TRANSIENT_FRAMES` absolute differences, which removes one- and two-frame changes (subtitles,
+  codec key-frame pulses) but keeps movement.
+- Noise: sensor and codec noise is spread over the whole frame, a hand is not. The per-frame
+  noise level is the median cell change (the hand moves a minority of cells); only the part of
+  each cell's change above `NOISE_FACTOR` times that level counts.
+- Scale: the mean is expressed in percent of the frame's mean brightness, so a darkened copy of
+  a video gives the same signal.
+The difference is taken in float32, never on unsigned integers (the reference wrapped a small
+darkening to a huge change).
 """
 
 from __future__ import annotations
@@ -37,6 +46,10 @@ WORK_HEIGHT = 72
 REFERENCE_HEIGHT = 720
 #: Cells darker than this (0-255) do not vote for the exposure gain: their ratio is mostly noise.
 _MIN_GAIN_LUMA = 16.0
+#: A cell must change for this many consecutive frames to count (removes overlay steps).
+TRANSIENT_FRAMES = 3
+#: Only the part of a cell's change above this many times the frame's median change counts.
+NOISE_FACTOR = 4.0
 
 
 def work_size(width: int, height: int) -> tuple[int, int]:
@@ -74,10 +87,17 @@ class MotionMeter:
         self.window = work_window(height, window_px_at_720p)
         self.compensate = compensate
         self._previous: np.ndarray | None = None
+        self._recent: list[np.ndarray] = []
+
+    @property
+    def delay(self) -> int:
+        """Frames by which a value lags the change it measures (the transient filter's centre)."""
+        return (TRANSIENT_FRAMES - 1) // 2 if self.compensate else 0
 
     def reset(self) -> None:
-        """Forget the previous frame (after a gap in the stream)."""
+        """Forget the previous frames (after a gap in the stream)."""
         self._previous = None
+        self._recent = []
 
     def smooth(self, frame: np.ndarray) -> np.ndarray:
         """Luminance of `frame` on the working grid, box-averaged, as float32."""
@@ -112,15 +132,23 @@ class MotionMeter:
         return self.change(previous, current)
 
     def change(self, previous: np.ndarray, current: np.ndarray) -> float:
-        """Mean absolute difference of two smoothed frames (exposure-compensated if asked)."""
+        """Motion between two smoothed frames (the paper's mean absolute difference, or the
+        compensated, overlay- and noise-robust form; see the module docstring)."""
         if not self.compensate:
             return float(np.mean(np.abs(current - previous)))
         bright = previous > _MIN_GAIN_LUMA
         gain = float(np.median(current[bright] / previous[bright])) if bright.any() else 1.0
         diff = current - gain * previous
         diff -= np.median(diff)
+        np.abs(diff, out=diff)
+        self._recent.append(diff)
+        if len(self._recent) > TRANSIENT_FRAMES:
+            self._recent.pop(0)
+        lasting = self._recent[0] if len(self._recent) == 1 else np.minimum.reduce(self._recent)
+        noise = NOISE_FACTOR * float(np.median(lasting))
+        excess = np.maximum(lasting - noise, 0.0)
         level = max(float(np.mean(current)), 1.0)
-        return float(np.mean(np.abs(diff))) * 100.0 / level
+        return float(np.mean(excess)) * 100.0 / level
 
 
 @dataclass(frozen=True)
@@ -132,8 +160,18 @@ class MotionTrack:
     width: int
     height: int
     signal: np.ndarray
-    """One value per frame; `signal[i]` is the change from frame i-1 to i (`signal[0]` copies
-    `signal[1]`)."""
+    """One value per frame; `signal[i]` is the change around frame i (see `align`)."""
+
+
+def align(values: np.ndarray, delay: int) -> np.ndarray:
+    """Values as pushed, moved back by the meter's delay so that `signal[i]` is about frame i;
+    the first value (no previous frame) copies the second, the last ones repeat the final one."""
+    signal = np.array(values, dtype=np.float64)
+    if len(signal) > 1:
+        signal[0] = signal[1]
+    if delay and len(signal) > delay:
+        signal = np.concatenate([signal[delay:], np.repeat(signal[-1], delay)])
+    return signal
 
 
 def video_fps(path: Path) -> float:
@@ -171,9 +209,7 @@ def motion_signal(
             progress(index)
     if meter is None:
         raise MediaError(path, "has no video frames")
-    signal = np.asarray(values, dtype=np.float64)
-    if len(signal) > 1:
-        signal[0] = signal[1]
+    signal = align(np.asarray(values, dtype=np.float64), meter.delay)
     return MotionTrack(
         fps=video_fps(path),
         n_frames=len(signal),

@@ -1,0 +1,197 @@
+"""Benchmark of the language stage: task recognition accuracy, speed, size.
+
+Prints, as issue 5 asks:
+- ten-fold stratified cross-validation on the corpus (models/corpus) for our classifier
+  (logistic regression on MiniLM embeddings + word n-grams) beside the paper's setup (a random
+  forest on fixed sentence embeddings; the paper used BERT, here the same MiniLM) and a
+  first-verb lookup table like the paper's public code;
+- accuracy on the separate test set (models/testset.jsonl), overall and per style, with the
+  abstention rate and the accuracy on the answers given;
+- every transcript of the real demonstrations (../shared/data/demos/ground_truth.json), alone
+  and through the sequence rules;
+- latency per sentence after loading, load times, model size.
+
+Run: .venv/bin/python benchmarks/language.py   (about a minute on a quiet 2-core machine)
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from collections import Counter, defaultdict
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+from ites_agent.config import get_settings  # noqa: E402
+from ites_agent.language import tasks as T  # noqa: E402
+
+FIRST_VERB_TABLE = {
+    "grasp": "GRASP", "release": "RELEASE", "pick": "PTG11", "bring": "PTG12", "move": "PTG12",
+    "place": "PTG13", "open": "PTG51", "close": "PTG53", "wipe": "STG2", "peel": "STG3",
+    "pour": "STG5", "hold": "STG6", "cut": "MTG1",
+}
+"""13 verbs -> tasks, the idea of the paper's public code (first verb found wins; else NONE)."""
+
+
+def first_verb(text: str) -> str:
+    for word in T.normalize_text(text).split():
+        if word in FIRST_VERB_TABLE:
+            return FIRST_VERB_TABLE[word]
+    return T.NONE
+
+
+def timed(fn, *args, **kwargs):
+    start = time.perf_counter()
+    out = fn(*args, **kwargs)
+    return out, time.perf_counter() - start
+
+
+def main() -> None:
+    from sklearn.ensemble import RandomForestClassifier
+    from sklearn.model_selection import StratifiedKFold
+
+    settings = get_settings()
+    print("language benchmark (timings are noisy while other jobs share the 2 cores)")
+
+    # ------------------------------------------------------------------ loading
+    model_path = Path(settings.language.model_file)
+    recognizer, t_file = timed(T.TaskRecognizer.load, model_path)
+    from ites_agent.language import embedding, objects
+
+    _, t_embedder = timed(embedding.get_embedder)
+    _, t_spacy = timed(objects.get_nlp)
+    print("\n## loading")
+    print(f"model file          {model_path.name}: {model_path.stat().st_size / 1024:.0f} KiB, "
+          f"{len(recognizer.vocabulary)} word features, loads in {t_file * 1000:.0f} ms")
+    print(f"MiniLM encoder      loads in {t_embedder:.2f} s (torch + 90 MB weights, once per process)")
+    print(f"spaCy parser        loads in {t_spacy:.2f} s")
+    print(f"total first load    {t_file + t_embedder + t_spacy:.2f} s")
+
+    # ------------------------------------------------------------------ corpus CV
+    pairs = T.load_corpus(settings.language.corpus_dir)
+    texts = np.array([t for t, _ in pairs], dtype=object)
+    labels = np.array([lab for _, lab in pairs])
+    emb, t_emb = timed(embedding.embed, list(texts))
+    print(f"\n## ten-fold cross-validation on the corpus ({len(pairs)} sentences, "
+          f"{len(set(labels))} labels, min {min(Counter(labels).values())} per label; "
+          f"embedded in {t_emb:.1f} s)")
+    folds = StratifiedKFold(n_splits=10, shuffle=True, random_state=0)
+    acc = defaultdict(list)
+    confusions: Counter = Counter()
+    for train_idx, test_idx in folds.split(texts, labels):
+        ours = T.fit(list(texts[train_idx]), list(labels[train_idx]), emb[train_idx])
+        probs = ours.predict_proba(list(texts[test_idx]), emb[test_idx])
+        pred = np.array(ours.labels)[probs.argmax(axis=1)]
+        acc["ours"].append(float(np.mean(pred == labels[test_idx])))
+        confusions.update((g, p) for g, p in zip(labels[test_idx], pred) if g != p)
+        forest = RandomForestClassifier(n_estimators=300, random_state=0, n_jobs=1)
+        forest.fit(emb[train_idx], labels[train_idx])
+        acc["forest"].append(float(np.mean(forest.predict(emb[test_idx]) == labels[test_idx])))
+        acc["verb"].append(float(np.mean([first_verb(t) == g for t, g in
+                                          zip(texts[test_idx], labels[test_idx])])))
+    names = {"ours": "ours: logistic regression on MiniLM + word n-grams",
+             "forest": "paper's setup: random forest (300 trees) on fixed MiniLM embeddings",
+             "verb": "first-verb lookup, 13 words (like the paper's public code)"}
+    for key, name in names.items():
+        print(f"{name:72} {np.mean(acc[key]) * 100:5.1f}% (+-{np.std(acc[key]) * 100:.1f})")
+    print("most frequent CV confusions (gold -> predicted):",
+          ", ".join(f"{g}->{p} x{n}" for (g, p), n in confusions.most_common(6)))
+
+    # ------------------------------------------------------------------ test set
+    rows = [json.loads(line) for line in (ROOT / "models" / "testset.jsonl").read_text().splitlines()
+            if line.strip()]
+    ttexts = [r["text"] for r in rows]
+    gold = np.array([r["task"] for r in rows])
+    styles = np.array([r["style"] for r in rows])
+    temb = embedding.embed(ttexts)
+    results = recognizer.classify(ttexts, temb)
+    best = np.array([max(s, key=s.get) for _, _, s in results])
+    answered = np.array([task != T.UNKNOWN for task, _, _ in results])
+    forest = RandomForestClassifier(n_estimators=300, random_state=0, n_jobs=1).fit(emb, labels)
+    fpred = forest.predict(temb)
+    vpred = np.array([first_verb(t) for t in ttexts])
+    print(f"\n## separate test set ({len(rows)} sentences, {len(set(gold))} labels, "
+          f"min {min(Counter(gold).values())} per label)")
+    print(f"{'style':8} {'n':>4} {'ours':>7} {'answered':>9} {'right|ans':>10} {'forest':>7} {'verb':>6}")
+    for style in ["plain", "chatty", "asr", "hard", "all"]:
+        mask = np.ones(len(rows), bool) if style == "all" else styles == style
+        right = best[mask] == gold[mask]
+        ans = answered[mask]
+        print(f"{style:8} {mask.sum():4d} {right.mean() * 100:6.1f}% {ans.mean() * 100:8.1f}% "
+              f"{(right & ans).sum() / max(ans.sum(), 1) * 100:9.1f}% "
+              f"{np.mean(fpred[mask] == gold[mask]) * 100:6.1f}% "
+              f"{np.mean(vpred[mask] == gold[mask]) * 100:5.1f}%")
+    print(f"(abstain threshold {recognizer._threshold()}; 'ours' counts the best class even when "
+          "abstaining)")
+    for r, p, (task, conf, _) in zip(rows, best, results):
+        if p != r["task"]:
+            print(f"  wrong: {r['task']:7} -> {p:7} ({conf:.2f}, {r['style']}) {r['text']}")
+
+    # ------------------------------------------------------------------ real demonstrations
+    from ites_agent.language.sequence import recognize_sequence
+
+    gt_path = Path(os.environ.get("ITES_DEMOS_DIR", ROOT.parent / "shared" / "data" / "demos"))
+    gt_path = gt_path / "ground_truth.json"
+    print("\n## real demonstrations")
+    if not gt_path.is_file():
+        print(f"skipped: {gt_path} not found")
+    else:
+        videos = json.loads(gt_path.read_text())["videos"]
+        sentences, expected = [], []
+        for video in videos:
+            for step in video["steps"]:
+                sentences.append(step.get("sentence") or step["text"])
+                expected.append(step["label"])
+        alone = recognizer.recognize_many(sentences)
+        ok = sum(r.task == g for r, g in zip(alone, expected))
+        print(f"each sentence alone: {ok}/{len(expected)} right")
+        for r, g in zip(alone, expected):
+            if r.task != g:
+                print(f"  wrong: {r.text!r} -> {r.task}, expected {g}")
+        total = right = 0
+        for video in videos:
+            result = recognize_sequence([s["text"] for s in video["steps"]], recognizer)
+            got = [s.task for s in result.steps]
+            want = [s["label"] for s in video["steps"]]
+            right += sum(a == b for a, b in zip(got, want))
+            total += len(want)
+            print(f"  {video['name']:6} caption texts in sequence: "
+                  f"{sum(a == b for a, b in zip(got, want))}/{len(want)} "
+                  f"(decided by context: {[s.text for s in result.steps if s.decided_by == 'context']}; "
+                  f"warnings: {len(result.warnings)})")
+        print(f"caption texts through the sequence rules: {right}/{total} right")
+
+    # ------------------------------------------------------------------ latency
+    sample = ttexts[:60]
+    for text in sample:  # warm: torch caches kernels per input shape
+        recognizer.recognize(text)
+    start = time.perf_counter()
+    for text in sample:
+        recognizer.recognize(text)
+    single = (time.perf_counter() - start) / len(sample)
+    _, batch = timed(recognizer.recognize_many, ttexts)
+    start = time.perf_counter()
+    for text in sample:
+        recognizer.classify([text])
+    classify_only = (time.perf_counter() - start) / len(sample)
+    print("\n## latency after loading")
+    print(f"recognize(text), one at a time     {single * 1000:6.1f} ms per sentence")
+    print(f"  of which task only (no spaCy)    {classify_only * 1000:6.1f} ms per sentence")
+    print(f"recognize_many({len(ttexts)} texts)         {batch / len(ttexts) * 1000:6.1f} ms per sentence")
+    from ites_agent.language.intents import parse_intent
+
+    replies = ["yes", "merge 2 and 3", "um march with the previous one",
+               "segment 3 says close the fridge", "step 2 is grasping", "no"] * 20
+    parse_intent("warm up")
+    _, t_int = timed(lambda: [parse_intent(r) for r in replies])
+    print(f"parse_intent(reply)                {t_int / len(replies) * 1000:6.2f} ms per reply")
+
+
+if __name__ == "__main__":
+    main()

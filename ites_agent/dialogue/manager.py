@@ -1,0 +1,749 @@
+"""The conversation as a state machine over a session: events in, actions out.
+
+Why derived state: the user may answer any question with any command ("ignore segment 1"
+while being asked about segment 4, "undo" at the last question), so the manager does not walk
+a fixed script. After every event it looks at the session and asks the first thing still
+open, in this order: a review proposal (ignore, merge, split); recognizing the tasks when the
+segments changed since the last recognition; an UNKNOWN or low-confidence task; a sequence
+warning; and last, whether to write the task model. An answer that changes nothing ("yes,
+that task is right") is remembered as an acknowledgement, so the question is not asked again.
+
+Every change goes through `ites_agent.editing`, which records the decision and saves the
+session at once. Undo reverts the last *answer*: the session decisions it made (through
+`Session.undo`) and the acknowledgements it gave.
+
+Segments are numbered from 1 in time order as shown, and "step N" means the same segment N:
+numbers never shift when a segment is ignored or merged, so what the user heard stays true.
+
+The manager knows no screen, device or thread. Its drivers (the Textual app, the voice loop,
+the scripted runner) turn the world into `events` and carry out the `actions`.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ites_agent import editing
+from ites_agent.dialogue.actions import (
+    Action,
+    Emit,
+    Finish,
+    Listen,
+    NoteInstruction,
+    Run,
+    Save,
+    Say,
+    Show,
+)
+from ites_agent.dialogue.events import (
+    CommandGiven,
+    Event,
+    HandMoving,
+    HandStopped,
+    JobDone,
+    KeyPressed,
+    SegmentTranscribed,
+    Started,
+    StepEncoded,
+    UtteranceHeard,
+)
+from ites_agent.dialogue.prompts import Prompts
+from ites_agent.errors import SessionError
+from ites_agent.session import SegmentRecord, Session
+from ites_agent.taskmodel import NON_TASK_LABELS, TASKS
+
+#: Keys that are commands, on every screen: key -> (intent, merge direction).
+KEYMAP: dict[str, tuple[str, str | None]] = {
+    "y": ("CONFIRM", None),
+    "n": ("REJECT", None),
+    "i": ("IGNORE", None),
+    "k": ("KEEP", None),
+    "m": ("MERGE", "next"),
+    "p": ("MERGE", "previous"),
+    "u": ("UNDO", None),
+    "r": ("REDO", None),
+    "h": ("HELP", None),
+    "f": ("FINISH", None),
+    "s": ("SAVE", None),
+}
+
+_KEEP = re.compile(r"\b(keep|bring back|restore|put back|include)\b")
+
+#: Tasks recognized with less confidence than this are read back as a question.
+CONFIRM_BELOW = 0.7
+
+
+@dataclass(frozen=True)
+class Command:
+    """One thing the user asked for, whether typed, spoken, keyed or built by a screen."""
+
+    intent: str
+    segment: int | None = None
+    segment2: int | None = None
+    new_text: str | None = None
+    task: str | None = None
+    direction: str | None = None
+    text: str = ""
+
+
+@dataclass(frozen=True)
+class Question:
+    """An open question: what is asked (`kind`), about which segment(s), in which words."""
+
+    kind: str
+    key: str
+    text: str
+    segment: int | None = None
+    other: int | None = None
+    token: str = ""
+
+
+@dataclass(frozen=True)
+class Turn:
+    """One line of the dialogue log: who said what (and, for a reply, how it came in)."""
+
+    speaker: str
+    text: str
+    key: str = ""
+    via: str | None = None
+    confidence: float | None = None
+    source: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The log line, without empty fields."""
+        out: dict[str, Any] = {"speaker": self.speaker, "text": self.text}
+        for name in ("key", "via", "confidence", "source"):
+            value = getattr(self, name)
+            if value not in (None, ""):
+                out[name] = value
+        return out
+
+
+@dataclass(frozen=True)
+class _Mark:
+    """What one answer changed, so undo can take it back."""
+
+    decisions: int
+    acks: frozenset[str]
+    which: int | None
+    what_change: bool
+    what: str
+
+
+def sentence(text: str) -> str:
+    """A corrected instruction as a transcript reads: "pick up the spam" -> "Pick up the spam."
+
+    Typed and recognized corrections then give the same transcript (whisper adds the full stop
+    and capital a typist leaves out).
+    """
+    text = " ".join(text.strip().strip("\"'").split())
+    if not text:
+        return text
+    text = text[0].upper() + text[1:]
+    return text if text[-1] in ".!?" else text + "."
+
+
+def _norm(text: str) -> str:
+    return " ".join(re.sub(r"[^a-z0-9' ]+", " ", text.lower()).split())
+
+
+def task_from_words(text: str) -> str | None:
+    """A task label from a reply that names one: "grasping", "it is picking", "PTG12"."""
+    words = _norm(text)
+    if not words:
+        return None
+    for label in TASKS:
+        if re.search(rf"\b{label.lower()}\b", words):
+            return label
+    by_name = sorted(TASKS.values(), key=lambda t: -len(t.name))
+    for spec in by_name:
+        if re.search(rf"\b{re.escape(spec.name)}\b", words):
+            return spec.label
+    for spec in TASKS.values():
+        for word in sorted(spec.words, key=len, reverse=True):
+            if re.search(rf"\b{re.escape(word)}(s|es|ed|ing)?\b", words):
+                return spec.label
+    return None
+
+
+def default_parser() -> Callable[[str], Any]:
+    """The reply parser of the language package (imported on first use)."""
+    from ites_agent.language.intents import parse_intent
+
+    return parse_intent
+
+
+class DialogueManager:
+    """The teaching and review conversation over one session.
+
+    `handle(event)` returns the actions to carry out, in order. `question` is the question
+    open now (None while a job runs or before the start); `turns` is the dialogue so far.
+    """
+
+    def __init__(
+        self,
+        session: Session,
+        prompts: Prompts | None = None,
+        output: Path | None = None,
+        confirm_below: float = CONFIRM_BELOW,
+        parse: Callable[[str], Any] | None = None,
+        live: bool = False,
+    ) -> None:
+        self.session = session
+        self.prompts = prompts or Prompts.load()
+        self.output = Path(output) if output else None
+        self.confirm_below = confirm_below
+        self._parse = parse
+        self.live = live
+        self.phase = "new"
+        """new, working, live, review, done"""
+        self.question: Question | None = None
+        self.turns: list[Turn] = []
+        self.job: str | None = None
+        self.finished: Finish | None = None
+        self.warnings: list[str] = list(session.state.extra.get("sequence_warnings", []))
+        self._stale = True
+        self._told_tasks = False
+        self._acks: set[str] = set()
+        self._which: int | None = None
+        self._what_change = False
+        self._history: list[_Mark] = []
+        self._live_step = 0
+
+    # -- the one entry point ---------------------------------------------------------------
+
+    def handle(self, event: Event) -> list[Action]:
+        """Answer one event with the actions to carry out."""
+        if isinstance(event, Started):
+            return self._start(event)
+        if isinstance(event, JobDone):
+            return self._job_done(event)
+        if isinstance(event, UtteranceHeard):
+            self.turns.append(Turn("user", event.text, key=self.question.key if self.question
+                                   else "", via=event.via, confidence=event.confidence,
+                                   source=event.source))
+            return self._utterance(event)
+        if isinstance(event, KeyPressed):
+            return self._key(event)
+        if isinstance(event, CommandGiven):
+            cmd = Command(event.intent, event.segment, event.segment2, event.new_text,
+                          event.task, event.direction, text=_describe(event))
+            self.turns.append(Turn("user", cmd.text, via="screen"))
+            return self._command(cmd)
+        if isinstance(event, HandStopped):
+            return self._hand_stopped()
+        if isinstance(event, HandMoving):
+            return [Show("teach")] if self.phase == "live" else []
+        if isinstance(event, SegmentTranscribed):
+            return self._segment_transcribed(event)
+        if isinstance(event, StepEncoded):
+            return self._step_encoded(event)
+        raise TypeError(f"unknown event {event!r}")
+
+    # -- speaking --------------------------------------------------------------------------
+
+    def _say(self, key: str, **fields: object) -> Say:
+        text = self.prompts.say(key, **fields)
+        self.turns.append(Turn("agent", text, key=key))
+        return Say(text, key)
+
+    def _listen(self, q: Question, purpose: str = "command") -> Listen:
+        return Listen(purpose, q.text, q.key, self.prompts.hints)  # type: ignore[arg-type]
+
+    # -- start and jobs --------------------------------------------------------------------
+
+    def _start(self, event: Started) -> list[Action]:
+        self.live = self.live or event.live
+        if self.live:
+            self.phase = "live"
+            out: list[Action] = [Show("teach"), self._say("intro_live")]
+            q = Question("instruction", "prompt_first_step", "")
+            say = self._say("prompt_first_step")
+            self.question = Question(q.kind, q.key, say.text)
+            return [*out, say, Listen("instruction", say.text, q.key)]
+        seg = self.session.state
+        if not seg.segments or not self.session.reached("transcribed"):
+            return self._run("stage1", [Show("teach"), self._say("working_stage1")])
+        return self._begin_review(reopened=bool(seg.decisions) or self.session.reached("encoded"))
+
+    def _run(self, job: str, before: list[Action] | None = None) -> list[Action]:
+        self.job = job
+        self.question = None
+        self.phase = "working" if job == "stage1" else self.phase
+        return [*(before or []), Run(job)]  # type: ignore[arg-type]
+
+    def _begin_review(self, reopened: bool = False) -> list[Action]:
+        self.phase = "review"
+        segs = self.session.state.segments
+        if reopened:
+            out: list[Action] = [self._say("intro_review", n=len(segs),
+                                           name=self.session.root.name)]
+        else:
+            video = Path(self.session.state.inputs.video or self.session.root).name
+            out = [self._say("intro_batch", n=len(segs), video=video)]
+            for s in segs:
+                out.append(self._readback(s))
+        out.append(Show("review", segs[0].index if segs else None))
+        return out + self._next()
+
+    def _readback(self, s: SegmentRecord) -> Say:
+        span = {"n": s.index, "start": f"{s.start_s:.1f}", "end": f"{s.end_s:.1f}"}
+        if s.transcript and s.transcript.strip():
+            return self._say("readback_segment", text=" ".join(s.transcript.split()), **span)
+        return self._say("readback_segment_silent", **span)
+
+    def _job_done(self, event: JobDone) -> list[Action]:
+        self.job = None
+        if event.error:
+            out: list[Action] = [self._say("save_failed" if event.job == "stage2" else
+                                           "job_failed", error=event.error)]
+            if event.job in ("recognize", "stage2"):
+                # the session is intact: the user can fix the cause and try again
+                self.phase = "review"
+                self._what_change = True
+            else:
+                self.phase = "done"
+            self.finished = Finish(1, messages=(event.error,))
+            return out + [self.finished]
+        if event.job == "stage1":
+            return self._begin_review()
+        if event.job == "recognize":
+            self._stale = False
+            self.warnings = list(event.warnings)
+            out = [Save("tasks")]
+            if not self._told_tasks:
+                self._told_tasks = True
+                out.append(self._say("tasks_heard", steps=self._steps_text()))
+            return out + self._next()
+        # stage 2: the task model is written
+        self.phase = "done"
+        k = len([s for s in self.session.kept_segments() if s.task in TASKS])
+        out = [self._say("saved", k=k, path=str(event.path)), Save("taskmodel"),
+               Show("tasks")]
+        self.finished = Finish(0, path=event.path)
+        self.question = None
+        return out + [self.finished]
+
+    # -- deciding what to ask next ---------------------------------------------------------
+
+    def _next(self) -> list[Action]:
+        """Ask the first open question (or start the job that must come first)."""
+        if self.phase == "live":
+            return []
+        q = self._open_question()
+        if q is None:
+            return self._run("recognize")
+        self.question = q
+        say = Say(q.text, q.key)
+        self.turns.append(Turn("agent", q.text, key=q.key))
+        return [say, Show("review", q.segment), self._listen(q)]
+
+    def _open_question(self) -> Question | None:
+        p = self.prompts
+        session = self.session
+        for s in session.state.segments:
+            if s.state != "kept" or not s.proposal:
+                continue
+            if s.proposal == "ignore":
+                return Question("ignore", "q_ignore", p.say(
+                    "q_ignore", n=s.index, reason=s.proposal_reason or "no instruction",
+                    start=f"{s.start_s:.1f}", end=f"{s.end_s:.1f}"), s.index)
+            if s.proposal in ("merge_next", "merge_previous"):
+                direction = "next" if s.proposal == "merge_next" else "previous"
+                try:
+                    other = editing.neighbour(session, s.index, direction)
+                except SessionError:
+                    s.proposal = None  # as accept_proposals does: nothing to merge with
+                    session.save()
+                    continue
+                a, b = sorted((s.index, other))
+                text = " ".join(t.strip() for t in (session.segment(a).transcript,
+                                                    session.segment(b).transcript) if t)
+                return Question("merge", "q_merge", p.say("q_merge", n=a, m=b,
+                                                         text=_end(text or "no speech")), a, b)
+            return Question("split", "q_split", p.say("q_split", n=s.index,
+                                                     text=_end(s.transcript or "")), s.index)
+        if self._stale:
+            return None
+        for s in session.kept_segments():
+            text = (s.transcript or "").strip() or "no speech"
+            token = f"{s.index}:{s.task}:{s.transcript}"
+            if self._which == s.index:
+                return Question("task_which", "q_task_which", p.say("q_task_which", n=s.index),
+                                s.index)
+            if s.task_from_user:
+                continue
+            if s.task in (None, "UNKNOWN"):
+                if "unknown:" + token not in self._acks:
+                    return Question("task_unknown", "q_task_unknown",
+                                    p.say("q_task_unknown", n=s.index, text=_end(text)), s.index,
+                                    token="unknown:" + token)
+            elif (s.task_confidence is not None and s.task_confidence < self.confirm_below
+                  and "unsure:" + token not in self._acks):
+                return Question("task_unsure", "q_task_unsure", p.say(
+                    "q_task_unsure", n=s.index, text=_mid(text), task=p.task_name(s.task),
+                    confidence=f"{s.task_confidence:.2f}"), s.index, token="unsure:" + token)
+        for w in self.warnings:
+            if "warning:" + w not in self._acks:
+                return Question("warning", "q_warning", p.say("q_warning", warning=_cap(w)),
+                                _segment_in(w), token="warning:" + w)
+        if self._what_change:
+            return Question("what_change", "q_what_change", p.say("q_what_change"))
+        k = len([s for s in session.kept_segments() if s.task in TASKS])
+        return Question("save", "q_save", p.say("q_save", k=k, steps=self._steps_text()))
+
+    def _steps_text(self) -> str:
+        items = []
+        for s in self.session.kept_segments():
+            name = self.prompts.task_name(s.task)
+            if s.transcript and s.transcript.strip():
+                items.append(self.prompts.say("step_item", n=s.index,
+                                              text=s.transcript.strip().rstrip("."), task=name))
+            else:
+                items.append(self.prompts.say("step_item_silent", n=s.index, task=name))
+        return "; ".join(items)
+
+    # -- replies ---------------------------------------------------------------------------
+
+    def _utterance(self, event: UtteranceHeard) -> list[Action]:
+        text = event.text.strip()
+        if self.job is not None:
+            return [self._say("busy")]
+        if not text:
+            return [self._say("not_understood_silence"), *self._reask()]
+        if self.phase == "live" or (self.question and self.question.kind == "instruction"):
+            if _norm(text) in {_norm(f) for f in self.prompts.finish_phrases}:
+                return self._command(Command("FINISH", text=text))
+        intent = self._parser()(text)
+        cmd = Command(
+            getattr(intent, "intent", "UNKNOWN"), getattr(intent, "segment", None),
+            getattr(intent, "segment2", None), getattr(intent, "new_text", None),
+            getattr(intent, "task", None), getattr(intent, "direction", None), text=text,
+        )
+        if self.phase == "live" and self.question and self.question.kind == "instruction":
+            if cmd.intent in ("UNDO", "REDO", "HELP"):
+                return self._command(cmd)
+            return self._live_instruction(event)
+        if cmd.intent == "UNKNOWN" and cmd.segment is not None and _KEEP.search(text.lower()):
+            cmd = Command("KEEP", cmd.segment, text=text)  # "keep segment 2", "bring back 2"
+        if cmd.intent == "UNKNOWN" and self.question and self.question.kind in (
+                "task_which", "task_unknown"):
+            label = cmd.task or task_from_words(text)
+            if label:
+                return self._command(Command("CORRECT", self.question.segment, task=label,
+                                             text=text))
+        return self._command(cmd)
+
+    def _key(self, event: KeyPressed) -> list[Action]:
+        key = event.key.lower()
+        if key not in KEYMAP:
+            return []
+        intent, direction = KEYMAP[key]
+        segment = event.segment
+        if intent in ("CONFIRM", "REJECT"):
+            segment = None
+        self.turns.append(Turn("user", f"[{key}] {intent.lower()}"
+                               + (f" segment {segment}" if segment else ""), via="key"))
+        if self.job is not None:
+            return [self._say("busy")]
+        return self._command(Command(intent, segment, direction=direction, text=f"[{key}]"))
+
+    def _parser(self) -> Callable[[str], Any]:
+        if self._parse is None:
+            self._parse = default_parser()
+        return self._parse
+
+    def _reask(self) -> list[Action]:
+        if self.phase == "done" and self.finished is not None and self.finished.code == 0:
+            return []
+        if self.phase == "live" and self.question is not None:
+            say = Say(self.question.text, self.question.key)
+            self.turns.append(Turn("agent", say.text, key=say.key))
+            return [say, Listen("instruction", say.text, self.question.key)]
+        return self._next()
+
+    def _command(self, cmd: Command) -> list[Action]:
+        """Carry out one command in the context of the open question."""
+        if self.job is not None:
+            return [self._say("busy")]
+        q = self.question
+        intent = cmd.intent
+        if intent == "HELP":
+            return [self._say("help"), *self._reask()]
+        if intent == "UNDO":
+            return self._undo()
+        if intent == "FINISH":
+            return self._finish_live() if self.phase == "live" else self._reask()
+        if intent == "REDO":
+            return self._redo(cmd)
+        if intent == "SAVE":  # a screen's "write it now", whatever is still asked
+            return self._emit()
+        if intent in ("CONFIRM", "REJECT") and cmd.new_text and intent == "REJECT":
+            intent = "CORRECT"
+        if intent in ("CONFIRM", "REJECT"):
+            if q is None:
+                return self._reask()
+            return self._answer(q, intent == "CONFIRM")
+        if intent in ("IGNORE", "KEEP", "MERGE", "CORRECT"):
+            return self._edit(cmd)
+        if cmd.task and (cmd.segment or (q and q.segment)):
+            return self._edit(Command("CORRECT", cmd.segment, task=cmd.task, text=cmd.text))
+        return [self._say("not_understood", text=_end(cmd.text or intent)), *self._reask()]
+
+    # -- answers to the open question ------------------------------------------------------
+
+    def _mark(self, what: str) -> None:
+        self._history.append(_Mark(len(self.session.state.decisions), frozenset(self._acks),
+                                   self._which, self._what_change, what))
+
+    def _answer(self, q: Question, yes: bool) -> list[Action]:
+        n = q.segment
+        if q.kind == "instruction":
+            return self._reask()
+        if q.kind == "ignore":
+            return self._edit(Command("IGNORE", n)) if yes else self._dismiss(n)
+        if q.kind == "merge":
+            return self._edit(Command("MERGE", n, q.other)) if yes else self._dismiss(n)
+        if q.kind == "split":
+            if yes:
+                return self._dismiss(n)
+            return [self._say("redo_recorded", n=n), *self._reask()]
+        if q.kind in ("task_unknown", "task_unsure", "warning"):
+            self._mark(f"your answer about {('segment %d' % n) if n else 'the warning'}")
+            if yes:
+                self._acks.add(q.token)
+                return [self._say("done_ack"), *self._next()]
+            if q.kind == "warning":
+                self._what_change = True
+            else:
+                self._which = n
+            return self._next()
+        if q.kind == "task_which":
+            if not yes:
+                return [self._say("need_task", n=n), *self._reask()]
+            # "yes": leave the task as it was recognized
+            self._mark(f"your answer about segment {n}")
+            self._which = None
+            seg = self.session.segment(n) if n else None
+            if seg is not None:
+                token = f"{seg.index}:{seg.task}:{seg.transcript}"
+                self._acks.update({"unknown:" + token, "unsure:" + token})
+            return [self._say("done_ack"), *self._next()]
+        if q.kind in ("save", "what_change"):
+            if yes:
+                return self._emit()
+            self._mark("your answer to the last question")
+            self._what_change = True
+            return self._next()
+        return self._reask()
+
+    def _dismiss(self, n: int | None) -> list[Action]:
+        assert n is not None
+        self._mark(f"keeping segment {n} as it was")
+        try:
+            editing.dismiss_proposal(self.session, n)
+        except SessionError as exc:
+            self._history.pop()
+            return [self._say("edit_failed", reason=str(exc)), *self._reask()]
+        self._stale = True
+        return [self._say("done_dismiss", n=n), Save("dismiss"), *self._next()]
+
+    def _emit(self) -> list[Action]:
+        self.job = "stage2"
+        self.question = None
+        return [self._say("working_stage2"), Emit(self.output)]
+
+    # -- edits -----------------------------------------------------------------------------
+
+    def _target(self, cmd: Command) -> int | None:
+        if cmd.segment is not None:
+            return cmd.segment
+        return self.question.segment if self.question else None
+
+    def _edit(self, cmd: Command) -> list[Action]:
+        q = self.question
+        n = self._target(cmd)
+        if n is None:
+            example = {"IGNORE": "ignore segment 2", "KEEP": "keep segment 2",
+                       "MERGE": "merge 2 and 3"}.get(cmd.intent, "segment 3 says close the fridge")
+            return [self._say("need_segment", example=example), *self._reask()]
+        before = len(self.session.state.decisions)
+        out: list[Action] = []
+        try:
+            if cmd.intent == "IGNORE":
+                self._mark(f"leaving out segment {n}")
+                editing.ignore(self.session, n)
+                out.append(self._say("done_ignore", n=n))
+            elif cmd.intent == "KEEP":
+                self._mark(f"bringing back segment {n}")
+                editing.keep(self.session, n)
+                out.append(self._say("done_keep", n=n))
+            elif cmd.intent == "MERGE":
+                if cmd.segment2 is not None:
+                    other = cmd.segment2
+                elif (cmd.segment is None and cmd.direction is None and q is not None
+                      and q.kind == "merge"):
+                    other = q.other  # "merge them" while asked about a merge
+                else:
+                    other = editing.neighbour(self.session, n, cmd.direction or "next")
+                assert other is not None
+                a, b = sorted((n, other))
+                self._mark(f"joining segments {a} and {b}")
+                editing.merge(self.session, a, b)
+                text = self.session.segment(a).transcript or ""
+                out.append(self._say("done_merge", a=a, b=b, text=_end(text)))
+            else:  # CORRECT: a new transcript, a task, or both
+                if not cmd.new_text and not cmd.task:
+                    return [self._say("not_understood", text=_end(cmd.text)), *self._reask()]
+                self._mark(f"the change to segment {n}")
+                if cmd.new_text:
+                    text = sentence(cmd.new_text)
+                    editing.correct(self.session, n, text)
+                    out.append(self._say("done_correct", n=n, text=text))
+                if cmd.task:
+                    editing.set_task(self.session, n, cmd.task)
+                    if self._which == n:
+                        self._which = None
+                    out.append(self._say("done_set_task", n=n,
+                                         task=self.prompts.task_name(cmd.task)))
+        except SessionError as exc:
+            self._rollback(before)
+            return [self._say("edit_failed", reason=str(exc)), *self._reask()]
+        self._stale = True
+        self._what_change = False
+        if self.phase == "done":
+            self.phase, self.finished = "review", None
+        return [*out, Save(cmd.intent.lower()), *self._next()]
+
+    def _rollback(self, decisions_before: int) -> None:
+        """An edit failed half-way: take back what it did and forget its undo mark."""
+        while len(self.session.state.decisions) > decisions_before:
+            self.session.undo()
+        if self._history and self._history[-1].decisions == decisions_before:
+            self._history.pop()
+
+    def _undo(self) -> list[Action]:
+        if self._history:
+            mark = self._history.pop()
+            while len(self.session.state.decisions) > mark.decisions:
+                self.session.undo()
+            self._acks = set(mark.acks)
+            self._which, self._what_change = mark.which, mark.what_change
+            what = mark.what
+        else:
+            decision = self.session.undo()
+            if decision is None:
+                return [self._say("nothing_to_undo"), *self._reask()]
+            what = _describe_decision(decision.kind, decision.args)
+        self._stale = True
+        if self.phase == "done":
+            self.phase = "review"
+            self.finished = None
+        out: list[Action] = [self._say("done_undo", what=what), Save("undo")]
+        if self.phase == "live":
+            return out + self._reask()
+        return out + self._next()
+
+    def _redo(self, cmd: Command) -> list[Action]:
+        if self.phase == "live":
+            kept = self.session.kept_segments()
+            if kept:
+                self._mark(f"leaving out segment {kept[-1].index} to show it again")
+                try:
+                    editing.ignore(self.session, kept[-1].index)
+                except SessionError:
+                    self._history.pop()
+            say = self._say("redo_live")
+            self.question = Question("instruction", "redo_live", say.text)
+            return [say, Save("redo"), Listen("instruction", say.text, "redo_live")]
+        n = self._target(cmd)
+        if n is None:
+            return [self._say("need_segment", example="redo segment 2"), *self._reask()]
+        return [self._say("redo_recorded", n=n), *self._reask()]
+
+    # -- live stop-and-go teaching -----------------------------------------------------------
+
+    def _hand_stopped(self) -> list[Action]:
+        if self.phase != "live":
+            return []
+        say = self._say("prompt_step")
+        self.question = Question("instruction", "prompt_step", say.text)
+        return [Show("teach"), say, Listen("instruction", say.text, "prompt_step")]
+
+    def _live_instruction(self, event: UtteranceHeard) -> list[Action]:
+        self._live_step += 1
+        say = self._say("got_instruction", text=_end(event.text))
+        self.question = None
+        return [NoteInstruction(event.text.strip(), event.confidence), say]
+
+    def _segment_transcribed(self, event: SegmentTranscribed) -> list[Action]:
+        if event.text and event.text.strip():
+            say = self._say("readback_step", n=event.index, text=_end(event.text))
+        else:
+            say = self._say("readback_step_silent", n=event.index)
+        return [say, Save("segment"), Show("teach", event.index)]
+
+    def _step_encoded(self, event: StepEncoded) -> list[Action]:
+        self._stale = True
+        return [self._say("readback_task", n=event.index,
+                          task=self.prompts.task_name(event.task)), Save("task")]
+
+    def _finish_live(self) -> list[Action]:
+        self.phase = "review"
+        self.live = False
+        out: list[Action] = [self._say("live_finished")]
+        segs = self.session.state.segments
+        out.append(Show("review", segs[0].index if segs else None))
+        return out + self._next()
+
+
+def _end(text: str) -> str:
+    """Quoted text that ends a sentence: with its own full stop."""
+    text = " ".join(text.split())
+    return text if not text or text[-1] in ".!?" else text + "."
+
+
+def _mid(text: str) -> str:
+    """Quoted text inside a sentence: no full stop of its own."""
+    return " ".join(text.split()).rstrip(".!")
+
+
+def _cap(text: str) -> str:
+    text = text.strip().rstrip(".")
+    return text[:1].upper() + text[1:]
+
+
+def _segment_in(text: str) -> int | None:
+    m = re.search(r"\bsegment (\d+)", text)
+    return int(m.group(1)) if m else None
+
+
+def _describe(event: CommandGiven) -> str:
+    parts = [event.intent.lower()]
+    if event.segment is not None:
+        parts.append(f"segment {event.segment}")
+    if event.segment2 is not None:
+        parts.append(f"and {event.segment2}")
+    if event.direction:
+        parts.append(f"with the {event.direction}")
+    if event.new_text:
+        parts.append(f'says "{event.new_text}"')
+    if event.task:
+        parts.append(f"is {event.task}")
+    return " ".join(parts)
+
+
+def _describe_decision(kind: str, args: dict[str, Any]) -> str:
+    if "segments" in args:
+        return f"{kind} segments {' and '.join(map(str, args['segments']))}"
+    if "segment" in args:
+        return f"{kind} segment {args['segment']}"
+    return kind
+
+
+__all__ = ["KEYMAP", "CONFIRM_BELOW", "Command", "DialogueManager", "Question", "Turn",
+           "sentence", "task_from_words", "NON_TASK_LABELS"]

@@ -1,0 +1,743 @@
+"""Skill-parameter daemons: everything a task's parameters need, extracted from its segment.
+
+`extract_skill_parameters(ctx)` returns, for the segment's task, every skill parameter of the
+task catalogue (`taskmodel.TASKS[label].parameters`) as a `ParamValue`: a value, or null with
+a `reason` that says why (no hand in a frame, no depth, no person...). It never raises for
+what the video does or does not show; a missing or unreadable video raises `MediaError`.
+
+What runs, and on which frames (one `SegmentPerception` cache per segment, so a frame is
+decoded once and MediaPipe runs once per frame whatever the parameters asking):
+- start/end position and Labanotation: the segment's first and last frames (or the nearest
+  frames inside it where the hand / a plausible pose is found; the ends are stops, so the
+  hand is where it was);
+- trajectories and directions: every `perception.trajectory_step`-th frame;
+- GRASP's object: the last frame and a later frame where the hand has left the object's place.
+
+Positions (and so trajectories, directions, hinge and slide geometry) are in one coordinate
+system per segment, named in `coordinate_system`:
+- with depth: the palm's back-projected depth in the camera frame, or in the marker's world
+  frame (`world`) when `ctx.world` is set;
+- without depth, `perception.positions_without_depth`: `hand_model` (default) places
+  MediaPipe's metric hand model in the camera frame through the intrinsics (an average-sized
+  hand, so distances from the camera are only roughly right), then in the world frame if there
+  is one; `body` takes MediaPipe Pose's metric world landmarks (origin between the hips, axes
+  along the camera's), which needs the pose, often lost when the head is out of view.
+Labanotation is always in the body's own frame (`body`).
+
+Why `hand_model` is the default without depth: on the real demonstrations the demonstrator's
+head is out of view and MediaPipe Pose finds no plausible body in most frames, so `body`
+positions were mostly null, while the hands are found in nearly every frame (see
+`benchmarks/skills.py`).
+
+Directions are unit vectors; distances metres; angles degrees. The hinge axis is signed so the
+rotation angle is positive (right-hand rule), i.e. the robot turns by +angle about the axis.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ites_agent.perception import geometry as G
+from ites_agent.perception.geometry import Intrinsics, WorldFrame, find_world_frame
+from ites_agent.perception.hands import PALM, Hand, HandDetector, default_hand_detector
+from ites_agent.perception.laterality import determine_laterality
+
+__all__ = [
+    "ParamValue", "SegmentContext", "SegmentPerception", "extract_skill_parameters",
+    "extract_with", "determine_laterality", "find_world_frame", "task_parameter_names",
+]
+
+
+@dataclass
+class ParamValue:
+    """A skill parameter's value, or None with the reason it could not be obtained."""
+
+    value: Any
+    reason: str | None = None
+    coordinate_system: str | None = None
+    extra: dict[str, Any] | None = None
+    """Small JSON-friendly facts that ride along (grasp family and confidence, fit residuals)."""
+
+
+@dataclass
+class SegmentContext:
+    """What a daemon knows about one segment."""
+
+    video: Path
+    task: str
+    start_frame: int
+    end_frame: int
+    fps: float
+    frame_size: tuple[int, int]
+    """(width, height) of the video's frames."""
+    text: str = ""
+    object_name: str | None = None
+    object_attribute: str | None = None
+    laterality: str | None = None
+    """The operation's manipulating hand (`determine_laterality`), if already known."""
+    depth: np.ndarray | None = None
+    """Frames x H x W depth in millimetres aligned with the video, or None."""
+    intrinsics: Intrinsics | None = None
+    """The colour camera's intrinsics at any resolution (scaled to `frame_size` here)."""
+    world: WorldFrame | None = None
+
+
+def task_parameter_names(task: str) -> list[str]:
+    """The skill parameters of `task`, in the catalogue's order."""
+    from ites_agent.taskmodel import TASKS
+
+    if task not in TASKS:
+        from ites_agent.errors import TaskModelError
+
+        raise TaskModelError(f"unknown task {task!r}")
+    return list(TASKS[task].parameters)
+
+
+def _frames_text(frames: Iterable[int]) -> str:
+    f = sorted(set(frames))
+    if not f:
+        return "no frames"
+    return f"frame {f[0]}" if len(f) == 1 else f"frames {f[0]}-{f[-1]}"
+
+
+def _vec(v: np.ndarray | None) -> list[float] | None:
+    return None if v is None else [round(float(x), 4) for x in v]
+
+
+@dataclass
+class Position:
+    """The manipulating hand's position in one frame (or why there is none)."""
+
+    frame: int
+    xyz: np.ndarray | None
+    reason: str | None = None
+    hand: Hand | None = None
+
+
+@dataclass
+class Trajectory:
+    frames: list[int]
+    points: np.ndarray
+    coordinate_system: str
+    looked: list[int] = field(default_factory=list)
+    rejected: list[int] = field(default_factory=list)
+    first_problem: str | None = None
+
+
+class SegmentPerception:
+    """The per-segment cache: frames, hands and poses, each computed at most once."""
+
+    def __init__(self, ctx: SegmentContext, detector: HandDetector | None = None,
+                 pose_estimator=None) -> None:
+        from ites_agent.config import get_settings
+
+        self.ctx = ctx
+        self.settings = get_settings().perception
+        self.detector = detector or default_hand_detector()
+        self._pose_estimator = pose_estimator
+        w, h = int(ctx.frame_size[0]), int(ctx.frame_size[1])
+        self.size = (w, h)
+        self.intr = (ctx.intrinsics or Intrinsics.from_camera()).scaled_to((w, h))
+        self.frames: dict[int, np.ndarray] = {}
+        self._hands: dict[int, list[Hand]] = {}
+        self._poses: dict[int, Any] = {}
+        self._missing: set[int] = set()
+        self.side: str | None = ctx.laterality if ctx.laterality in ("left", "right") else None
+
+    # frames, hands, poses --------------------------------------------------------------------
+
+    def load(self, indices: Iterable[int]) -> None:
+        """Decode the frames not yet held, in one sequential pass."""
+        from ites_agent.media import read_frames
+
+        want = sorted({int(i) for i in indices if i >= 0} - set(self.frames) - self._missing)
+        if not want:
+            return
+        got = read_frames(self.ctx.video, want)
+        self.frames.update(got)
+        self._missing |= set(want) - set(got)
+
+    def rgb(self, i: int) -> np.ndarray | None:
+        self.load([i])
+        f = self.frames.get(i)
+        return None if f is None else np.ascontiguousarray(f[:, :, ::-1])
+
+    def hands(self, i: int) -> list[Hand]:
+        if i not in self._hands:
+            rgb = self.rgb(i)
+            self._hands[i] = self.detector.detect(rgb) if rgb is not None else []
+        return self._hands[i]
+
+    def poses(self, indices: Iterable[int]) -> dict[int, Any]:
+        """Poses of `indices` (None where no person), estimated together (shared seeds)."""
+        from ites_agent.perception.pose import default_pose_estimator, estimate_poses
+
+        todo = [i for i in indices if i not in self._poses]
+        self.load(todo)
+        todo = [i for i in todo if i in self.frames]
+        if todo:
+            est = self._pose_estimator or default_pose_estimator()
+
+            def load_more(idx: list[int]) -> dict[int, np.ndarray]:
+                self.load(idx)
+                return {i: self.rgb(i) for i in idx if i in self.frames}
+
+            found = estimate_poses({i: self.rgb(i) for i in todo}, self.ctx.video, est,
+                                   load_frames=load_more)
+            self._poses.update(found)
+        return {i: self._poses.get(i) for i in indices}
+
+    def hand_of(self, i: int, side: str | None, near: np.ndarray | None = None) -> Hand | None:
+        """The manipulating hand in frame i.
+
+        The hand with the operation's side label; failing that, a lone hand in view when it is
+        near where the hand was (`near`): MediaPipe's side label flips on hands seen from the
+        back, so a single hand at the right place is taken whatever its label.
+        """
+        hands = self.hands(i)
+        if not hands:
+            return None
+        if side is None:
+            return max(hands, key=lambda h: h.score)
+        same = [h for h in hands if h.side == side]
+        if same:
+            return same[0]
+        if len(hands) == 1 and (near is None
+                                or np.linalg.norm(hands[0].palm - near) < 2.0 * hands[0].size_px):
+            return hands[0]
+        return None
+
+    # positions ---------------------------------------------------------------------------------
+
+    @property
+    def coordinate_system(self) -> str:
+        if self.ctx.depth is not None or self.settings.positions_without_depth == "hand_model":
+            return "world" if self.ctx.world is not None else "camera"
+        return "body"
+
+    def _depth_frame(self, i: int) -> np.ndarray | None:
+        depth = self.ctx.depth
+        if depth is None or i >= len(depth):
+            return None
+        d = np.asarray(depth[i])
+        if d.shape[:2] != (self.size[1], self.size[0]):
+            import cv2
+
+            d = cv2.resize(d, self.size, interpolation=cv2.INTER_NEAREST)
+        return d
+
+    def position(self, i: int, near: np.ndarray | None = None) -> Position:
+        """The manipulating hand's palm in frame i, in `coordinate_system`."""
+        if self.rgb(i) is None:
+            return Position(i, None, f"frame {i} is beyond the end of the video")
+        hand = self.hand_of(i, self.side, near)
+        if hand is None:
+            which = f"{self.side} hand" if self.side else "hand"
+            return Position(i, None, f"no {which} found in frame {i}")
+        if self.ctx.depth is not None:
+            d = self._depth_frame(i)
+            if d is None:
+                return Position(i, None, f"no depth for frame {i}", hand)
+            z = G.depth_at(d, hand.image[list(PALM)])
+            if z is None:
+                return Position(i, None, f"no valid depth at the hand in frame {i}", hand)
+            xyz = self.intr.back_project(hand.palm[None], z)[0]
+        elif self.settings.positions_without_depth == "hand_model":
+            t = G.hand_translation_from_model(hand.world, hand.image, self.intr)
+            xyz = t + hand.world[list(PALM)].mean(axis=0)
+        else:
+            return self._body_position(i, hand)
+        if self.ctx.world is not None:
+            xyz = self.ctx.world.to_world(xyz)
+        return Position(i, xyz, None, hand)
+
+    def _body_position(self, i: int, hand: Hand) -> Position:
+        from ites_agent.perception.pose import oriented, pose_problem, wrist_confirmed
+
+        pose = self.poses([i])[i]
+        if pose is None:
+            return Position(i, None, f"no person found in frame {i} (body coordinates need "
+                                     "the pose)", hand)
+        hands = self.hands(i)
+        problem = pose_problem(pose, hands)
+        if problem:
+            return Position(i, None, f"frame {i}: {problem}", hand)
+        pose = oriented(pose, hands)
+        if not wrist_confirmed(pose, hand):
+            return Position(i, None, f"frame {i}: the pose's {hand.side} wrist is not on the "
+                                     "detected hand", hand)
+        return Position(i, pose.palm_world(hand.side), None, hand)
+
+    def boundary_frames(self, at: str) -> list[int]:
+        """The first (or last) frame and the nearby ones inside the segment, nearest first."""
+        n = max(0, self.settings.boundary_search_frames)
+        s, e = self.ctx.start_frame, self.ctx.end_frame
+        offs = [0] + [k for k in range(2, n + 1, 2)]
+        if at == "start":
+            return [f for f in (s + k for k in offs) if f <= e]
+        return [f for f in (e - k for k in offs) if f >= s]
+
+    def boundary_position(self, at: str) -> Position:
+        first: Position | None = None
+        for f in self.boundary_frames(at):
+            p = self.position(f)
+            if p.xyz is not None:
+                return p
+            first = first or p
+        assert first is not None
+        frames = self.boundary_frames(at)
+        if len(frames) > 1 and first.reason and first.reason.startswith("no "):
+            first.reason = first.reason.replace(f"frame {frames[0]}", _frames_text(frames))
+        return first
+
+    def trajectory_frames(self) -> list[int]:
+        s, e = self.ctx.start_frame, self.ctx.end_frame
+        step = max(1, self.settings.trajectory_step)
+        frames = list(range(s, e + 1, step))
+        if frames[-1] != e:
+            frames.append(e)
+        return frames
+
+    def trajectory(self) -> Trajectory:
+        """The manipulating hand's path over the segment: outliers rejected, then smoothed."""
+        frames = self.trajectory_frames()
+        if self.coordinate_system == "body":
+            self.poses(frames)
+        kept_f: list[int] = []
+        pts: list[np.ndarray] = []
+        problem = None
+        near = None
+        for f in frames:
+            p = self.position(f, near)
+            if p.hand is not None:
+                near = p.hand.palm
+            if p.xyz is None:
+                problem = problem or p.reason
+                continue
+            kept_f.append(f)
+            pts.append(p.xyz)
+        cs = self.coordinate_system
+        if len(pts) < 2:
+            return Trajectory(kept_f, np.zeros((0, 3)), cs, frames, [], problem)
+        kf, sm, dropped = G.clean_trajectory(kept_f, np.array(pts),
+                                             window=self.settings.smoothing_window,
+                                             threshold=self.settings.outlier_threshold)
+        return Trajectory(kf, sm, cs, frames, dropped, problem)
+
+    # laterality within the segment -------------------------------------------------------------
+
+    def decide_side(self) -> ParamValue:
+        """The manipulating hand when the operation's laterality was not given."""
+        from ites_agent.perception.laterality import decide, holder_at_grasp, travel_by_side, vote_side
+
+        if self.side is not None:
+            return ParamValue(self.side)
+        frames = self.trajectory_frames()
+        self.load(frames)
+        seen = [self.hands(f) for f in frames]
+        votes = []
+        if self.ctx.task == "GRASP":
+            end = self.ctx.end_frame
+            holder, _ = holder_at_grasp(self.hands(end), self.frames.get(end), None, None, None) \
+                if end in self.frames else (None, "")
+            if holder is not None:
+                votes.append(vote_side(holder, [self.hands(f) for f in self.boundary_frames("end")[1:]]))
+        else:
+            # the hand in view most often and most surely
+            v = {"left": 0.0, "right": 0.0}
+            for hs in seen:
+                for h in hs:
+                    v[h.side] += h.score
+            if len(seen) and any(len(hs) == 2 for hs in seen):
+                v = {"left": 0.0, "right": 0.0}  # two hands in view: let motion decide
+            votes.append(v)
+        d = decide(votes, travel_by_side(seen, self.size[0]))
+        if d.side is None:
+            return ParamValue(None, reason=f"no hand found in {_frames_text(frames)}")
+        self.side = d.side
+        return ParamValue(d.side, reason=d.reason, extra=d.extra())
+
+
+# ---------------------------------------------------------------------------------------------
+# parameter extraction
+
+
+def _laban(sp: SegmentPerception, at: str) -> ParamValue:
+    from ites_agent.perception.laban import laban_from_pose
+    from ites_agent.perception.pose import oriented, pose_problem
+
+    frames = sp.boundary_frames(at)
+    poses = sp.poses(frames)
+    first_problem = None
+    for f in frames:
+        pose = poses.get(f)
+        if pose is None:
+            first_problem = first_problem or f"no person found in {_frames_text(frames)}"
+            continue
+        hands = sp.hands(f)
+        problem = pose_problem(pose, hands)
+        if problem:
+            first_problem = first_problem or f"frame {f}: {problem}"
+            continue
+        value = laban_from_pose(oriented(pose, hands))
+        if all(v is None for v in value.values()):
+            first_problem = first_problem or f"frame {f}: the arms are not visible"
+            continue
+        missing = [k for k, v in value.items() if v is None]
+        reason = f"not visible in frame {f}: {', '.join(missing)}" if missing else None
+        return ParamValue(value, reason=reason, coordinate_system="body",
+                          extra={"frame": f, "pose": "tracked" if pose.tracked else "detected"})
+    return ParamValue(None, reason=first_problem, coordinate_system="body")
+
+
+def _position_param(p: Position, cs: str) -> ParamValue:
+    if p.xyz is None:
+        return ParamValue(None, reason=p.reason, coordinate_system=cs)
+    return ParamValue(_vec(p.xyz), coordinate_system=cs, extra={"frame": p.frame})
+
+
+def _no_trajectory(traj: Trajectory, cs: str, what: str = "the hand's path") -> ParamValue:
+    n = len(traj.looked)
+    why = traj.first_problem or "the hand was not found"
+    return ParamValue(None, coordinate_system=cs, reason=(
+        f"{what} needs the hand in at least 2 of {n} frames ({_frames_text(traj.looked)}); "
+        f"found it in {len(traj.frames)}; first problem: {why}"))
+
+
+def _trajectory_param(traj: Trajectory) -> ParamValue:
+    cs = traj.coordinate_system
+    if len(traj.points) < 2:
+        return _no_trajectory(traj, cs)
+    extra: dict[str, Any] = {"frames": traj.frames}
+    if traj.rejected:
+        extra["rejected_frames"] = traj.rejected
+    missing = sorted(set(traj.looked) - set(traj.frames) - set(traj.rejected))
+    if missing:
+        extra["missing_frames"] = missing
+    return ParamValue([_vec(p) for p in traj.points], coordinate_system=cs, extra=extra)
+
+
+def _direction_param(sp: SegmentPerception, traj: Trajectory, at: str) -> ParamValue:
+    cs = traj.coordinate_system
+    if len(traj.points) < 2:
+        return _no_trajectory(traj, cs, "a direction")
+    d = G.direction_near_end(traj.points, at, sp.settings.direction_span_m,
+                             sp.settings.min_motion_m)
+    if d is None:
+        moved = float(np.max(np.linalg.norm(traj.points - traj.points[-1 if at == "end" else 0],
+                                            axis=1)))
+        return ParamValue(None, coordinate_system=cs, reason=(
+            f"the hand barely moved ({moved * 100:.1f} cm) near the segment's {at}"))
+    return ParamValue(_vec(d), coordinate_system=cs)
+
+
+def _down(cs: str) -> np.ndarray:
+    return np.array([0.0, 0.0, -1.0]) if cs == "world" else np.array([0.0, 1.0, 0.0])
+
+
+def _grasp_params(sp: SegmentPerception, traj: Trajectory, out: dict[str, ParamValue]) -> None:
+    from ites_agent.perception.grasp import classify_grasp
+    from ites_agent.perception.objects import locate_object, object_position, support_normal
+
+    cs = traj.coordinate_system
+    out["approach_direction"] = _direction_param(sp, traj, "end")
+    if len(traj.points) >= 2:
+        pre = G.point_at_distance_before_end(traj.points, sp.settings.prepre_grasp_distance_m)
+        out["prepre_grasp_position"] = ParamValue(_vec(pre), coordinate_system=cs)
+    else:
+        out["prepre_grasp_position"] = _no_trajectory(traj, cs, "the pre-pre-grasp position")
+
+    # the grasping hand at the end
+    hand, frame = None, None
+    for f in sp.boundary_frames("end"):
+        hand = sp.hand_of(f, sp.side)
+        if hand is not None:
+            frame = f
+            break
+    ends = sp.boundary_frames("end")
+    if hand is None:
+        reason = f"no {sp.side or ''} hand found in {_frames_text(ends)}".replace("  ", " ")
+        out["grasp_type"] = ParamValue(None, reason=reason)
+        out["target_object_position"] = ParamValue(None, reason=reason, coordinate_system=cs)
+        out["object_upright_direction"] = ParamValue(None, reason=reason, coordinate_system=cs)
+        return
+    est = classify_grasp(hand, sp.ctx.object_name)
+    out["grasp_type"] = ParamValue(est.type, extra={**est.extra(), "frame": frame})
+
+    # the object: a later frame where the hand has left its place
+    later, later_hands = _frame_after_object_left(sp, hand, frame)
+    loc = locate_object(hand, sp.frames[frame],
+                        sp.frames.get(later) if later is not None else None, later_hands)
+    bbox = [round(v, 1) for v in loc.bbox]
+    extra = {"image_bbox": bbox, "image_cue": loc.source, "frame": frame}
+    depth = sp._depth_frame(frame)
+    if depth is None:
+        cx, cy = loc.centre
+        out["target_object_position"] = ParamValue(None, coordinate_system=cs, extra=extra, reason=(
+            f"no depth: 3D object position needs depth (object seen at pixel ({cx:.0f}, {cy:.0f}))"))
+    else:
+        pos = object_position(loc, depth, sp.intr)
+        if pos is None:
+            out["target_object_position"] = ParamValue(
+                None, coordinate_system=cs, extra=extra,
+                reason=f"no valid depth on the object in frame {frame}")
+        else:
+            if sp.ctx.world is not None:
+                pos = sp.ctx.world.to_world(pos)
+            out["target_object_position"] = ParamValue(_vec(pos), coordinate_system=cs,
+                                                       extra=extra)
+    out["object_upright_direction"] = _upright(sp, loc, depth, frame, cs)
+
+
+def _frame_after_object_left(sp: SegmentPerception, hand: Hand, frame: int,
+                             step: int = 15, horizon_s: float = 8.0):
+    """The first frame after the grasp in which no hand is near the object's place."""
+    from ites_agent.perception.objects import contact_region
+
+    x0, y0, x1, y1 = contact_region(hand)
+    m = 1.0 * hand.size_px
+    box = (x0 - m, y0 - m, x1 + m, y1 + m)
+    candidates = list(range(frame + step, frame + int(horizon_s * sp.ctx.fps) + 1, step))
+    sp.load(candidates)
+    for f in candidates:
+        if f not in sp.frames:
+            break
+        hands = sp.hands(f)
+        clear = all(not (h.bbox[2] > box[0] and h.bbox[0] < box[2] and h.bbox[3] > box[1]
+                         and h.bbox[1] < box[3]) for h in hands)
+        if clear:
+            return f, hands
+    return None, None
+
+
+def _upright(sp: SegmentPerception, loc, depth: np.ndarray | None, frame: int,
+             cs: str) -> ParamValue:
+    from ites_agent.perception.objects import support_normal
+
+    if depth is not None:
+        n = support_normal(loc, depth, sp.intr)
+        if n is None:
+            return ParamValue(None, coordinate_system=cs,
+                              reason=f"no surface found in the depth around the object (frame "
+                                     f"{frame})")
+        if sp.ctx.world is not None:
+            n = sp.ctx.world.direction_to_world(n)
+        return ParamValue(_vec(G.unit(n)), coordinate_system=cs,
+                          extra={"from": "supporting surface in the depth"})
+    if cs == "world":
+        return ParamValue([0.0, 0.0, 1.0], coordinate_system="world",
+                          extra={"assumed": "the object stands upright on the marker's plane"})
+    if cs == "body":
+        from ites_agent.perception.pose import pose_problem
+
+        pose = sp.poses([frame])[frame]
+        if pose is not None and pose_problem(pose, sp.hands(frame)) is None:
+            from ites_agent.perception.laban import body_axes
+
+            axes = body_axes(pose.world)
+            if axes is not None:
+                return ParamValue(_vec(axes[2]), coordinate_system="body",
+                                  extra={"assumed": "the object stands upright like the person"})
+    return ParamValue(None, coordinate_system=cs, reason=(
+        "no depth and no marker: the surface the object stands on is unknown"))
+
+
+def _slide_params(traj: Trajectory, out: dict[str, ParamValue]) -> None:
+    cs = traj.coordinate_system
+    if len(traj.points) < 3:
+        bad = _no_trajectory(traj, cs, "a slide")
+        out["slide_direction"], out["slide_distance"] = bad, ParamValue(None, reason=bad.reason)
+        return
+    fit = G.fit_line(traj.points)
+    extra = {"fit_residual_m": round(fit.residual_m, 4), "points": len(traj.points)}
+    out["slide_direction"] = ParamValue(_vec(fit.direction), coordinate_system=cs, extra=extra)
+    out["slide_distance"] = ParamValue(round(fit.distance_m, 4), extra=extra)
+
+
+def _hinge_params(traj: Trajectory, out: dict[str, ParamValue]) -> None:
+    cs = traj.coordinate_system
+    names = ("rotation_axis", "rotation_center_position", "rotation_radius", "rotation_angle")
+    if len(traj.points) < 5:
+        bad = _no_trajectory(traj, cs, "a hinge fit (5 points)")
+        for n in names:
+            out[n] = ParamValue(None, reason=bad.reason,
+                                coordinate_system=cs if n != "rotation_radius" else None)
+        return
+    fit = G.fit_circle_3d(traj.points)
+    extra = {"fit_residual_m": round(fit.residual_m, 4),
+             "plane_rms_m": round(fit.plane_rms_m, 4), "points": len(traj.points)}
+    out["rotation_axis"] = ParamValue(_vec(fit.axis), coordinate_system=cs, extra=extra)
+    out["rotation_center_position"] = ParamValue(_vec(fit.center), coordinate_system=cs,
+                                                 extra=extra)
+    out["rotation_radius"] = ParamValue(round(fit.radius_m, 4), extra=extra)
+    out["rotation_angle"] = ParamValue(round(fit.angle_deg, 2), extra=extra)
+
+
+def _surface_normal(sp: SegmentPerception, traj: Trajectory) -> ParamValue:
+    """Wiping: the plane the strokes lie in, or the depth surface under them when they are a line."""
+    cs = traj.coordinate_system
+    if len(traj.points) < 3:
+        return _no_trajectory(traj, cs, "the wiped surface")
+    plane = G.fit_plane(traj.points)
+    s = plane.singular_values
+    n, source = None, None
+    if s[1] > 0.01 and s[1] > 3.0 * s[2]:
+        n, source = plane.normal, "plane of the strokes"
+    elif sp.ctx.depth is not None:
+        n, source = _depth_surface(sp, traj), "depth under the strokes"
+    if n is None:
+        return ParamValue(None, coordinate_system=cs, reason=(
+            "the strokes follow a line, so their plane is undetermined, and there is no depth "
+            "to see the surface"))
+    up = -_down(cs)
+    if abs(n @ up) > 0.3:
+        n = n if n @ up > 0 else -n
+    elif cs != "world":
+        n = n if n[2] < 0 else -n  # a wall: toward the camera (or the body's front, z<0)
+    return ParamValue(_vec(G.unit(n)), coordinate_system=cs,
+                      extra={"from": source, "plane_rms_m": round(plane.rms_m, 4)})
+
+
+def _depth_surface(sp: SegmentPerception, traj: Trajectory) -> np.ndarray | None:
+    from ites_agent.perception.objects import hand_mask
+
+    pts = []
+    for f in (sp.ctx.start_frame, sp.ctx.end_frame):
+        d = sp._depth_frame(f)
+        if d is None:
+            continue
+        palms = [sp.hand_of(g, sp.side) for g in traj.frames]
+        px = np.array([h.palm for h in palms if h is not None])
+        if len(px) == 0:
+            continue
+        h_, w_ = d.shape[:2]
+        x0, y0 = np.maximum(px.min(axis=0) - 40, 0).astype(int)
+        x1, y1 = np.minimum(px.max(axis=0) + 40, [w_, h_]).astype(int)
+        ys, xs = np.mgrid[y0:y1:3, x0:x1:3].reshape(2, -1)
+        keep = np.ones(len(xs), bool)
+        for hand in sp.hands(f):
+            m = hand_mask(hand, (h_, w_))
+            keep &= ~m[ys, xs]
+        z = d[ys[keep], xs[keep]].astype(float)
+        ok = z > 0
+        pts.append(sp.intr.back_project(np.column_stack([xs[keep][ok], ys[keep][ok]]),
+                                        z[ok] / 1000.0))
+    if not pts:
+        return None
+    plane = G.ransac_plane(np.concatenate(pts), threshold_m=0.01)
+    if plane is None:
+        return None
+    n = plane.normal
+    if sp.ctx.world is not None:
+        n = sp.ctx.world.direction_to_world(n)
+    return n
+
+
+def hand_rotation(hand: Hand) -> np.ndarray:
+    """The hand's orientation (3x3, rows: wrist->middle knuckle, across the knuckles, palm normal)."""
+    w = hand.world
+    a = G.unit(w[9] - w[0])
+    b = w[5] - w[17]
+    b = G.unit(b - (b @ a) * a)
+    return np.stack([a, b, np.cross(a, b)])
+
+
+def _pour_tilt(sp: SegmentPerception, traj: Trajectory) -> ParamValue:
+    """Pouring: the largest rotation of the hand away from its orientation at the start."""
+    frames = sp.trajectory_frames()
+    rots = []
+    near = None
+    for f in frames:
+        h = sp.hand_of(f, sp.side, near)
+        if h is not None:
+            near = h.palm
+            rots.append((f, hand_rotation(h)))
+    if len(rots) < 2:
+        return ParamValue(None, reason=(
+            f"the tilt needs the hand in 2 of {len(frames)} frames; found it in {len(rots)}"))
+    ref = rots[0][1]
+    angles = [G.rotation_between(ref, r) for _, r in rots]
+    # a median of three neighbours keeps one bad landmark frame from setting the maximum
+    sm = [float(np.median(angles[max(0, k - 1):k + 2])) for k in range(len(angles))]
+    k = int(np.argmax(sm))
+    return ParamValue(round(sm[k], 1), extra={"frame": rots[k][0]})
+
+
+def _cut_direction(traj: Trajectory) -> ParamValue:
+    cs = traj.coordinate_system
+    if len(traj.points) < 3:
+        return _no_trajectory(traj, cs, "the cut direction")
+    fit = G.fit_line(traj.points)
+    net = traj.points[-1] - traj.points[0]
+    extent = float(np.ptp((traj.points - fit.point) @ fit.direction))
+    if np.linalg.norm(net) >= 0.3 * max(extent, 1e-9):
+        d = G.unit(net)
+    else:  # sawing back and forth: the stroke's axis, pointing down
+        d = fit.direction if fit.direction @ _down(cs) >= 0 else -fit.direction
+    return ParamValue(_vec(d), coordinate_system=cs)
+
+
+_TRAJECTORY_TASKS = {"GRASP", "RELEASE", "PTG11", "PTG12", "PTG13", "PTG31", "PTG33", "PTG51",
+                     "PTG53", "STG2", "STG3", "STG5", "MTG1"}
+
+
+def extract_skill_parameters(ctx: SegmentContext, detector: HandDetector | None = None,
+                             pose_estimator=None) -> dict[str, ParamValue]:
+    """Every skill parameter of `ctx.task` for the segment (see the module docstring)."""
+    return extract_with(SegmentPerception(ctx, detector, pose_estimator))
+
+
+def extract_with(sp: SegmentPerception) -> dict[str, ParamValue]:
+    """`extract_skill_parameters` on a given cache (benchmarks read what it looked at)."""
+    ctx = sp.ctx
+    names = task_parameter_names(ctx.task)
+    out: dict[str, ParamValue] = {}
+    task = ctx.task
+
+    # one decoding pass for everything this task will look at
+    wanted = set(sp.boundary_frames("start")) | set(sp.boundary_frames("end"))
+    if task in _TRAJECTORY_TASKS or sp.side is None:
+        wanted |= set(sp.trajectory_frames())
+    sp.load(wanted)
+
+    out["hand_laterality"] = sp.decide_side()
+    cs = sp.coordinate_system
+    out["start_position"] = _position_param(sp.boundary_position("start"), cs)
+    out["end_position"] = _position_param(sp.boundary_position("end"), cs)
+    out["start_laban"] = _laban(sp, "start")
+    out["end_laban"] = _laban(sp, "end")
+    out["target_object_name"] = ParamValue(
+        ctx.object_name, reason=None if ctx.object_name else "the instruction names no object")
+    out["target_object_attribute"] = ParamValue(
+        ctx.object_attribute,
+        reason=None if ctx.object_attribute else "the instruction gives no attribute")
+
+    traj = sp.trajectory() if task in _TRAJECTORY_TASKS else None
+    if "hand_trajectory" in names and traj is not None:
+        out["hand_trajectory"] = _trajectory_param(traj)
+    if task == "GRASP":
+        _grasp_params(sp, traj, out)
+    elif task == "RELEASE":
+        out["depart_direction"] = _direction_param(sp, traj, "start")
+    elif task == "PTG11":
+        out["detach_direction"] = _direction_param(sp, traj, "start")
+    elif task == "PTG13":
+        out["attach_direction"] = _direction_param(sp, traj, "end")
+    elif task in ("PTG31", "PTG33"):
+        _slide_params(traj, out)
+    elif task in ("PTG51", "PTG53"):
+        _hinge_params(traj, out)
+    elif task == "STG2":
+        out["surface_normal"] = _surface_normal(sp, traj)
+    elif task == "STG5":
+        out["pour_tilt_angle"] = _pour_tilt(sp, traj)
+    elif task == "MTG1":
+        out["cut_direction"] = _cut_direction(traj)
+    for n in names:  # every catalogue parameter is answered, in the catalogue's order
+        out.setdefault(n, ParamValue(None, reason="no daemon extracts this parameter"))
+    return {n: out[n] for n in names}

@@ -1,0 +1,92 @@
+"""Labanotation: the direction of each arm segment, digitized into one of 26 directions.
+
+Value format (the task model's `labanotation` type): an object mapping the four arm segments to
+a direction name or null,
+    {"left_upper": "place-low", "left_lower": "forward-low",
+     "right_upper": "right-forward-low", "right_lower": "forward-middle"}
+where upper = shoulder to elbow, lower = elbow to wrist, and a name is `<azimuth>-<level>` with
+azimuth one of forward, right-forward, right, right-backward, backward, left-backward, left,
+left-forward and level high / middle / low (45 / 90 / 135 degrees from straight up, each
++-22.5 degrees), or `place-high` / `place-low` (within 22.5 degrees of straight up / down).
+
+The frame is the body's own, from MediaPipe Pose's metric world landmarks: up from the hips'
+midpoint to the shoulders' midpoint, right from the left shoulder to the right one (made
+perpendicular to up), forward = up x right. So "forward" is where the chest faces whatever the
+camera's position, and "right" is the demonstrator's right. A segment whose end landmarks
+MediaPipe does not see (visibility below `min_visibility`) is null.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ites_agent.perception import pose as P
+from ites_agent.taskmodel import LABAN_AZIMUTHS, LABAN_DIRECTIONS, LABAN_SEGMENTS
+
+SEGMENT_LANDMARKS = {
+    "left_upper": (P.L_SHOULDER, P.L_ELBOW),
+    "left_lower": (P.L_ELBOW, P.L_WRIST),
+    "right_upper": (P.R_SHOULDER, P.R_ELBOW),
+    "right_lower": (P.R_ELBOW, P.R_WRIST),
+}
+
+
+def body_axes(world: np.ndarray) -> np.ndarray | None:
+    """Rows forward, right, up of the body frame (3 x 3), from 33 metric pose landmarks."""
+    shoulders = (world[P.L_SHOULDER] + world[P.R_SHOULDER]) / 2
+    hips = (world[P.L_HIP] + world[P.R_HIP]) / 2
+    up = shoulders - hips
+    right = world[P.R_SHOULDER] - world[P.L_SHOULDER]
+    if np.linalg.norm(up) < 1e-6 or np.linalg.norm(right) < 1e-6:
+        return None
+    up = up / np.linalg.norm(up)
+    right = right - (right @ up) * up
+    if np.linalg.norm(right) < 1e-6:
+        return None
+    right = right / np.linalg.norm(right)
+    forward = np.cross(up, right)
+    return np.stack([forward, right, up])
+
+
+def direction_name(vector: np.ndarray, axes: np.ndarray) -> str:
+    """The Labanotation direction of `vector` in the body frame `axes` (rows forward, right, up)."""
+    f, r, u = axes @ np.asarray(vector, dtype=float)
+    norm = float(np.sqrt(f * f + r * r + u * u))
+    if norm == 0:
+        raise ValueError("a zero-length segment has no direction")
+    from_up = float(np.degrees(np.arccos(np.clip(u / norm, -1.0, 1.0))))
+    if from_up < 22.5:
+        return "place-high"
+    if from_up > 157.5:
+        return "place-low"
+    level = "high" if from_up < 67.5 else ("middle" if from_up < 112.5 else "low")
+    azimuth = float(np.degrees(np.arctan2(r, f))) % 360.0  # 0 forward, 90 right
+    name = LABAN_AZIMUTHS[int(((azimuth + 22.5) % 360.0) // 45.0)]
+    return f"{name}-{level}"
+
+
+def direction_vector(name: str) -> np.ndarray:
+    """The unit vector (forward, right, up) a direction name stands for (its bin's centre)."""
+    if name not in LABAN_DIRECTIONS:
+        raise ValueError(f"unknown Labanotation direction {name!r}")
+    if name == "place-high":
+        return np.array([0.0, 0.0, 1.0])
+    if name == "place-low":
+        return np.array([0.0, 0.0, -1.0])
+    azimuth, level = name.rsplit("-", 1)
+    theta = np.radians({"high": 45.0, "middle": 90.0, "low": 135.0}[level])
+    phi = np.radians(45.0 * LABAN_AZIMUTHS.index(azimuth))
+    return np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
+
+
+def laban_from_pose(pose: P.Pose, min_visibility: float = 0.5) -> dict[str, str | None]:
+    """The four arm segments' directions (see the module docstring); null where not seen."""
+    axes = body_axes(pose.world)
+    out: dict[str, str | None] = {}
+    for seg in LABAN_SEGMENTS:
+        a, b = SEGMENT_LANDMARKS[seg]
+        vec = pose.world[b] - pose.world[a]
+        seen = min(pose.visibility[a], pose.visibility[b]) >= min_visibility
+        out[seg] = (direction_name(vec, axes)
+                    if axes is not None and seen and np.linalg.norm(vec) > 0 else None)
+    return out

@@ -1,0 +1,331 @@
+"""The demonstrator's body pose: MediaPipe Pose (legacy `mp.solutions.pose`, complexity 1).
+
+Only complexity 1 ships with the wheel (0 and 2 try to download their models and fail
+offline), so that is what runs. A `Pose` holds the 33 landmarks in pixels with their
+visibility, and MediaPipe's metric world landmarks (metres, origin between the hips, axes
+aligned with the camera: x right, y down, z away from the camera).
+
+Why seeded tracking: MediaPipe's pose detector finds people by their face. The demonstrations
+are framed on the hands and table, so the head is usually cut off and the detector fails on
+most frames even though the torso and arms are in full view (on the real demos it finds a
+person in about 1 frame in 5). The landmark model itself does not need a face: in tracking
+mode it starts from the region of the previous frame's pose. So when detection fails on a frame,
+a frame of the same video where it succeeded (a seed; the demonstrator stands in one place) is
+fed to a tracking graph first, then the wanted frame; the landmark model then refines the
+pose on the wanted frame from the seed's region, and reports whether a person is there. Seeds
+are searched near the wanted frames and remembered per video.
+
+Why a pose can come out mirrored: without the face the model cannot always tell front from
+back, and then it swaps the body's sides. `Pose.mirrored_against(hands)`
+checks the pose's wrists against the hands' own side labels and `Pose.unmirrored()` corrects
+it; Labanotation relies on this.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ites_agent.perception.hands import Hand, quiet_mediapipe
+
+#: Landmark indices (MediaPipe Pose).
+NOSE = 0
+L_SHOULDER, R_SHOULDER = 11, 12
+L_ELBOW, R_ELBOW = 13, 14
+L_WRIST, R_WRIST = 15, 16
+L_PINKY, R_PINKY = 17, 18
+L_INDEX, R_INDEX = 19, 20
+L_HIP, R_HIP = 23, 24
+#: Left/right landmark pairs, for mirroring.
+_PAIRS = [(1, 4), (2, 5), (3, 6), (7, 8), (9, 10), (11, 12), (13, 14), (15, 16), (17, 18),
+          (19, 20), (21, 22), (23, 24), (25, 26), (27, 28), (29, 30), (31, 32)]
+_SWAP = np.arange(33)
+for _a, _b in _PAIRS:
+    _SWAP[_a], _SWAP[_b] = _b, _a
+
+
+@dataclass(frozen=True, eq=False)
+class Pose:
+    """One person's pose in one frame."""
+
+    image: np.ndarray
+    """33 x 2 landmark pixels."""
+    visibility: np.ndarray
+    """33 visibilities in [0, 1] (MediaPipe's estimate that the landmark is in view)."""
+    world: np.ndarray
+    """33 x 3 metric landmarks: origin between the hips, x right, y down, z away from camera."""
+    tracked: bool = False
+    """True when found by tracking from a seed frame rather than by the detector."""
+
+    def wrist_px(self, side: str) -> np.ndarray:
+        return self.image[R_WRIST if side == "right" else L_WRIST]
+
+    def palm_world(self, side: str) -> np.ndarray:
+        """Metric position of a hand's palm (mean of wrist, index and pinky knuckle landmarks)."""
+        idx = [R_WRIST, R_INDEX, R_PINKY] if side == "right" else [L_WRIST, L_INDEX, L_PINKY]
+        return self.world[idx].mean(axis=0)
+
+    def side_of_pixel(self, px: np.ndarray) -> tuple[str, float]:
+        """Which of the pose's wrists is nearer to pixel `px`, and that distance in pixels."""
+        dl = float(np.linalg.norm(self.image[L_WRIST] - px))
+        dr = float(np.linalg.norm(self.image[R_WRIST] - px))
+        return ("left", dl) if dl <= dr else ("right", dr)
+
+    def mirrored_against(self, hands: Sequence[Hand], max_px: float | None = None) -> bool | None:
+        """Whether the pose's sides disagree with the hands' side labels (None: no evidence).
+
+        Each hand votes (weighted by its label's score) for the pose wrist nearest its palm,
+        when that wrist is within `max_px` (default: 2 hand sizes).
+        """
+        votes = 0.0
+        for hand in hands:
+            side, dist = self.side_of_pixel(hand.palm)
+            limit = max_px if max_px is not None else 2.0 * hand.size_px
+            if dist > limit:
+                continue
+            weight = hand.score - 0.5
+            votes += weight if side != hand.side else -weight
+        if votes == 0.0:
+            return None
+        return votes > 0
+
+    def unmirrored(self) -> Pose:
+        """The pose with its left and right landmarks swapped.
+
+        Only the labels are wrong in a mirrored pose: its depths follow the image (an arm
+        reaching toward the camera is nearer the camera either way), so they are kept. Checked
+        on the real demos: swapping alone turns "right-backward" reaches to the table into
+        "forward-low", as the frames show.
+        """
+        return replace(self, image=self.image[_SWAP].copy(),
+                       visibility=self.visibility[_SWAP].copy(), world=self.world[_SWAP].copy())
+
+
+def _to_pose(result, w: int, h: int, tracked: bool) -> Pose | None:
+    if not result.pose_landmarks or not result.pose_world_landmarks:
+        return None
+    lm = result.pose_landmarks.landmark
+    image = np.array([[p.x * w, p.y * h] for p in lm], dtype=float)
+    vis = np.array([p.visibility for p in lm], dtype=float)
+    world = np.array([[p.x, p.y, p.z] for p in result.pose_world_landmarks.landmark], dtype=float)
+    return Pose(image=image, visibility=vis, world=world, tracked=tracked)
+
+
+class MediaPipePose:
+    """MediaPipe Pose: a static graph (detector on every image) and a tracking graph."""
+
+    name = "mediapipe-pose"
+
+    def __init__(self, model_complexity: int = 1, min_confidence: float = 0.5) -> None:
+        quiet_mediapipe()
+        import mediapipe as mp
+
+        self._static = mp.solutions.pose.Pose(
+            static_image_mode=True, model_complexity=model_complexity,
+            min_detection_confidence=min_confidence,
+        )
+        # smoothing off: a tracked frame must not be blended with the seed it started from
+        self._tracking = mp.solutions.pose.Pose(
+            static_image_mode=False, model_complexity=model_complexity, smooth_landmarks=False,
+            min_detection_confidence=min_confidence, min_tracking_confidence=min_confidence,
+        )
+        self._lock = threading.Lock()
+
+    def detect(self, rgb: np.ndarray) -> Pose | None:
+        """The pose found by the detector, or None."""
+        h, w = rgb.shape[:2]
+        with self._lock:
+            result = self._static.process(np.ascontiguousarray(rgb))
+        return _to_pose(result, w, h, tracked=False)
+
+    def track(self, seed_rgb: np.ndarray, rgb: np.ndarray) -> Pose | None:
+        """The pose in `rgb`, tracked from the region of the pose found in `seed_rgb`."""
+        h, w = rgb.shape[:2]
+        with self._lock:
+            seeded = self._tracking.process(np.ascontiguousarray(seed_rgb))
+            if not seeded.pose_landmarks:
+                return None
+            result = self._tracking.process(np.ascontiguousarray(rgb))
+        return _to_pose(result, w, h, tracked=True)
+
+
+_default: MediaPipePose | None = None
+_default_lock = threading.Lock()
+
+
+def default_pose_estimator() -> MediaPipePose:
+    """The process's MediaPipe Pose (loaded on first use, then shared)."""
+    global _default
+    with _default_lock:
+        if _default is None:
+            from ites_agent.config import get_settings
+
+            _default = MediaPipePose(get_settings().perception.pose_model_complexity)
+        return _default
+
+
+class SeedBank:
+    """Frames of each video where the detector found the person (small, most recent videos)."""
+
+    def __init__(self, max_videos: int = 4, max_seeds: int = 24) -> None:
+        self._videos: OrderedDict[str, dict[int, np.ndarray]] = OrderedDict()
+        self._tried: dict[str, set[int]] = {}
+        self.max_videos, self.max_seeds = max_videos, max_seeds
+        self._lock = threading.Lock()
+
+    @staticmethod
+    def key(video: str | Path) -> str:
+        p = Path(video)
+        try:
+            st = p.stat()
+            return f"{p.resolve()}:{st.st_size}:{st.st_mtime_ns}"
+        except OSError:
+            return str(p)
+
+    def seeds(self, video: str | Path) -> dict[int, np.ndarray]:
+        with self._lock:
+            return dict(self._videos.get(self.key(video), {}))
+
+    def tried(self, video: str | Path) -> set[int]:
+        with self._lock:
+            return set(self._tried.get(self.key(video), set()))
+
+    def record(self, video: str | Path, index: int, rgb: np.ndarray | None) -> None:
+        """Remember that `index` was tried, and its frame if the detector found a person."""
+        k = self.key(video)
+        with self._lock:
+            self._tried.setdefault(k, set()).add(int(index))
+            if rgb is None:
+                return
+            seeds = self._videos.setdefault(k, {})
+            self._videos.move_to_end(k)
+            seeds[int(index)] = rgb
+            while len(seeds) > self.max_seeds:
+                seeds.pop(next(iter(seeds)))
+            while len(self._videos) > self.max_videos:
+                old, _ = self._videos.popitem(last=False)
+                self._tried.pop(old, None)
+
+
+SEEDS = SeedBank()
+
+
+def estimate_poses(
+    frames: Mapping[int, np.ndarray],
+    video: str | Path | None = None,
+    estimator: MediaPipePose | None = None,
+    load_frames: Callable[[list[int]], dict[int, np.ndarray]] | None = None,
+    n_frames: int | None = None,
+    seed_attempts: int | None = None,
+    seed_step: int = 10,
+    seed_window: int = 300,
+    tries_per_frame: int = 4,
+) -> dict[int, Pose | None]:
+    """The pose in each of `frames` (index -> RGB): detected, else tracked from a seed frame.
+
+    Seeds are the frames among `frames` where detection worked, seeds remembered for `video`,
+    and up to `seed_attempts` more frames of the video (every `seed_step` frames, nearest to the
+    failures first, within `seed_window` frames of them) read through `load_frames`. Each
+    failed frame is tracked from its `tries_per_frame` nearest seeds until one gives a pose.
+    """
+    est = estimator or default_pose_estimator()
+    if seed_attempts is None:
+        from ites_agent.config import get_settings
+
+        seed_attempts = get_settings().perception.pose_seed_attempts
+    out: dict[int, Pose | None] = {}
+    seeds: dict[int, np.ndarray] = SEEDS.seeds(video) if video is not None else {}
+    for i, rgb in sorted(frames.items()):
+        pose = est.detect(rgb)
+        out[i] = pose
+        if pose is not None:
+            seeds[i] = rgb
+        if video is not None:
+            SEEDS.record(video, i, rgb if pose is not None else None)
+    failed = [i for i, p in out.items() if p is None]
+    if not failed:
+        return out
+    near = [s for s in seeds if min(abs(s - f) for f in failed) <= seed_window]
+    if len(near) < tries_per_frame and load_frames is not None and seed_attempts > 0:
+        tried = SEEDS.tried(video) if video is not None else set()
+        tried |= set(frames)
+        lo = max(0, min(failed) - seed_window)
+        hi = max(failed) + seed_window
+        if n_frames is not None:
+            hi = min(hi, n_frames - 1)
+        grid = [g for g in range(lo - lo % seed_step, hi + 1, seed_step) if g not in tried]
+        # spread over the window: the detector works in stretches (when the head dips into
+        # view), so frames next to a failure are no likelier to work than frames further away
+        pick = np.unique(np.linspace(0, len(grid) - 1, min(seed_attempts, len(grid))).round())
+        candidates = [grid[int(k)] for k in pick] if grid else []
+        if candidates:
+            for i, rgb in sorted(load_frames(candidates).items()):
+                found = est.detect(rgb) is not None
+                if found:
+                    seeds[i] = rgb
+                if video is not None:
+                    SEEDS.record(video, i, rgb if found else None)
+    if not seeds:
+        return out
+    # nearest failures first; a tracked frame then seeds the ones after it (the landmark model
+    # re-estimates every frame, so a chain does not accumulate the seed's pose)
+    pending = sorted(failed, key=lambda i: min(abs(s - i) for s in seeds))
+    chain = dict(seeds)
+    for i in pending:
+        for s in sorted(chain, key=lambda s: abs(s - i))[:tries_per_frame]:
+            pose = est.track(chain[s], frames[i])
+            if pose is not None:
+                out[i] = pose
+                chain[i] = frames[i]
+                break
+    return out
+
+
+def pose_problem(pose: Pose, hands: Sequence[Hand]) -> str | None:
+    """Why `pose` cannot be trusted, or None when it is plausible.
+
+    The check is the body's scale against the hands': a person's shoulders are about four
+    palm lengths (wrist to middle knuckle) apart and the torso about five long. When the head is
+    out of view, MediaPipe's model often returns a small skeleton drawn inside the torso, with
+    shoulders two palm lengths apart; such poses give wrong arm directions, so they are refused.
+    Without a detected hand there is nothing to measure the pose against, and it is refused too.
+    """
+    if not hands:
+        return "no hand in view to check the pose against"
+    palm = max(h.size_px for h in hands)
+    shoulders = float(np.linalg.norm(pose.image[L_SHOULDER] - pose.image[R_SHOULDER]))
+    torso = float(np.linalg.norm(
+        (pose.image[L_SHOULDER] + pose.image[R_SHOULDER]) / 2
+        - (pose.image[L_HIP] + pose.image[R_HIP]) / 2
+    ))
+    if shoulders < 2.8 * palm or torso < 3.8 * palm:
+        return (
+            f"the pose found is too small for the hands (shoulders {shoulders / palm:.1f} and "
+            f"torso {torso / palm:.1f} palm lengths; a person's are about 4 and 5): the pose "
+            "model lost the body, which happens when the head is out of view"
+        )
+    return None
+
+
+def wrist_confirmed(pose: Pose, hand: Hand, max_palms: float = 1.0,
+                    max_angle_deg: float = 45.0) -> bool:
+    """Whether the pose's wrist on `hand.side` lies on the hand and its forearm points into it."""
+    elbow = pose.image[R_ELBOW if hand.side == "right" else L_ELBOW]
+    wrist = pose.wrist_px(hand.side)
+    if np.linalg.norm(wrist - hand.image[0]) > max_palms * hand.size_px:
+        return False
+    fore, palm_dir = wrist - elbow, hand.image[9] - hand.image[0]
+    denom = np.linalg.norm(fore) * np.linalg.norm(palm_dir)
+    if denom == 0:
+        return False
+    return float(np.degrees(np.arccos(np.clip(fore @ palm_dir / denom, -1, 1)))) <= max_angle_deg
+
+
+def oriented(pose: Pose, hands: Sequence[Hand]) -> Pose:
+    """`pose` with its sides agreeing with the hands' labels (unmirrored when they disagree)."""
+    return pose.unmirrored() if pose.mirrored_against(hands) else pose

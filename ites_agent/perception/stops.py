@@ -1,0 +1,329 @@
+"""Finding the hand's stops in the motion signal: the paper's method and the robust default.
+
+`method="paper"` (the published baseline): outliers removed (a Hampel filter over one second),
+a 0.5 Hz low-pass (2nd-order Butterworth, forward and backward), and every local minimum is a
+stop; each stop's pause runs between the neighbouring maxima (where the reference cut audio).
+On real demonstrations this over-splits: the cut-off leaves extra minima inside slow movements,
+at pauses within a movement, and in the still stretch after the last movement.
+
+`method="ites"` (the default) decides "still" and "moving" with hysteresis instead of looking
+for minima, in the log of the motion signal, against the level of stillness learnt from the
+recent past (its 25th percentile and spread), so thresholds follow noise, lighting and frame size
+on their own. Every decision is causal: `StillnessTracker` sees one value at a time and is the
+same object the live detector (`streaming.py`) drives, so offline and live agree. A still
+stretch is an instruction pause when movement follows it and the demonstrator speaks in it (the
+instruction of a stop-and-go demonstration is spoken while the hand is still); a dip without
+speech inside a movement is not a pause. Without audio a still stretch must last
+`min_silent_pause_s`. Each pause's stop is its frame of least motion.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ites_agent.config import SegmentationSettings
+
+#: The ites signal's floor (percent of brightness): smaller changes are indistinguishable.
+SIGNAL_FLOOR = 0.002
+
+
+@dataclass(frozen=True)
+class Pause:
+    """A stretch in which the hand is still: frames `start`..`end` inclusive, stop at `stop`."""
+
+    start: int
+    end: int
+    stop: int
+    speech: bool = False
+    """Whether speech overlaps it (False also when no speech signal was given)."""
+    instruction: bool = True
+    """Whether it begins a segment (followed by movement, and with speech or long enough)."""
+
+    @property
+    def frames(self) -> int:
+        return self.end - self.start + 1
+
+
+@dataclass
+class StopDetection:
+    """What a detector found: stops (frames), their pauses, and the curve it looked at."""
+
+    method: str
+    stops: list[int]
+    pauses: list[Pause]
+    """One per stop, in order: the pause the stop lies in."""
+    candidates: list[Pause] = field(default_factory=list)
+    """Every still stretch considered, including rejected ones (for plots and debugging)."""
+    curve: np.ndarray | None = None
+    """The filtered signal the decisions were made on (same units as the input signal)."""
+
+
+# ----------------------------------------------------------------------------- the paper
+
+
+def hampel(signal: np.ndarray, window: int, n_sigmas: float = 3.0) -> np.ndarray:
+    """Values more than `n_sigmas` scaled MADs from their window's median are replaced by it."""
+    from scipy.ndimage import median_filter
+
+    x = np.asarray(signal, dtype=np.float64)
+    window = max(3, window | 1)
+    med = median_filter(x, size=window, mode="nearest")
+    mad = median_filter(np.abs(x - med), size=window, mode="nearest") * 1.4826
+    out = x.copy()
+    bad = np.abs(x - med) > n_sigmas * np.maximum(mad, 1e-12)
+    out[bad] = med[bad]
+    return out
+
+
+def lowpass(signal: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
+    """Zero-phase 2nd-order Butterworth low-pass."""
+    from scipy.signal import butter, filtfilt
+
+    x = np.asarray(signal, dtype=np.float64)
+    nyquist = fps / 2.0
+    if cutoff_hz >= nyquist or len(x) < 10:
+        return x.copy()
+    b, a = butter(2, cutoff_hz / nyquist)
+    return filtfilt(b, a, x, padlen=min(len(x) - 1, 3 * max(len(a), len(b))))
+
+
+def paper_stops(signal: np.ndarray, fps: float, lowpass_hz: float = 0.5) -> StopDetection:
+    """The published method: outliers out, 0.5 Hz low-pass, every local minimum a stop."""
+    from scipy.signal import argrelextrema
+
+    curve = lowpass(hampel(signal, int(round(fps))), fps, lowpass_hz)
+    minima = list(argrelextrema(curve, np.less)[0])
+    maxima = list(argrelextrema(curve, np.greater)[0])
+    pauses = []
+    last = len(curve) - 1
+    for m in minima:
+        before = [x for x in maxima if x < m]
+        after = [x for x in maxima if x > m]
+        pauses.append(
+            Pause(start=int(before[-1]) if before else 0, end=int(after[0]) if after else last, stop=int(m))
+        )
+    return StopDetection("paper", [int(m) for m in minima], pauses, list(pauses), curve)
+
+
+# ----------------------------------------------------------------------------- ites
+
+
+def _odd(n: float) -> int:
+    n = max(1, int(round(n)))
+    return n if n % 2 else n + 1
+
+
+@dataclass(frozen=True)
+class TrackerEvent:
+    """A decision of the tracker: `kind` is "stopped" or "moving"; `frame` is when it happened
+    (not when it was confirmed, which is `decided_at`)."""
+
+    kind: str
+    frame: int
+    decided_at: int
+    pause: Pause | None = None
+    """For "moving": the pause that just ended (stop frame chosen, speech not yet judged)."""
+
+
+class StillnessTracker:
+    """Causal still/moving decisions on the motion signal, one value per frame.
+
+    Each value is turned into log10, median-filtered over `outlier_s` (what is left of overlay
+    flashes), averaged over `smooth_s`, and compared with the stillness level of the last
+    `history_s` seconds: still after `still_confirm_s` below `level + still_margin`, moving
+    after `move_confirm_s` above `level + move_margin` (margins in log10 units, at least the
+    configured minimum and otherwise a multiple of the stillness spread).
+    """
+
+    def __init__(self, fps: float, settings: SegmentationSettings | None = None) -> None:
+        s = settings or SegmentationSettings()
+        self.fps = float(fps)
+        self.s = s
+        self._median_n = _odd(s.outlier_s * fps)
+        self._smooth_n = max(1, int(round(s.smooth_s * fps)))
+        self._still_n = max(1, int(round(s.still_confirm_s * fps)))
+        self._move_n = max(1, int(round(s.move_confirm_s * fps)))
+        self._move_speaking_n = max(self._move_n, int(round(s.move_confirm_speaking_s * fps)))
+        self._history: deque[float] = deque(maxlen=max(10, int(s.history_s * fps)))
+        self._raw: deque[float] = deque(maxlen=self._median_n)
+        self._med: deque[float] = deque(maxlen=self._smooth_n)
+        #: Frames by which `y` lags the input (half the median and half the mean window).
+        self.lag = (self._median_n - 1) // 2 + (self._smooth_n - 1) // 2
+        self.t = -1
+        self.still = False
+        self._count = 0
+        self._pause_start: int | None = None
+        self.curve: list[float] = []
+        self.thresholds: list[tuple[float, float]] = []
+
+    @property
+    def in_pause_since(self) -> int | None:
+        """First frame of the current pause, or None while moving."""
+        return self._pause_start if self.still else None
+
+    def _level(self) -> tuple[float, float]:
+        """(still threshold, moving threshold) from the recent past."""
+        h = np.fromiter(self._history, dtype=np.float64)
+        p5, p25, p90 = np.percentile(h, [5.0, 25.0, 90.0])
+        spread = min(max((p25 - p5) / 0.97, self.s.min_spread), self.s.max_spread)
+        level = min(p25, np.log10(self.s.max_still_level))
+        span = max(p90 - level, 0.0)
+        s = self.s
+        still = level + max(s.still_margin_sigmas * spread, s.min_still_margin, s.still_fraction * span)
+        move = level + max(s.move_margin_sigmas * spread, s.min_move_margin, s.move_fraction * span)
+        return still, move
+
+    def push(self, value: float, speaking: bool = False) -> list[TrackerEvent]:
+        """One motion value (frame `t` = number of values pushed before) and whether someone is
+        speaking now; returns the events decided now. While speaking, leaving a pause needs
+        `move_confirm_speaking_s` of movement: the instruction is spoken with the hand still,
+        so a gesture during it is not the next movement."""
+        self.t += 1
+        t = self.t
+        self._raw.append(float(np.log10(max(value, SIGNAL_FLOOR))))
+        self._med.append(float(np.median(self._raw)))
+        y = float(np.mean(self._med))
+        self._history.append(y)
+        self.curve.append(y)
+        still_thr, move_thr = self._level()
+        self.thresholds.append((still_thr, move_thr))
+        frame = max(0, t - self.lag)  # the frame this smoothed value is about
+        events: list[TrackerEvent] = []
+        if self.still:
+            self._count = self._count + 1 if y > move_thr else 0
+            needed = self._move_speaking_n if speaking else self._move_n
+            if self._count >= needed:
+                end = max(self._pause_start or 0, frame - self._count)
+                pause = self._close(end)
+                self.still, self._count = False, 0
+                events.append(TrackerEvent("moving", end + 1, t, pause))
+        else:
+            self._count = self._count + 1 if y < still_thr else 0
+            if self._count >= self._still_n:
+                start = max(0, frame - self._still_n + 1)
+                if t < self._still_n + self.lag + 1:
+                    start = 0  # still from the first frame: the opening stretch
+                self.still, self._count = True, 0
+                self._pause_start = start
+                events.append(TrackerEvent("stopped", start, t))
+        return events
+
+    def _about(self, start: int, end: int) -> np.ndarray:
+        """The curve's values about frames start..end (value i is about frame i - lag)."""
+        a, b = start + self.lag, end + self.lag + 1
+        return np.asarray(self.curve[a:b], dtype=np.float64)
+
+    def _close(self, end: int) -> Pause:
+        start = self._pause_start or 0
+        stop = start + least_motion(self._about(start, end), self.fps)
+        self._pause_start = None
+        return Pause(start=start, end=end, stop=min(max(stop, start), end))
+
+    def finish(self) -> Pause | None:
+        """End of the stream: the pause still open (the still stretch after the last movement)."""
+        if not self.still:
+            return None
+        end = max(0, self.t)
+        start = self._pause_start or 0
+        stop = start + least_motion(self._about(start, end), self.fps)
+        return Pause(start=start, end=end, stop=min(max(stop, start), end), instruction=False)
+
+
+def least_motion(values: np.ndarray, fps: float) -> int:
+    """Index of the least motion in a pause's curve, smoothed over half a second, away from the
+    edges (where the hand is still settling); the middle of the flattest part on ties."""
+    n = len(values)
+    if n == 0:
+        return 0
+    from scipy.ndimage import uniform_filter1d
+
+    width = max(1, int(round(0.5 * fps)))
+    smooth = uniform_filter1d(np.asarray(values, dtype=np.float64), size=min(width, n), mode="nearest")
+    margin = min(int(round(0.2 * fps)), (n - 1) // 3)
+    core = smooth[margin : n - margin] if n - 2 * margin > 0 else smooth
+    low = np.flatnonzero(core <= core.min() + 1e-9)
+    return int(margin + low[len(low) // 2])
+
+
+def speech_overlap(pause: Pause, speech_frames: list[tuple[float, float]]) -> float:
+    """Frames of speech inside the pause."""
+    total = 0.0
+    for a, b in speech_frames:
+        total += max(0.0, min(b, pause.end + 1) - max(a, pause.start))
+    return total
+
+
+def judge(
+    pause: Pause,
+    fps: float,
+    speech: list[tuple[float, float]] | None,
+    settings: SegmentationSettings,
+) -> Pause:
+    """Whether a closed pause (movement followed it) is an instruction pause."""
+    from dataclasses import replace
+
+    if speech is None:
+        ok = pause.frames >= settings.min_silent_pause_s * fps
+        return replace(pause, speech=False, instruction=ok)
+    frames = [(a * fps, b * fps) for a, b in speech]
+    spoken = speech_overlap(pause, frames) >= settings.min_speech_in_pause_s * fps
+    ok = spoken or pause.frames >= settings.long_silent_pause_s * fps
+    return replace(pause, speech=spoken, instruction=ok and pause.frames >= settings.min_pause_s * fps)
+
+
+def speaking_frames(
+    speech: list[tuple[float, float]] | None, fps: float, n_frames: int
+) -> np.ndarray:
+    """Per frame, whether it lies in a speech interval (all False without speech)."""
+    talking = np.zeros(n_frames, dtype=bool)
+    for a, b in speech or []:
+        talking[max(0, int(np.floor(a * fps))) : max(0, int(np.ceil(b * fps)))] = True
+    return talking
+
+
+def ites_stops(
+    signal: np.ndarray,
+    fps: float,
+    speech: list[tuple[float, float]] | None = None,
+    settings: SegmentationSettings | None = None,
+) -> StopDetection:
+    """The robust default on a whole signal: the causal tracker run over it, then judged."""
+    s = settings or SegmentationSettings()
+    tracker = StillnessTracker(fps, s)
+    talking = speaking_frames(speech, fps, len(signal))
+    closed: list[Pause] = []
+    for value, spoken in zip(signal, talking):
+        for event in tracker.push(float(value), bool(spoken)):
+            if event.kind == "moving" and event.pause is not None:
+                closed.append(event.pause)
+    candidates = [judge(p, fps, speech, s) for p in closed]
+    tail = tracker.finish()
+    if tail is not None:
+        candidates.append(tail)
+    chosen = [p for p in candidates if p.instruction]
+    curve = np.power(10.0, np.asarray(tracker.curve))
+    # the curve lags its frames; move it back so curve[i] is about frame i
+    if tracker.lag:
+        curve = np.concatenate([curve[tracker.lag :], np.repeat(curve[-1:], tracker.lag)])
+    return StopDetection("ites", [p.stop for p in chosen], chosen, candidates, curve)
+
+
+def detect_stops(
+    signal: np.ndarray,
+    fps: float,
+    *,
+    speech: list[tuple[float, float]] | None = None,
+    settings: SegmentationSettings | None = None,
+    method: str | None = None,
+) -> StopDetection:
+    """Stops of a motion signal by the configured method (`speech` in seconds, or None)."""
+    s = settings or SegmentationSettings()
+    chosen = method or s.method
+    if chosen == "paper":
+        return paper_stops(signal, fps, s.lowpass_hz)
+    if chosen == "ites":
+        return ites_stops(signal, fps, speech if s.use_speech else None, s)
+    raise ValueError(f"unknown stop-detection method {chosen!r} (ites or paper)")

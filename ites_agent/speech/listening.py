@@ -1,0 +1,208 @@
+"""Listening for one live turn: wait for speech, take it, end the turn soon after it stops.
+
+Why a turn ends on silence and not on a button: the demonstrator's hands are busy. The end of a
+turn is voice activity (`vad.StreamingVad`) staying below its release threshold for
+`asr.end_of_turn_s` (0.35 s): with silero's 32 ms frames and its own release lag the turn is
+closed within 0.6 s of the end of speech (a test checks it on synthesized speech). A start
+needs 0.15 s of speech, so a click or a cough does not open a turn; 0.5 s of audio from before
+the start is kept, so the first syllable is not cut.
+
+Half duplex: while the agent speaks, its voice must not be heard as the user. `Gate` closes
+the microphone while `HalfDuplex.say` plays and for `asr.echo_tail_s` after it, the microphone
+drops audio while the gate is closed, and the voice detector is reset when it reopens.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Literal
+
+import numpy as np
+
+from ites_agent.speech.vad import VAD_RATE, SpeechStarted, SpeechStopped, StreamingVad
+
+if TYPE_CHECKING:
+    from ites_agent.config import Settings
+    from ites_agent.speech.speakers.base import Speaker
+
+#: Speech must last this long before a turn starts.
+START_S = 0.15
+#: Audio kept from before the detected start.
+PREROLL_S = 0.5
+
+
+class Gate:
+    """Open when the microphone may be heard; thread-safe (the audio callback reads it)."""
+
+    def __init__(self, clock=time.monotonic) -> None:
+        self._clock = clock
+        self._lock = threading.Lock()
+        self._closed = False
+        self._reopen_at = 0.0
+        self.generation = 0
+        """Bumped on every close, so a listener can tell that it missed audio."""
+
+    def close(self) -> None:
+        with self._lock:
+            self._closed = True
+            self.generation += 1
+
+    def open(self, after_s: float = 0.0) -> None:
+        with self._lock:
+            self._closed = False
+            self._reopen_at = self._clock() + max(0.0, after_s)
+
+    def is_open(self) -> bool:
+        with self._lock:
+            return not self._closed and self._clock() >= self._reopen_at
+
+
+@dataclass
+class Utterance:
+    """One turn's speech (16 kHz mono) and where in the stream it lay."""
+
+    samples: np.ndarray
+    sample_rate: int
+    start_s: float
+    """When speech started, in stream seconds."""
+    end_s: float
+    """When speech ended, as voice activity saw it."""
+    detected_s: float
+    """When the end of the turn was decided (stream seconds): `detected_s - end_s` is the
+    end-of-turn delay."""
+    ended_by: Literal["silence", "max_length", "end_of_stream"]
+
+
+class TurnListener:
+    """Feeds 16 kHz chunks to a streaming VAD and cuts out the first complete utterance."""
+
+    def __init__(
+        self,
+        *,
+        end_of_turn_s: float = 0.35,
+        start_s: float = START_S,
+        max_turn_s: float = 20.0,
+        preroll_s: float = PREROLL_S,
+        threshold: float = 0.5,
+        vad: StreamingVad | None = None,
+    ) -> None:
+        self.vad = vad or StreamingVad(VAD_RATE, threshold=threshold, start_s=start_s, stop_s=end_of_turn_s)
+        self.vad.start_s, self.vad.stop_s = start_s, end_of_turn_s
+        self.max_turn_s = max_turn_s
+        self.preroll = int(preroll_s * VAD_RATE)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start listening afresh (after the agent spoke, or for the next turn)."""
+        self.vad.reset()
+        self._base = 0  # stream samples before this turn's first sample kept
+        self._buffer: deque[np.ndarray] = deque()
+        self._buffered = 0
+        self._start: float | None = None
+        self._consumed = 0
+
+    def _keep(self, chunk: np.ndarray) -> None:
+        self._buffer.append(chunk)
+        self._buffered += len(chunk)
+        if self._start is None:  # before speech: keep only the pre-roll
+            while self._buffered - len(self._buffer[0]) >= self.preroll:
+                dropped = self._buffer.popleft()
+                self._buffered -= len(dropped)
+                self._base += len(dropped)
+
+    def _cut(self, start: float, end: float, detected: float, why) -> Utterance:
+        audio = np.concatenate(list(self._buffer)) if self._buffer else np.zeros(0, np.float32)
+        lo = max(0, int(start * VAD_RATE) - self.preroll - self._base)
+        hi = max(lo, int(end * VAD_RATE) - self._base + int(0.1 * VAD_RATE))
+        return Utterance(audio[lo:hi].astype(np.float32), VAD_RATE, start, end, detected, why)
+
+    def feed(self, chunk: np.ndarray) -> Utterance | None:
+        """Process one 16 kHz chunk; the utterance when this chunk completed a turn."""
+        chunk = np.asarray(chunk, dtype=np.float32).reshape(-1)
+        self._keep(chunk)
+        self._consumed += len(chunk)
+        now = self._consumed / VAD_RATE
+        for event in self.vad.push(chunk):
+            if isinstance(event, SpeechStarted) and self._start is None:
+                self._start = event.t
+            elif isinstance(event, SpeechStopped) and self._start is not None:
+                return self._cut(self._start, event.t, now, "silence")
+        if self._start is not None and now - self._start >= self.max_turn_s:
+            return self._cut(self._start, now, now, "max_length")
+        return None
+
+    def finish(self) -> Utterance | None:
+        """The stream ended: the speech so far, if a turn had started."""
+        if self._start is None:
+            return None
+        now = self._consumed / VAD_RATE
+        return self._cut(self._start, now, now, "end_of_stream")
+
+
+def listen(
+    chunks: Iterable[np.ndarray],
+    *,
+    end_of_turn_s: float = 0.35,
+    timeout_s: float | None = 10.0,
+    max_turn_s: float = 20.0,
+    listener: TurnListener | None = None,
+) -> Utterance | None:
+    """The first utterance in a stream of 16 kHz chunks; None when no speech began in time."""
+    turn = listener or TurnListener(end_of_turn_s=end_of_turn_s, max_turn_s=max_turn_s)
+    turn.reset()
+    for chunk in chunks:
+        utterance = turn.feed(chunk)
+        if utterance is not None:
+            return utterance
+        if timeout_s is not None and turn._start is None and turn._consumed / VAD_RATE >= timeout_s:
+            return None
+    return turn.finish()
+
+
+def chunked(samples: np.ndarray, chunk_s: float = 0.032) -> Iterator[np.ndarray]:
+    """A recording as the chunks a microphone would deliver (for files and tests)."""
+    n = max(1, int(chunk_s * VAD_RATE))
+    for i in range(0, len(samples), n):
+        yield samples[i : i + n]
+
+
+class HalfDuplex:
+    """The agent's turn-taking: say something with the microphone gated, then listen.
+
+    `microphone` is a `Microphone` opened with this object's `gate`; `speaker` any Speaker.
+    """
+
+    def __init__(self, microphone, speaker: "Speaker", *, settings: "Settings | None" = None) -> None:
+        from ites_agent.config import get_settings
+
+        self.settings = settings or get_settings()
+        self.microphone = microphone
+        self.speaker = speaker
+        self.gate: Gate = getattr(microphone, "gate", None) or Gate()
+        if getattr(microphone, "gate", None) is None:
+            microphone.gate = self.gate
+        asr = self.settings.asr
+        self.listener = TurnListener(end_of_turn_s=asr.end_of_turn_s, max_turn_s=asr.max_turn_s)
+
+    def say(self, text: str) -> None:
+        """Speak with the microphone closed, reopening it `echo_tail_s` after the voice ends."""
+        self.gate.close()
+        try:
+            self.speaker.speak(text)
+        finally:
+            self.gate.open(after_s=self.settings.asr.echo_tail_s)
+            if hasattr(self.microphone, "drain"):
+                self.microphone.drain()
+
+    def hear(self) -> Utterance | None:
+        """The user's next utterance (None after `listen_timeout_s` of no speech)."""
+        asr = self.settings.asr
+        return listen(
+            self.microphone.chunks(),
+            timeout_s=asr.listen_timeout_s,
+            listener=self.listener,
+        )

@@ -1,0 +1,237 @@
+"""The offline recognizer: faster-whisper with the bundled faster-whisper-base weights.
+
+How one utterance is decoded, and why:
+1. Voice activity (silero) finds the speech; with none there is no decoding at all, because
+   whisper given silence and a prompt tends to recite the prompt.
+2. Only the speech plus `asr.utterance_pad_s` either side is decoded: a pause of three seconds
+   with one second of speech otherwise invites hallucinated tails ("Thank you.").
+3. With domain biasing the decoder gets the short teaching prompt (vocabulary.whisper_prompt),
+   and the leak guard checks the words against the audio; when it drops any, an unprompted pass
+   of the same clip fills their time span. Without biasing one unprompted pass is made.
+Decoding is a beam search at temperature 0 only (deterministic, and temperature fallback only lengthened
+hallucinations on these short clips), with a token budget proportional to the clip's length.
+The model is loaded once per process and folder (`WhisperRecognizer.shared`).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import threading
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ites_agent.errors import EngineUnavailable, ModelFileError
+from ites_agent.speech.recognizers.base import (
+    ASR_RATE,
+    Transcript,
+    Word,
+    empty_transcript,
+    to_asr_rate,
+)
+
+if TYPE_CHECKING:
+    from ites_agent.config import Settings
+
+log = logging.getLogger(__name__)
+
+_models: dict[tuple[str, str, int], object] = {}
+_models_lock = threading.Lock()
+
+
+def load_model(model_dir: Path, compute_type: str = "int8", threads: int = 2):
+    """The faster-whisper model of `model_dir`, loaded once per process (never from a hub)."""
+    key = (str(model_dir), compute_type, int(threads))
+    with _models_lock:
+        if key not in _models:
+            os.environ.setdefault("HF_HUB_OFFLINE", "1")
+            try:
+                from faster_whisper import WhisperModel
+            except ImportError:
+                raise EngineUnavailable(
+                    "faster-whisper is not installed (pip install faster-whisper==1.2.1)"
+                ) from None
+            if not (Path(model_dir) / "model.bin").is_file():
+                raise ModelFileError(f"{model_dir}: no model.bin here; not a whisper model folder")
+            try:
+                _models[key] = WhisperModel(
+                    str(model_dir),
+                    device="cpu",
+                    compute_type=compute_type,
+                    cpu_threads=int(threads),
+                    local_files_only=True,
+                )
+            except (RuntimeError, ValueError, OSError) as exc:
+                raise ModelFileError(f"{model_dir}: whisper cannot load it ({exc})") from None
+        return _models[key]
+
+
+@dataclass
+class Decoding:
+    """One pass of the decoder over a clip: its words (clip time) and mean log-probability."""
+
+    words: list[Word]
+    avg_logprob: float
+    no_speech_prob: float
+
+
+@dataclass
+class WhisperDetails:
+    """What the last `transcribe` did, for benchmarks and logs."""
+
+    prompt: str | None
+    prompted_text: str | None
+    unprompted_text: str | None
+    dropped: list[tuple[str, str]]
+    passes: int
+
+
+class WhisperRecognizer:
+    """faster-whisper-base on the CPU, with the teaching vocabulary as prompt and a leak guard."""
+
+    name = "whisper"
+
+    def __init__(
+        self,
+        model_dir: Path | None = None,
+        *,
+        language: str = "en",
+        compute_type: str = "int8",
+        threads: int = 2,
+        beam_size: int = 5,
+        biasing: bool = True,
+        guard: bool = True,
+        pad_s: float = 0.3,
+        cache_dir: Path | None = None,
+        purpose: str = "instruction",
+    ) -> None:
+        if model_dir is None:
+            from ites_agent.speech.weights import whisper_base_dir
+
+            model_dir = whisper_base_dir(cache_dir)
+        self.model_dir = Path(model_dir)
+        self.model = load_model(self.model_dir, compute_type, threads)
+        self.language = language
+        self.beam_size = beam_size
+        self.biasing = biasing
+        self.guard = guard
+        self.pad_s = pad_s
+        self.purpose = purpose
+        self.last: WhisperDetails | None = None
+
+    @classmethod
+    def shared(cls, settings: "Settings | None" = None, **overrides) -> "WhisperRecognizer":
+        """A recognizer configured from the settings; the model itself is shared per process."""
+        from ites_agent.config import get_settings
+
+        settings = settings or get_settings()
+        asr = settings.asr
+        options = dict(
+            model_dir=asr.whisper_model_dir,
+            language=asr.language,
+            compute_type=asr.whisper_compute_type,
+            threads=asr.whisper_threads,
+            beam_size=asr.whisper_beam_size,
+            biasing=asr.domain_biasing,
+            guard=asr.leak_guard,
+            pad_s=asr.utterance_pad_s,
+            cache_dir=settings.paths.cache_dir,
+        )
+        options.update(overrides)
+        return cls(**options)
+
+    # -- decoding --------------------------------------------------------------------------
+
+    def decode(self, clip: np.ndarray, prompt: str | None) -> Decoding:
+        """One pass at temperature 0 over a 16 kHz clip, with word timestamps."""
+        duration = len(clip) / ASR_RATE
+        segments, _info = self.model.transcribe(
+            clip,
+            language=self.language,
+            beam_size=self.beam_size,
+            temperature=0.0,
+            initial_prompt=prompt,
+            condition_on_previous_text=False,
+            word_timestamps=True,
+            vad_filter=False,
+            max_new_tokens=int(16 + 8 * duration),
+        )
+        words: list[Word] = []
+        logprobs: list[float] = []
+        no_speech: list[float] = []
+        for seg in segments:
+            logprobs.append(seg.avg_logprob)
+            no_speech.append(seg.no_speech_prob)
+            for w in seg.words or []:
+                words.append(Word(w.word, float(w.start), float(w.end), float(w.probability)))
+        return Decoding(
+            words=words,
+            avg_logprob=float(np.mean(logprobs)) if logprobs else -math.inf,
+            no_speech_prob=float(np.max(no_speech)) if no_speech else 1.0,
+        )
+
+    def transcribe(
+        self, samples: np.ndarray, sample_rate: int, *, hints: Sequence[str] = ()
+    ) -> Transcript:
+        from ites_agent.speech import vad
+        from ites_agent.speech.vocabulary import (
+            command_prompt,
+            guard_words,
+            whisper_prompt,
+            words_text,
+        )
+
+        x = to_asr_rate(samples, sample_rate)
+        duration = len(x) / ASR_RATE
+        speech = vad.speech_intervals(x, ASR_RATE) if len(x) else []
+        if not speech:
+            self.last = WhisperDetails(None, None, None, [], 0)
+            return empty_transcript(self.name, duration)
+        lo = max(0.0, speech[0][0] - self.pad_s)
+        hi = min(duration, speech[-1][1] + self.pad_s)
+        clip = x[int(lo * ASR_RATE) : int(hi * ASR_RATE)]
+        clip_speech = [(s - lo, e - lo) for s, e in speech]
+
+        make_prompt = command_prompt if self.purpose == "command" else whisper_prompt
+        prompt = make_prompt(hints) if self.biasing else None
+        first = self.decode(clip, prompt)
+        words, dropped = first.words, []
+        plain: Decoding | None = None
+        passes = 1
+        if self.guard:
+            result = guard_words(first.words, clip_speech)
+            if result.dropped and prompt is not None:
+                plain = self.decode(clip, None)
+                passes = 2
+                result = guard_words(first.words, clip_speech, plain.words)
+            words = result.words
+            dropped = [(w.text.strip(), why) for w, why in result.dropped]
+            if dropped:
+                log.info("leak guard dropped %s", dropped)
+        self.last = WhisperDetails(
+            prompt=prompt,
+            prompted_text=words_text(first.words) if prompt else None,
+            unprompted_text=words_text(plain.words) if plain else (
+                None if prompt else words_text(first.words)
+            ),
+            dropped=dropped,
+            passes=passes,
+        )
+        text = words_text(words)
+        if not text:
+            return empty_transcript(self.name, duration)
+        confidence = math.exp(first.avg_logprob) * (1.0 - first.no_speech_prob)
+        shifted = [Word(w.text.strip(), w.start_s + lo, w.end_s + lo, w.probability) for w in words]
+        return Transcript(
+            text=text,
+            confidence=float(min(1.0, max(0.0, confidence))),
+            start_s=shifted[0].start_s,
+            end_s=shifted[-1].end_s,
+            engine=self.name,
+            words=shifted,
+        )

@@ -1,0 +1,191 @@
+"""The speaker interface: text in, audio out, and playing it when there is somewhere to play.
+
+Why `synthesize` and `speak` are separate: tests, benchmarks and headless runs need the audio
+(to measure it, to feed it to a recognizer) without a sound card, and the listener needs to
+know exactly when the agent's voice is playing so that it does not hear it as the user
+(`listening.HalfDuplex` gates the microphone around `speak`). `make_speaker` picks the engine
+from the settings and falls back piper -> espeak-ng -> none when one cannot run here, saying so.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import TYPE_CHECKING, Protocol, runtime_checkable
+
+import numpy as np
+
+from ites_agent.errors import DeviceNotFound, EngineUnavailable
+
+if TYPE_CHECKING:
+    from ites_agent.config import Settings
+
+log = logging.getLogger(__name__)
+
+
+@runtime_checkable
+class Speaker(Protocol):
+    """A voice for the agent."""
+
+    name: str
+
+    def synthesize(self, text: str) -> tuple[np.ndarray, int]:
+        """Mono float32 samples in [-1, 1] and their rate."""
+        ...
+
+    def speak(self, text: str) -> None:
+        """Say `text` through the output device (blocking), or only synthesize and log it."""
+        ...
+
+
+def _sounddevice():
+    """sounddevice, or None when PortAudio is missing (then nothing can play or record)."""
+    try:
+        import sounddevice
+    except (ImportError, OSError):  # OSError: libportaudio2 is not installed
+        return None
+    return sounddevice
+
+
+def has_output_device(device: str | int | None = None) -> bool:
+    """Whether something can play sound here (a named device, or the default one)."""
+    sd = _sounddevice()
+    if sd is None:
+        return False
+    try:
+        if device is None:
+            sd.query_devices(kind="output")
+        else:
+            find_output(device)
+        return True
+    except (ValueError, sd.PortAudioError, DeviceNotFound):
+        return False
+
+
+def find_output(device: str | int) -> int:
+    """Index of the output device named (in part) or numbered `device`."""
+    sd = _sounddevice()
+    outputs = [] if sd is None else [
+        (i, d) for i, d in enumerate(sd.query_devices()) if d["max_output_channels"] > 0
+    ]
+    for i, d in outputs:
+        if str(device) == str(i) or str(device).lower() in d["name"].lower():
+            return i
+    raise DeviceNotFound(
+        f"no output device matches {device!r} (found: {', '.join(d['name'] for _, d in outputs) or 'none'})"
+    )
+
+
+def play(samples: np.ndarray, sample_rate: int, device: str | int | None = None) -> bool:
+    """Play and wait until done; False (and nothing played) when there is no output device."""
+    if len(samples) == 0 or not has_output_device(device):
+        return False
+    sd = _sounddevice()
+    index = None if device is None else find_output(device)
+    try:
+        sd.play(np.asarray(samples, dtype=np.float32), int(sample_rate), device=index, blocking=True)
+    except sd.PortAudioError as exc:
+        log.warning("could not play sound (%s)", exc)
+        return False
+    return True
+
+
+class SpeakerBase:
+    """`speak` = `synthesize` + `play`; engines implement `synthesize`."""
+
+    name = "base"
+    output_device: str | int | None = None
+
+    def synthesize(self, text: str) -> tuple[np.ndarray, int]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def speak(self, text: str) -> None:
+        samples, rate = self.synthesize(text)
+        if not play(samples, rate, self.output_device):
+            log.info("(no output device) %s would say: %s", self.name, text)
+
+
+class FallbackSpeaker(SpeakerBase):
+    """The configured voice, and an offline one after its first failure (logged once)."""
+
+    def __init__(self, primary: Speaker, fallback_factory) -> None:
+        self.primary = primary
+        self._fallback_factory = fallback_factory
+        self._fallback: Speaker | None = None
+        self.fallback_reason: str | None = None
+
+    @property
+    def name(self) -> str:  # type: ignore[override]
+        if self.fallback_reason is None:
+            return self.primary.name
+        return f"{self.fallback.name} (fallback from {self.primary.name})"
+
+    @property
+    def fallback(self) -> Speaker:
+        if self._fallback is None:
+            self._fallback = self._fallback_factory()
+        return self._fallback
+
+    def synthesize(self, text: str) -> tuple[np.ndarray, int]:
+        if self.fallback_reason is None:
+            try:
+                return self.primary.synthesize(text)
+            except EngineUnavailable as exc:
+                from ites_agent.config import redact
+
+                self.fallback_reason = redact(str(exc))
+                log.warning("%s failed (%s); speaking with %s instead",
+                            self.primary.name, self.fallback_reason, self.fallback.name)
+        return self.fallback.synthesize(text)
+
+    def speak(self, text: str) -> None:
+        samples, rate = self.synthesize(text)
+        device = getattr(self.primary, "output_device", None)
+        if not play(samples, rate, device):
+            log.info("(no output device) %s would say: %s", self.name, text)
+
+
+def _offline_speaker(settings: "Settings", first: str = "piper") -> Speaker:
+    """piper, else espeak-ng, else none: the first that can run here."""
+    chain = ["piper", "espeak", "none"]
+    chain = chain[chain.index(first):]
+    for engine in chain:
+        try:
+            return _build(engine, settings)
+        except EngineUnavailable as exc:
+            log.warning("speaker %s cannot run here (%s)", engine, exc)
+    raise AssertionError("the none speaker always builds")  # pragma: no cover
+
+
+def _build(engine: str, settings: "Settings") -> Speaker:
+    tts = settings.tts
+    if engine == "piper":
+        from ites_agent.speech.speakers.piper import PiperSpeaker
+
+        return PiperSpeaker(voice=tts.voice, output_device=tts.output_device)
+    if engine == "espeak":
+        from ites_agent.speech.speakers.espeak import EspeakSpeaker
+
+        return EspeakSpeaker(voice=tts.voice or "en-us", output_device=tts.output_device)
+    if engine == "azure":
+        from ites_agent.speech.speakers.azure import AzureSpeaker
+
+        return AzureSpeaker(settings)
+    from ites_agent.speech.speakers.none import NoneSpeaker
+
+    return NoneSpeaker()
+
+
+def make_speaker(settings: "Settings | None" = None) -> Speaker:
+    """The voice the settings ask for; Azure falls back to piper, piper to espeak-ng, to none."""
+    from ites_agent.config import get_settings
+
+    settings = settings or get_settings()
+    engine = settings.tts.engine
+    if engine == "none":
+        return _build("none", settings)
+    if engine == "azure":
+        if not settings.azure.configured:
+            log.warning("tts.engine = azure but no Azure key and region are set; using piper")
+            return _offline_speaker(settings)
+        return FallbackSpeaker(_build("azure", settings), lambda: _offline_speaker(settings))
+    return _offline_speaker(settings, first=engine)

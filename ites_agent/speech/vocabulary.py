@@ -1,0 +1,217 @@
+"""The teaching vocabulary the recognizers are biased toward, and the guard against its leaks.
+
+Why: on the demonstrators' accented speech plain whisper-base hears "Move your hand here" as
+"We'll be your hand here" and "Place the spam" as "Play system"; an `initial_prompt` naming the
+task verbs and the scene's objects fixes most of them. But whisper also copies prompt words that
+were never said ("Grasp, pick juice" for "Grasp the juice", "Grasp, pick up. Grasp, pick up."
+for a short mumble). So the prompt is kept short (the core verbs of a grasp-manipulation-release
+demonstration plus up to a few object names), and `guard_words` checks every word of the
+prompted pass against the audio: a word must occupy real time (leaked words get zero-length
+alignments), lie inside the speech that voice activity found, and not be a loop repeating the
+words before it. Dropped words are replaced by what an unprompted pass heard in the same time
+span, so a leak becomes the plain recognizer's reading there instead of a hole.
+
+Azure takes the same phrases as a phrase list, which only boosts and cannot insert text, so it
+gets the whole catalogue's verbs.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+
+from ites_agent.speech.recognizers.base import Word
+
+#: The verbs of a grasp-manipulation-release demonstration, in the order a demonstration says them.
+CORE_VERBS: tuple[str, ...] = ("grasp", "pick up", "bring", "move", "place", "release")
+#: What the demonstrator says for a hand approach or retreat with no object.
+HAND_PHRASE = "move your hand here"
+#: Every task's typical words (DESIGN.md section 3); for phrase lists, which cannot leak.
+TASK_PHRASES: tuple[str, ...] = (
+    "grasp", "grab", "take hold of", "release", "let go", "pick up", "lift", "bring", "carry",
+    "move", "place", "put down", "set down", "open the drawer", "close the drawer",
+    "slide open", "slide shut", "open the door", "close the door", "open the fridge",
+    "close the fridge", "open the lid", "close the lid", "wipe", "clean", "scrub", "peel",
+    "pour", "hold", "cut", "slice", "chop", HAND_PHRASE,
+)
+#: The short replies the agent listens for while reviewing (see also prompts/ for the wording).
+COMMAND_PHRASES: tuple[str, ...] = (
+    "yes", "no", "okay", "correct", "right", "wrong", "ignore", "ignore it", "keep it",
+    "merge", "merge them", "merge with the previous one", "merge with the next one", "undo",
+    "help", "redo", "again", "stop", "that's all", "next", "repeat", "save",
+)
+#: At most this many scene object names go into whisper's prompt (a long prompt leaks more).
+MAX_PROMPT_OBJECTS = 3
+
+_WORD_RE = re.compile(r"[a-z0-9']+")
+
+
+def normalize(text: str) -> list[str]:
+    """Lower-case word tokens without punctuation (for comparisons and word error rate)."""
+    return _WORD_RE.findall(text.lower())
+
+
+def _clean_hints(hints: Iterable[str]) -> list[str]:
+    seen: list[str] = []
+    for hint in hints:
+        h = " ".join(normalize(str(hint)))
+        if h and h not in seen:
+            seen.append(h)
+    return seen
+
+
+def whisper_prompt(hints: Sequence[str] = ()) -> str:
+    """The short prompt: the hand phrase, the core verbs, and up to three object names.
+
+    Written as one instruction-like sentence ("...; grasp, pick up, ... the juice.") because
+    whisper's prompt is a previous-text context: it biases toward the words and the style.
+    """
+    objects = _clean_hints(hints)[:MAX_PROMPT_OBJECTS]
+    target = " or ".join(f"the {o}" for o in objects) if objects else "the object"
+    return f"Move your hand here; {', '.join(CORE_VERBS)} {target}."
+
+
+def command_prompt(hints: Sequence[str] = ()) -> str:
+    """The prompt for short review replies (yes/no, ignore, merge, a task name)."""
+    return "Yes. No. Ignore segment two. Merge two and three. Step two is grasping. Undo. That's all."
+
+
+def phrase_list(hints: Sequence[str] = (), *, purpose: str = "instruction") -> list[str]:
+    """Phrases for an engine whose biasing cannot insert words (Azure's phrase list)."""
+    base = COMMAND_PHRASES if purpose == "command" else TASK_PHRASES
+    return list(dict.fromkeys([*base, *_clean_hints(hints)]))
+
+
+def prompt_words(prompt: str) -> set[str]:
+    """The word tokens of a prompt (for counting leaks)."""
+    return set(normalize(prompt))
+
+
+# ----------------------------------------------------------------------------- the guard
+
+#: A word whose alignment is shorter than this has no audio behind it.
+MIN_WORD_S = 0.04
+#: Speech intervals are widened by this much before asking whether a word lies inside.
+SPEECH_PAD_S = 0.15
+#: At least this share of a word's span, or this many seconds of it, must lie inside speech.
+MIN_INSIDE = 0.5
+MIN_INSIDE_S = 0.08
+
+
+@dataclass
+class GuardResult:
+    """The words kept, and what was dropped or filled in and why (for logs and benchmarks)."""
+
+    words: list[Word]
+    dropped: list[tuple[Word, str]] = field(default_factory=list)
+    filled: list[Word] = field(default_factory=list)
+
+    @property
+    def text(self) -> str:
+        return words_text(self.words)
+
+
+def words_text(words: Sequence[Word]) -> str:
+    """Words back to text (whisper's words carry their own leading space and punctuation)."""
+    return "".join(w.text if w.text.startswith(" ") else " " + w.text for w in words).strip()
+
+
+def _inside(word: Word, speech: Sequence[tuple[float, float]]) -> bool:
+    """Whether the word overlaps the (padded) speech enough to have been said there.
+
+    Either half its span or `MIN_INSIDE_S` of it: whisper stretches the first word of a clip
+    back over the leading silence, so a share alone would drop real first words.
+    """
+    span = word.end_s - word.start_s
+    if span <= 0:
+        return False
+    inside = 0.0
+    for s, e in speech:
+        lo, hi = max(word.start_s, s - SPEECH_PAD_S), min(word.end_s, e + SPEECH_PAD_S)
+        inside += max(0.0, hi - lo)
+    return inside >= MIN_INSIDE_S or inside / span >= MIN_INSIDE
+
+
+def _loop_starts(tokens: Sequence[str], min_len: int = 2) -> set[int]:
+    """Indices of tokens that repeat the run of tokens right before them (a decoding loop)."""
+    repeated: set[int] = set()
+    n = len(tokens)
+    for size in range(min_len, n // 2 + 1):
+        i = size
+        while i + size <= n:
+            if tokens[i : i + size] == tokens[i - size : i] and i not in repeated:
+                repeated.update(range(i, i + size))
+                i += size
+            else:
+                i += 1
+    return repeated
+
+
+def suspicious_words(
+    words: Sequence[Word], speech: Sequence[tuple[float, float]]
+) -> list[tuple[int, str]]:
+    """(index, reason) of words with no audio behind them."""
+    out: list[tuple[int, str]] = []
+    tokens = [" ".join(normalize(w.text)) for w in words]
+    loops = _loop_starts(tokens)
+    for i, w in enumerate(words):
+        if not normalize(w.text):
+            continue  # punctuation only: removed by the caller, not a leak
+        if w.end_s - w.start_s < MIN_WORD_S:
+            out.append((i, "zero-length alignment"))
+        elif speech and not _inside(w, speech):
+            out.append((i, "outside the speech"))
+        elif i in loops:
+            out.append((i, "repeats the words before it"))
+    return out
+
+
+def guard_words(
+    prompted: Sequence[Word],
+    speech: Sequence[tuple[float, float]],
+    unprompted: Sequence[Word] | None = None,
+) -> GuardResult:
+    """Keep the prompted words the audio supports; fill dropped spans from the unprompted pass.
+
+    A gap left by dropped words (between the kept neighbours' times) takes the unprompted words
+    whose middle lies in it, as long as they are themselves supported by the audio.
+    """
+    prompted = [w for w in prompted if normalize(w.text)]  # stray punctuation: no word at all
+    bad = dict(suspicious_words(prompted, speech))
+    if not bad:
+        return GuardResult(list(prompted))
+    kept = [w for i, w in enumerate(prompted) if i not in bad]
+    result = GuardResult(kept, dropped=[(prompted[i], r) for i, r in sorted(bad.items())])
+    if not unprompted:
+        return result
+    unprompted = [w for w in unprompted if normalize(w.text)]
+    plain_bad = dict(suspicious_words(unprompted, speech))
+    plain_ok = [w for i, w in enumerate(unprompted) if i not in plain_bad]
+    # Gaps: for each run of dropped words, the time between the kept neighbours.
+    gaps: list[tuple[float, float, int]] = []  # (lo, hi, insert position in kept)
+    pos = 0
+    i = 0
+    while i < len(prompted):
+        if i in bad:
+            j = i
+            while j < len(prompted) and j in bad:
+                j += 1
+            lo = kept[pos - 1].end_s if pos > 0 else float("-inf")
+            hi = prompted[j].start_s if j < len(prompted) else float("inf")
+            gaps.append((lo, hi, pos))
+            i = j
+        else:
+            pos += 1
+            i += 1
+    merged = list(kept)
+    shift = 0
+    for lo, hi, at in gaps:
+        fill = [w for w in plain_ok if lo - 1e-3 <= (w.start_s + w.end_s) / 2 <= hi + 1e-3]
+        if not fill:
+            continue
+        merged[at + shift : at + shift] = fill
+        shift += len(fill)
+        result.filled.extend(fill)
+    result.words = merged
+    return result

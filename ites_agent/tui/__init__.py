@@ -1,0 +1,1 @@
+"""The Textual app: teaching, review and task screens driving the dialogue manager."""

@@ -1,0 +1,462 @@
+"""The ITES Textual app: the teaching, review and task screens around one dialogue manager.
+
+Why this shape (after Posting and Harlequin): the app owns the session and the
+`DialogueManager`; screens only show the app's state and turn keys and typed lines into
+events (`reply`, `press_command`, `give_command`). Every action the manager answers with is
+carried out in `perform`: a `Say` goes to the conversation log (and to the speaker when
+voice is on), a `Show` brings a screen forward, and `Run`/`Emit` jobs (stage 1, task
+recognition, stage 2) run in `@work(thread=True)` workers that report back with messages, so
+the screen never waits on a model. Works in 80x24 and larger, with 256 colours, keys only:
+letters on the review and task screens, ctrl+letter keys everywhere (never ctrl+enter).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from textual import work
+from textual.app import App
+from textual.binding import Binding
+from textual.css.query import NoMatches
+from textual.message import Message
+
+from ites_agent.config import Settings, get_settings
+from ites_agent.dialogue.actions import Action, Emit, Finish, Listen, Run, Save, Say, Show
+from ites_agent.dialogue.events import (
+    CommandGiven,
+    Event,
+    JobDone,
+    KeyPressed,
+    Started,
+    UtteranceHeard,
+)
+from ites_agent.dialogue.manager import DialogueManager, Turn
+from ites_agent.dialogue.prompts import Prompts
+from ites_agent.errors import ItesError
+from ites_agent.session import Session
+from ites_agent.tui.formatting import short_path
+from ites_agent.tui.screens.review_screen import ReviewScreen
+from ites_agent.tui.screens.task_screen import TaskScreen
+from ites_agent.tui.screens.teach_screen import TeachScreen
+
+Executor = Callable[..., JobDone]
+
+
+class JobFinished(Message):
+    """A pipeline job finished in its worker."""
+
+    def __init__(self, event: JobDone) -> None:
+        super().__init__()
+        self.event = event
+
+
+class SessionOpened(Message):
+    """The session for a recorded demonstration was created (or failed: `error`)."""
+
+    def __init__(self, session: Session | None, error: str | None = None) -> None:
+        super().__init__()
+        self.session = session
+        self.error = error
+
+
+class ProgressUpdate(Message):
+    """A long job advanced."""
+
+    def __init__(self, stage: str, done: int, total: int) -> None:
+        super().__init__()
+        self.stage, self.done, self.total = stage, done, total
+
+
+class FramesLoaded(Message):
+    """Preview thumbnails of the segments' first and last frames are ready."""
+
+
+class Heard(Message):
+    """Push-to-talk: a reply was recognized (or `error` says why not)."""
+
+    def __init__(self, event: UtteranceHeard | None, error: str | None = None) -> None:
+        super().__init__()
+        self.event = event
+        self.error = error
+
+
+class MotionSample(Message):
+    """Live teaching: the motion value of the newest frame, for the meter."""
+
+    def __init__(self, value: float) -> None:
+        super().__init__()
+        self.value = value
+
+
+def _default_executor(action: Action, session: Session, settings: Settings,
+                      progress: Callable[[str, int, int], None] | None = None) -> JobDone:
+    from ites_agent.dialogue.jobs import run_job
+
+    return run_job(action, session, settings, progress=progress)
+
+
+class ItesApp(App):
+    """Teach, review and encode a demonstration."""
+
+    CSS_PATH = "ites.tcss"
+    TITLE = "ITES"
+    ENABLE_COMMAND_PALETTE = False
+    MODES = {"teach": TeachScreen, "review": ReviewScreen, "tasks": TaskScreen}
+    BINDINGS = [
+        Binding("ctrl+o", "show_view('teach')", "teach"),
+        Binding("ctrl+r", "show_view('review')", "review"),
+        Binding("ctrl+t", "show_view('tasks')", "tasks"),
+        Binding("ctrl+g", "talk", "talk"),
+        Binding("ctrl+q", "quit", "quit"),
+    ]
+
+    def __init__(
+        self,
+        session: Session | None = None,
+        video: Path | None = None,
+        output: Path | None = None,
+        settings: Settings | None = None,
+        start_view: str = "teach",
+        speak: bool = False,
+        executor: Executor | None = None,
+        parse: Callable[[str], Any] | None = None,
+        cursor_blink: bool = True,
+        load_frames: bool = True,
+        warm: bool = True,
+    ) -> None:
+        super().__init__()
+        self.session = session
+        self.video = Path(video) if video else None
+        self.output = Path(output) if output else None
+        self.settings = settings or get_settings()
+        self.start_view = start_view
+        self.speak_enabled = speak
+        self.executor = executor or _default_executor
+        self.parse = parse
+        self.cursor_blink = cursor_blink
+        self.load_frames = load_frames
+        self.warm = warm
+        self.manager: DialogueManager | None = None
+        self.prompts = Prompts.load(Path(self.settings.paths.prompts_dir) / "dialogue.toml")
+        self.progress: tuple[str, int, int] | None = None
+        self.focus_segment: int | None = None
+        self.listening: Listen | None = None
+        self.status: str = ""
+        self.last_latency_s: float | None = None
+        self._view = start_view
+        self._thumbs: dict[int, np.ndarray] = {}
+        self._model_cache: tuple[str, float, Any] | None = None
+        self._speaker: Any = None
+        self._log = None
+
+    # -- start -----------------------------------------------------------------------------
+
+    async def on_mount(self) -> None:
+        await self.switch_mode(self.start_view)
+        if self.session is not None:
+            self._begin()
+        elif self.video is not None:
+            self.status = f"opening {self.video.name}..."
+            self.open_video(self.video)
+        else:
+            self.status = "no session"
+
+    @work(thread=True, exclusive=True, group="open")
+    def open_video(self, video: Path) -> None:
+        """Check the video and create its session (probing decodes it: a second or two)."""
+        from ites_agent.pipeline import open_or_create_session
+
+        try:
+            session = open_or_create_session(video=video, settings=self.settings)
+        except ItesError as exc:
+            self.post_message(SessionOpened(None, str(exc)))
+            return
+        self.post_message(SessionOpened(session))
+
+    def on_session_opened(self, message: SessionOpened) -> None:
+        if message.error:
+            self.status = message.error
+            self.notify(message.error, severity="error", timeout=30)
+            self.sync_screen()
+            return
+        self.session = message.session
+        self._begin()
+
+    def _begin(self) -> None:
+        from ites_agent.dialogue.script import DialogueLog
+
+        assert self.session is not None
+        self.manager = DialogueManager(self.session, prompts=self.prompts, output=self.output,
+                                       parse=self.parse)
+        self._log = DialogueLog(self.session.path("dialogue.jsonl"), append=True)
+        if self.load_frames:
+            self.load_thumbnails()
+        if self.warm:
+            self.warm_up()
+        self.dispatch(Started())
+
+    @work(thread=True, exclusive=True, group="warm")
+    def warm_up(self) -> None:
+        """Load the language models while the user reads the first question."""
+        from ites_agent.dialogue.jobs import warm_up
+
+        try:
+            warm_up(self.settings)
+        except ItesError as exc:
+            self.call_from_thread(self.notify, str(exc), severity="error", timeout=20)
+
+    # -- the dialogue ----------------------------------------------------------------------
+
+    def dispatch(self, event: Event) -> None:
+        """Hand one event to the manager and carry out what it answers."""
+        if self.manager is None:
+            return
+        self.perform(self.manager.handle(event))
+
+    def perform(self, actions: list[Action]) -> None:
+        """Carry out the manager's actions, then redraw."""
+        for action in actions:
+            if isinstance(action, Say):
+                if self.speak_enabled:
+                    self.say_aloud(action.text)
+            elif isinstance(action, Show):
+                self.focus_segment = action.segment
+                if action.view != self._view:
+                    self._view = action.view
+                    self.switch_mode(action.view)
+            elif isinstance(action, Listen):
+                self.listening = action
+            elif isinstance(action, (Run, Emit)):
+                self.progress = ("working", 0, 0)
+                self.run_job(action)
+            elif isinstance(action, Finish):
+                if action.code == 0:
+                    self.notify(f"task model written: {action.path}", timeout=8)
+                else:
+                    self.notify("; ".join(action.messages) or "failed", severity="error",
+                                timeout=15)
+            elif isinstance(action, Save):
+                pass  # the session is saved already; the redraw below shows it
+        if self._log is not None and self.manager is not None:
+            self._log.write_new(self.manager.turns)
+        self.sync_screen()
+
+    def reply(self, text: str) -> None:
+        """A typed answer."""
+        if text.strip():
+            self.dispatch(UtteranceHeard(text, confidence=1.0, via="typed"))
+
+    def press_command(self, key: str, segment: int | None) -> None:
+        """A command key on the review screen, acting on `segment`."""
+        self.dispatch(KeyPressed(key, segment))
+
+    def give_command(self, intent: str, **fields: Any) -> None:
+        """A command a screen built (inline edit, task picker, save)."""
+        self.dispatch(CommandGiven(intent, **fields))
+
+    def feed(self, event: Event) -> None:
+        """For live drivers in other threads: deliver an event on the UI thread."""
+        self.call_from_thread(self.dispatch, event)
+
+    # -- workers ---------------------------------------------------------------------------
+
+    @work(thread=True, exclusive=True, group="job")
+    def run_job(self, action: Action) -> None:
+        """Pipeline work off the UI thread; the result comes back as a message."""
+        assert self.session is not None
+
+        def progress(stage: str, done: int, total: int) -> None:
+            self.post_message(ProgressUpdate(stage, done, total))
+
+        try:
+            event = self.executor(action, self.session, self.settings, progress=progress)
+        except ItesError as exc:  # an executor that raises instead of reporting
+            job = action.job if isinstance(action, Run) else "stage2"
+            event = JobDone(job=job, error=str(exc))
+        self.post_message(JobFinished(event))
+
+    def on_job_finished(self, message: JobFinished) -> None:
+        self.progress = None
+        self._model_cache = None
+        if message.event.job == "stage1":
+            self.load_thumbnails()
+        self.dispatch(message.event)
+
+    def on_progress_update(self, message: ProgressUpdate) -> None:
+        self.progress = (message.stage, message.done, message.total)
+        self.sync_screen()
+
+    @work(thread=True, exclusive=True, group="frames")
+    def load_thumbnails(self) -> None:
+        """Decode the segments' first and last frames once (one sequential pass)."""
+        from ites_agent import media
+        from ites_agent.tui.widgets.frame_preview import thumbnail
+
+        session = self.session
+        if session is None or not session.state.segments or not session.state.inputs.video:
+            return
+        wanted = sorted({f for s in session.state.segments for f in (s.start_frame, s.end_frame)}
+                        - set(self._thumbs))
+        if not wanted:
+            return
+        try:
+            frames = media.read_frames(session.state.inputs.video, wanted)
+        except ItesError:
+            return
+        for index, frame in frames.items():
+            self._thumbs[index] = thumbnail(frame)
+        self.post_message(FramesLoaded())
+
+    def on_frames_loaded(self, message: FramesLoaded) -> None:
+        if isinstance(self.screen, ReviewScreen):
+            self.screen.update_preview()
+
+    @work(thread=True, group="speak")
+    def say_aloud(self, text: str) -> None:
+        """Speak with the configured voice (one utterance at a time)."""
+        from ites_agent.dialogue.voice import make_speaker_or_none
+
+        try:
+            if self._speaker is None:
+                self._speaker = make_speaker_or_none(self.settings) or False
+            if self._speaker:
+                self._speaker.speak(text)
+        except ItesError as exc:
+            self.speak_enabled = False
+            self.call_from_thread(self.notify, f"voice off: {exc}", severity="warning")
+
+    def action_talk(self) -> None:
+        """Push-to-talk: listen for one reply through the microphone."""
+        if self.manager is None or self.listening is None:
+            return
+        self.status = "listening..."
+        self.sync_screen()
+        self.listen_once(self.listening)
+
+    @work(thread=True, exclusive=True, group="talk")
+    def listen_once(self, listen: Listen) -> None:
+        """One spoken reply: microphone, end of turn by voice activity, recognizer."""
+        from ites_agent.dialogue.voice import MicrophoneSource, Recognizers, TurnListener
+
+        try:
+            mic = MicrophoneSource(self.settings)
+            try:
+                heard = TurnListener(mic).listen()
+            finally:
+                mic.close()
+            if heard is None:
+                self.post_message(Heard(None, "I did not hear anything"))
+                return
+            event = Recognizers(self.settings).hear(heard.samples, listen)
+        except ItesError as exc:
+            self.post_message(Heard(None, str(exc)))
+            return
+        self.post_message(Heard(event))
+
+    def on_heard(self, message: Heard) -> None:
+        self.status = ""
+        if message.error:
+            self.notify(message.error, severity="warning")
+            self.sync_screen()
+            return
+        assert message.event is not None
+        self.dispatch(message.event)
+
+    def on_motion_sample(self, message: MotionSample) -> None:
+        from ites_agent.tui.widgets.motion_meter import MotionMeter
+
+        if isinstance(self.screen, TeachScreen):
+            self.screen.query_one(MotionMeter).push(message.value)
+
+    # -- what screens read -----------------------------------------------------------------
+
+    def sync_screen(self) -> None:
+        """Redraw the screen in front from the app's state."""
+        started = time.perf_counter()
+        screen = self.screen
+        if hasattr(screen, "sync"):
+            try:
+                screen.sync()
+            except NoMatches:  # a screen still composing draws itself when mounted
+                pass
+        self.last_latency_s = time.perf_counter() - started
+
+    def action_show_view(self, view: str) -> None:
+        """Bring a screen forward (ctrl+o teach, ctrl+r review, ctrl+t tasks)."""
+        if view != self._view:
+            self._view = view
+            self.switch_mode(view)
+
+    def turns(self) -> list[Turn]:
+        """The dialogue so far."""
+        return self.manager.turns if self.manager else []
+
+    def now_text(self) -> str:
+        """What the user should do now: the open question, or what the agent is doing."""
+        if self.status:
+            return self.status
+        m = self.manager
+        if m is None:
+            return "Starting..."
+        if m.job is not None:
+            stage = self.progress[0] if self.progress else m.job
+            if self.progress and self.progress[2]:
+                stage += f" {self.progress[1]}/{self.progress[2]}"
+            return f"Working ({m.job}): {stage}..."
+        if m.question is not None:
+            return m.question.text
+        agent = [t for t in m.turns if t.speaker == "agent"]
+        return agent[-1].text if agent else ""
+
+    def title_line(self) -> str:
+        """Session, video and segment count for the top line."""
+        if self.session is None:
+            return "ITES" + (f" · {self.video.name}" if self.video else "")
+        video = Path(self.session.state.inputs.video or "").name or "-"
+        n = len(self.session.state.segments)
+        kept = len(self.session.kept_segments())
+        return f"ITES · {video} · session {self.session.root.name} · {n} segments, {kept} kept"
+
+    def thumbnail(self, frame: int) -> np.ndarray | None:
+        """The preview picture of `frame`, when loaded."""
+        return self._thumbs.get(frame)
+
+    def taskmodel_path(self) -> Path | None:
+        """The task model written for this session, if any."""
+        if self.session is None or not self.session.state.taskmodel_file:
+            return None
+        return Path(self.session.state.taskmodel_file)
+
+    def task_model(self):
+        """The written task model (read once per change of the file), or None."""
+        from ites_agent.taskmodel import read
+
+        path = self.taskmodel_path()
+        if path is None or not path.is_file():
+            return None
+        stamp = path.stat().st_mtime
+        if self._model_cache and self._model_cache[:2] == (str(path), stamp):
+            return self._model_cache[2]
+        try:
+            model = read(path)
+        except ItesError:
+            return None
+        self._model_cache = (str(path), stamp, model)
+        return model
+
+    def warnings(self) -> list[str]:
+        """The sequence warnings of the last recognition."""
+        return list(self.manager.warnings) if self.manager else []
+
+    def task_name(self, label: str | None) -> str:
+        """How a task label reads."""
+        return self.prompts.task_name(label)
+
+    def save_question(self) -> str:
+        """The confirmation asked before writing the task model."""
+        target = self.output or (self.session.path("taskmodel.json") if self.session else "")
+        return f"Write the task model to {short_path(target)}?"

@@ -1,0 +1,76 @@
+"""The teaching screen: what to do now, the motion meter, the steps heard, the conversation.
+
+Replies are typed into the line at the bottom (enter sends) or spoken with the push-to-talk
+key; ctrl+r opens the review, ctrl+t the task model.
+"""
+
+from __future__ import annotations
+
+from textual.app import ComposeResult
+from textual.containers import Horizontal, Vertical
+from textual.screen import Screen
+from textual.widgets import DataTable, Input, Label, ProgressBar, Static
+
+from ites_agent.tui.widgets.conversation import ConversationLog
+from ites_agent.tui.widgets.key_bar import KeyBar
+from ites_agent.tui.widgets.motion_meter import MotionMeter
+
+
+class TeachScreen(Screen):
+    """Stop-and-go teaching, and stage 1 working on a recorded demonstration."""
+
+    def compose(self) -> ComposeResult:
+        yield Static("", id="title")
+        yield Static("Starting...", id="now")
+        with Horizontal(id="progress-row"):
+            yield MotionMeter(id="meter")
+            yield ProgressBar(total=None, show_eta=False, id="progress")
+        with Horizontal(id="teach-body"):
+            with Vertical(id="steps-pane"):
+                yield Label("steps heard", classes="pane-title")
+                yield DataTable(id="steps", cursor_type="row", show_cursor=False)
+            with Vertical(id="log-pane"):
+                yield Label("conversation", classes="pane-title")
+                yield ConversationLog(id="log")
+        yield Input(placeholder="type your answer, enter sends", id="reply", compact=True)
+        yield KeyBar()
+
+    def on_mount(self) -> None:
+        steps = self.query_one("#steps", DataTable)
+        steps.add_column("#", width=3, key="n")
+        steps.add_column("instruction", key="text")
+        steps.add_column("task", width=7, key="task")
+        self.query_one("#reply", Input).cursor_blink = self.app.cursor_blink
+        self.query_one("#reply", Input).focus()
+        self.sync()
+
+    def on_screen_resume(self) -> None:
+        self.sync()
+        self.query_one("#reply", Input).focus()
+
+    def sync(self) -> None:
+        """Redraw from the app's session and dialogue."""
+        app = self.app
+        self.query_one("#title", Static).update(app.title_line())
+        self.query_one("#now", Static).update(app.now_text())
+        self.query_one("#log", ConversationLog).sync(app.turns())
+        steps = self.query_one("#steps", DataTable)
+        steps.clear()
+        if app.session is not None:
+            for seg in app.session.kept_segments():
+                steps.add_row(str(seg.index), (seg.transcript or "").strip() or "-",
+                              seg.task or "", key=str(seg.index))
+            signal = app.session.state.extra.get("segmentation", {}).get("signal")
+            if signal:
+                self.query_one(MotionMeter).show_signal(signal)
+        bar = self.query_one("#progress", ProgressBar)
+        bar.display = app.progress is not None
+        if app.progress is not None:
+            stage, done, total = app.progress
+            bar.update(total=total or None, progress=done)
+
+    def on_input_submitted(self, event: Input.Submitted) -> None:
+        """A typed reply."""
+        if event.input.id == "reply":
+            self.app.reply(event.value)
+            event.input.value = ""

@@ -1,0 +1,99 @@
+"""Helpers shared by the dialogue and TUI tests: small sessions built in code, a tiny video.
+
+A test that needs the real pipeline uses the real demonstrations (see test_dialogue_demos.py);
+these are for the logic of the manager and the screens, where a session of a few segments with
+known transcripts makes every answer predictable.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import numpy as np
+
+from ites_agent.dialogue.actions import Action, Emit, Run
+from ites_agent.dialogue.events import JobDone
+from ites_agent.session import Inputs, SegmentRecord, Session
+
+#: (transcript, proposal) of the segments of the small session: an approach with no speech,
+#: a sentence spoken across two pauses, a retreat with no speech, like the real recordings.
+PLACE_LIKE = [
+    (None, "ignore"),
+    ("Grasp the spam.", None),
+    ("Pick up the", "merge_next"),
+    ("spam.", None),
+    ("Place the spam.", None),
+    ("Release the spam.", None),
+    (None, "ignore"),
+]
+
+
+def make_video(path: Path, n_frames: int = 240, width: int = 160, height: int = 90) -> Path:
+    """A small MJPG video of a ball moving over a table (deterministic frames)."""
+    import cv2
+
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, (width, height))
+    for i in range(n_frames):
+        frame = np.zeros((height, width, 3), np.uint8)
+        frame[:] = (40, 60, 30)
+        cv2.rectangle(frame, (0, height * 3 // 4), (width, height), (90, 90, 90), -1)
+        x = int(20 + (width - 40) * i / max(1, n_frames - 1))
+        cv2.circle(frame, (x, height // 2), height // 7, (30, 140, 230), -1)
+        writer.write(frame)
+    writer.release()
+    return path
+
+
+def make_session(root: Path, segments=PLACE_LIKE, video: Path | None = None,
+                 fps: float = 30.0, frames_per_segment: int = 30) -> Session:
+    """A session at stage `transcribed` with the given (transcript, proposal) segments."""
+    if root.exists():
+        shutil.rmtree(root)
+    session = Session.create(root, Inputs(video=str(video) if video else None))
+    session.state.fps = fps
+    session.state.n_frames = frames_per_segment * len(segments)
+    session.state.frame_size = (160, 90)
+    for i, (text, proposal) in enumerate(segments, start=1):
+        start = (i - 1) * frames_per_segment
+        end = start + frames_per_segment - 1
+        session.state.segments.append(SegmentRecord(
+            index=i, start_frame=start, end_frame=end, start_s=round(start / fps, 3),
+            end_s=round(end / fps, 3), transcript=text, transcript_engine="typed",
+            proposal=proposal,
+            proposal_reason={"ignore": "no instruction was spoken",
+                             "merge_next": "its sentence goes on in the next pause"}.get(
+                                 proposal or ""),
+        ))
+    session.state.stage = "transcribed"
+    session.save()
+    return session
+
+
+class RealRecognitionExecutor:
+    """Runs the dialogue's jobs: recognition with the real task recognizer; stage 2 writes the
+    task model from the recognized steps without skill-parameter daemons (they need video of a
+    person), so the dialogue's own logic is what these tests check."""
+
+    def __init__(self, session: Session) -> None:
+        self.session = session
+        self.jobs: list[str] = []
+
+    def __call__(self, action: Action, *_args, **_kw) -> JobDone:
+        from ites_agent import pipeline
+        from ites_agent.dialogue.jobs import number_warnings
+
+        if isinstance(action, Run) and action.job == "recognize":
+            self.jobs.append("recognize")
+            warnings = pipeline.recognize_tasks(self.session)
+            return JobDone("recognize", warnings=tuple(number_warnings(self.session, warnings)))
+        if isinstance(action, Emit):
+            self.jobs.append("stage2")
+            pipeline.recognize_tasks(self.session)
+            model = pipeline.build_task_model(self.session, {})
+            out = action.path or self.session.path("taskmodel.json")
+            model.write(out)
+            self.session.state.taskmodel_file = str(Path(out).resolve())
+            self.session.save()
+            return JobDone("stage2", path=Path(out))
+        raise AssertionError(f"unexpected job {action!r}")

@@ -1,0 +1,86 @@
+"""Pipeline logic that needs no models: proposals, GMR operations, inherited parameters."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ites_agent import pipeline
+from ites_agent.config import load_settings
+from ites_agent.errors import ItesError, MediaError
+from ites_agent.session import SegmentRecord, Session
+from ites_agent.taskmodel import new_task
+
+
+def _session(tmp_path, texts, tasks=None):
+    s = Session.create(tmp_path / "s")
+    s.state.fps = 30.0
+    s.state.segments = [
+        SegmentRecord(index=i, start_frame=100 * (i - 1), end_frame=100 * i,
+                      start_s=(100 * (i - 1)) / 30, end_s=100 * i / 30, transcript=t,
+                      task=(tasks[i - 1] if tasks else None))
+        for i, t in enumerate(texts, start=1)
+    ]
+    s.save()
+    return s
+
+
+def test_proposals_ignore_ends_and_merge_middle(tmp_path):
+    s = _session(tmp_path, ["", "Grasp the cup.", None, "Place it.", "release", ""])
+    pipeline.propose(s, load_settings())
+    props = [seg.proposal for seg in s.state.segments]
+    assert props == ["ignore", None, "merge_next", None, None, "ignore"]
+
+
+def test_proposal_merges_a_sentence_spoken_across_two_pauses(tmp_path):
+    s = _session(tmp_path, ["Move your hand here. Grasp", "the juice.", "Pick it up."])
+    pipeline.propose(s, load_settings())
+    assert [seg.proposal for seg in s.state.segments] == ["merge_next", None, None]
+
+
+def test_operations_group_grasp_manipulation_release(tmp_path):
+    labels = ["PTG12", "GRASP", "PTG11", "PTG12", "PTG13", "RELEASE", "PTG12",
+              "GRASP", "RELEASE", "PTG12"]
+    s = _session(tmp_path, ["x."] * len(labels), labels)
+    groups = pipeline._operations(pipeline._steps(s))
+    assert groups == [[0, 1, 2, 3, 4, 5, 6], [7, 8, 9]]
+
+
+def test_inherited_parameters():
+    approach, grasp, pick = new_task("PTG12"), new_task("GRASP"), new_task("PTG11")
+    approach.parameters["start_position"].value = [0.1, 0.2, 0.3]
+    approach.parameters["end_position"].value = [0.4, 0.5, 0.6]
+    grasp.parameters["end_position"].value = [0.7, 0.8, 0.9]
+    pipeline._inherit([approach, grasp, pick])
+    assert grasp.parameters["prepre_grasp_position"].value == [0.1, 0.2, 0.3]
+    assert grasp.parameters["start_position"].value == [0.4, 0.5, 0.6]
+    assert grasp.parameters["start_position"].source == "inherited"
+    assert pick.parameters["start_position"].value == [0.7, 0.8, 0.9]
+
+
+def test_depth_with_wrong_frame_count(tmp_path):
+    f = tmp_path / "depth.npy"
+    np.save(f, np.zeros((5, 4, 4), np.uint16))
+    with pytest.raises(ItesError, match="depth.npy: 5 depth frames, but the video has 7"):
+        pipeline.load_depth(f, 7)
+    np.save(f, np.zeros((5, 4), np.uint16))
+    with pytest.raises(ItesError, match="frames x height x width"):
+        pipeline.load_depth(f, 5)
+
+
+def test_intrinsics_file(tmp_path):
+    f = tmp_path / "k.json"
+    f.write_text('{"fx": 600, "fy": 600, "cx": 320, "cy": 180, "width": 640, "height": 360}')
+    k = pipeline.load_intrinsics(f, load_settings())
+    assert (k.fx, k.width) == (600.0, 640)
+    f.write_text('{"fx": 600}')
+    with pytest.raises(ItesError, match="k.json: intrinsics need numbers"):
+        pipeline.load_intrinsics(f, load_settings())
+
+
+def test_inputs_checked_before_anything_is_written(tmp_path):
+    not_video = tmp_path / "notes.webm"
+    not_video.write_text("hello")
+    with pytest.raises(MediaError, match="notes.webm"):
+        pipeline.open_or_create_session(not_video, session_dir=tmp_path / "s")
+    assert not (tmp_path / "s").exists()
