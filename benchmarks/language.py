@@ -69,7 +69,8 @@ def main() -> None:
     print("\n## loading")
     print(f"model file          {model_path.name}: {model_path.stat().st_size / 1024:.0f} KiB, "
           f"{len(recognizer.vocabulary)} word features, loads in {t_file * 1000:.0f} ms")
-    print(f"MiniLM encoder      loads in {t_embedder:.2f} s (torch + 90 MB weights, once per process)")
+    print(f"MiniLM encoder      loads in {t_embedder:.2f} s "
+          "(torch + 90 MB weights, once per process)")
     print(f"spaCy parser        loads in {t_spacy:.2f} s")
     print(f"total first load    {t_file + t_embedder + t_spacy:.2f} s")
 
@@ -89,12 +90,12 @@ def main() -> None:
         probs = ours.predict_proba(list(texts[test_idx]), emb[test_idx])
         pred = np.array(ours.labels)[probs.argmax(axis=1)]
         acc["ours"].append(float(np.mean(pred == labels[test_idx])))
-        confusions.update((g, p) for g, p in zip(labels[test_idx], pred) if g != p)
+        confusions.update((g, p) for g, p in zip(labels[test_idx], pred, strict=True) if g != p)
         forest = RandomForestClassifier(n_estimators=300, random_state=0, n_jobs=1)
         forest.fit(emb[train_idx], labels[train_idx])
         acc["forest"].append(float(np.mean(forest.predict(emb[test_idx]) == labels[test_idx])))
-        acc["verb"].append(float(np.mean([first_verb(t) == g for t, g in
-                                          zip(texts[test_idx], labels[test_idx])])))
+        verb = [first_verb(t) for t in texts[test_idx]]
+        acc["verb"].append(float(np.mean(np.array(verb) == labels[test_idx])))
     names = {"ours": "ours: logistic regression on MiniLM + word n-grams",
              "forest": "paper's setup: random forest (300 trees) on fixed MiniLM embeddings",
              "verb": "first-verb lookup, 13 words (like the paper's public code)"}
@@ -104,8 +105,8 @@ def main() -> None:
           ", ".join(f"{g}->{p} x{n}" for (g, p), n in confusions.most_common(6)))
 
     # ------------------------------------------------------------------ test set
-    rows = [json.loads(line) for line in (ROOT / "models" / "testset.jsonl").read_text().splitlines()
-            if line.strip()]
+    lines = (ROOT / "models" / "testset.jsonl").read_text(encoding="utf-8").splitlines()
+    rows = [json.loads(line) for line in lines if line.strip()]
     ttexts = [r["text"] for r in rows]
     gold = np.array([r["task"] for r in rows])
     styles = np.array([r["style"] for r in rows])
@@ -118,7 +119,8 @@ def main() -> None:
     vpred = np.array([first_verb(t) for t in ttexts])
     print(f"\n## separate test set ({len(rows)} sentences, {len(set(gold))} labels, "
           f"min {min(Counter(gold).values())} per label)")
-    print(f"{'style':8} {'n':>4} {'ours':>7} {'answered':>9} {'right|ans':>10} {'forest':>7} {'verb':>6}")
+    print(f"{'style':8} {'n':>4} {'ours':>7} {'answered':>9} {'right|ans':>10} "
+          f"{'forest':>7} {'verb':>6}")
     for style in ["plain", "chatty", "asr", "hard", "all"]:
         mask = np.ones(len(rows), bool) if style == "all" else styles == style
         right = best[mask] == gold[mask]
@@ -129,7 +131,7 @@ def main() -> None:
               f"{np.mean(vpred[mask] == gold[mask]) * 100:5.1f}%")
     print(f"(abstain threshold {recognizer._threshold()}; 'ours' counts the best class even when "
           "abstaining)")
-    for r, p, (task, conf, _) in zip(rows, best, results):
+    for r, p, (_, conf, _) in zip(rows, best, results, strict=True):
         if p != r["task"]:
             print(f"  wrong: {r['task']:7} -> {p:7} ({conf:.2f}, {r['style']}) {r['text']}")
 
@@ -149,9 +151,9 @@ def main() -> None:
                 sentences.append(step.get("sentence") or step["text"])
                 expected.append(step["label"])
         alone = recognizer.recognize_many(sentences)
-        ok = sum(r.task == g for r, g in zip(alone, expected))
+        ok = sum(r.task == g for r, g in zip(alone, expected, strict=True))
         print(f"each sentence alone: {ok}/{len(expected)} right")
-        for r, g in zip(alone, expected):
+        for r, g in zip(alone, expected, strict=True):
             if r.task != g:
                 print(f"  wrong: {r.text!r} -> {r.task}, expected {g}")
         total = right = 0
@@ -159,12 +161,12 @@ def main() -> None:
             result = recognize_sequence([s["text"] for s in video["steps"]], recognizer)
             got = [s.task for s in result.steps]
             want = [s["label"] for s in video["steps"]]
-            right += sum(a == b for a, b in zip(got, want))
+            right += sum(a == b for a, b in zip(got, want, strict=True))
             total += len(want)
+            by_context = [s.text for s in result.steps if s.decided_by == "context"]
             print(f"  {video['name']:6} caption texts in sequence: "
-                  f"{sum(a == b for a, b in zip(got, want))}/{len(want)} "
-                  f"(decided by context: {[s.text for s in result.steps if s.decided_by == 'context']}; "
-                  f"warnings: {len(result.warnings)})")
+                  f"{sum(a == b for a, b in zip(got, want, strict=True))}/{len(want)} "
+                  f"(decided by context: {by_context}; warnings: {len(result.warnings)})")
         print(f"caption texts through the sequence rules: {right}/{total} right")
 
     # ------------------------------------------------------------------ latency
@@ -183,7 +185,8 @@ def main() -> None:
     print("\n## latency after loading")
     print(f"recognize(text), one at a time     {single * 1000:6.1f} ms per sentence")
     print(f"  of which task only (no spaCy)    {classify_only * 1000:6.1f} ms per sentence")
-    print(f"recognize_many({len(ttexts)} texts)         {batch / len(ttexts) * 1000:6.1f} ms per sentence")
+    print(f"recognize_many({len(ttexts)} texts)         "
+          f"{batch / len(ttexts) * 1000:6.1f} ms per sentence")
     from ites_agent.language.intents import parse_intent
 
     replies = ["yes", "merge 2 and 3", "um march with the previous one",

@@ -71,7 +71,8 @@ def _audio_filtered(path: Path, tempo: float | None) -> tuple[np.ndarray, int]:
         nodes = [graph.add_abuffer(template=stream)]
         if tempo is not None:
             nodes.append(graph.add("atempo", f"{tempo}"))
-        nodes.append(graph.add("aformat", f"sample_fmts=fltp:sample_rates={rate}:channel_layouts=stereo"))
+        fmt = f"sample_fmts=fltp:sample_rates={rate}:channel_layouts=stereo"
+        nodes.append(graph.add("aformat", fmt))
         nodes.append(graph.add("abuffersink"))
         for a, b in zip(nodes, nodes[1:]):
             a.link_to(b)
@@ -148,7 +149,8 @@ def _darkened(frames: list[np.ndarray], fps: float, seed: int = 0):
             next_jump = k + int(rng.uniform(4, 6) * fps)
         flicker = 1.0 + 0.06 * np.sin(2 * np.pi * k * 0.37) * rng.uniform(0.5, 1.0)
         gain = 0.45 * exposure * flicker
-        noisy = frame.astype(np.float32) * gain + rng.normal(0.0, 4.0, frame.shape).astype(np.float32)
+        noise = rng.normal(0.0, 4.0, frame.shape).astype(np.float32)
+        noisy = frame.astype(np.float32) * gain + noise
         yield np.clip(noisy, 0, 255).astype(np.uint8)
 
 
@@ -236,6 +238,82 @@ def speech_inside_pauses(result, truth: dict) -> int:
     return bad
 
 
+def latencies(result, truth: dict) -> tuple[list[float], list[float]]:
+    """Seconds from each annotated pause start to the live "hand stopped" (the opening stretch
+    left out: the stream starts there), and from each pause end to "moving again"."""
+    from ites_agent.perception.streaming import HandMoving, HandStopped, replay
+
+    _, events = replay(result.signal, result.fps, result.speech)
+    stopped = [e.decided_frame for e in events if isinstance(e, HandStopped)]
+    moving = [e.decided_frame for e in events if isinstance(e, HandMoving)]
+    fps = result.fps
+    stop_lat, move_lat = [], []
+    for i, step in enumerate(truth["steps"]):
+        a, b = step["pause_start"], step["pause_end"]
+        if i > 0:
+            hits = [f for f in stopped if a - 0.5 * fps <= f <= b]
+            stop_lat.append((hits[0] - a) / fps if hits else float("inf"))
+        hits = [f for f in moving if b - 0.5 * fps <= f <= b + 1.5 * fps]
+        move_lat.append((hits[0] - (b + 1)) / fps if hits else float("inf"))
+    return stop_lat, move_lat
+
+
+# ----------------------------------------------------------------------------- recognizer
+
+
+def _words(text: str) -> list[str]:
+    import re
+
+    return re.sub(r"[^a-z' ]", " ", text.lower()).split()
+
+
+def word_errors(ref: str, hyp: str) -> tuple[int, int]:
+    """(edit distance in words, words in the reference)."""
+    r, h = _words(ref), _words(hyp)
+    d = list(range(len(h) + 1))
+    for i in range(1, len(r) + 1):
+        prev, d[0] = d[0], i
+        for j in range(1, len(h) + 1):
+            cur = min(d[j] + 1, d[j - 1] + 1, prev + (r[i - 1] != h[j - 1]))
+            prev, d[j] = d[j], cur
+    return d[len(h)], len(r)
+
+
+def asr_figures(demos: Path, videos: list[dict]) -> None:
+    """Word error rate of whisper-base on the instruction clips, with and without noisereduce,
+    on the real audio and with white noise added at 10 dB SNR."""
+    from ites_agent.media import read_audio
+    from ites_agent.speech.cutting import instruction_audio
+    from ites_agent.speech.recognizers.whisper import WhisperRecognizer
+
+    recognizer = WhisperRecognizer()
+    rng = np.random.default_rng(0)
+    totals: dict[tuple[str, bool], list[int]] = {}
+    for video in videos:
+        path = demos / video["file"]
+        result = segment_video(path, settings=SegmentationSettings())
+        clean = read_audio(path, 16000)
+        spoken = np.concatenate([clean[int(a * 16000) : int(b * 16000)] for a, b in result.speech])
+        sigma = np.sqrt(float(np.mean(spoken**2)) / 10 ** (10 / 10))  # 10 dB below the speech
+        noisy = clean + rng.normal(0, sigma, clean.shape).astype(np.float32)
+        for seg, step in zip(result.segments, video["steps"]):
+            ref = step.get("sentence") or step["text"]
+            for condition, audio in (("real", clean), ("noise 10 dB", noisy)):
+                for nr in (False, True):
+                    clip = instruction_audio(audio, result, seg, noise_reduction=nr)
+                    hyp = recognizer.transcribe(clip, 16000).text
+                    e, n = word_errors(ref, hyp)
+                    acc = totals.setdefault((condition, nr), [0, 0])
+                    acc[0] += e
+                    acc[1] += n
+    for (condition, nr), (e, n) in sorted(totals.items()):
+        state = "on " if nr else "off"
+        print(
+            f"whisper-base WER on instruction clips, {condition:11} noisereduce={state}: "
+            f"{100 * e / max(n, 1):.1f} % ({e}/{n} words)"
+        )
+
+
 # ----------------------------------------------------------------------------- throughput
 
 
@@ -290,11 +368,13 @@ def throughput(video_720p: Path, n_frames: int = 300) -> dict[str, float]:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--demos", type=Path, default=Path(os.environ.get("ITES_DEMOS_DIR", DEFAULT_DEMOS)))
+    demos = Path(os.environ.get("ITES_DEMOS_DIR", DEFAULT_DEMOS))
+    parser.add_argument("--demos", type=Path, default=demos)
     parser.add_argument("--workdir", type=Path, default=None)
     parser.add_argument("--only", default=None)
     parser.add_argument("--variants", default=",".join(VARIANTS))
     parser.add_argument("--no-throughput", action="store_true")
+    parser.add_argument("--asr", action="store_true", help="also measure noisereduce with whisper")
     args = parser.parse_args()
 
     truth_file = args.demos / "ground_truth.json"
@@ -314,8 +394,17 @@ def main() -> int:
         workdir = args.workdir
         workdir.mkdir(parents=True, exist_ok=True)
 
-    print(f"{'demo':7} {'copy':9} {'steps':>5} | {'ites errors':14} {'segs':>4} {'speech':>6} | {'paper errors':22} {'segs':>4}")
+    if args.asr:
+        asr_figures(args.demos, videos)
+    print(
+        f"{'demo':7} {'copy':9} {'steps':>5} | {'ites errors':14} {'segs':>4} {'speech':>6} "
+        f"{'stop lat':>8} {'move lat':>8} | {'paper errors':22} {'segs':>4}"
+    )
     totals = {"ites": 0, "paper": 0}
+    worst_stop: list[float] = []
+    worst_move: list[float] = []
+    plain_stop: list[float] = []
+    plain_move: list[float] = []
     last_720p: Path | None = None
     try:
         for video in videos:
@@ -328,7 +417,8 @@ def main() -> int:
                     if not path.is_file():
                         t0 = time.perf_counter()
                         make_variant(src, path, kind)
-                        print(f"  (made {path.name} in {time.perf_counter() - t0:.1f} s)", file=sys.stderr)
+                        took = time.perf_counter() - t0
+                        print(f"  (made {path.name} in {took:.1f} s)", file=sys.stderr)
                 if kind == "720p":
                     last_720p = path
                 truth = scaled_truth(video, kind)
@@ -341,13 +431,31 @@ def main() -> int:
                 ites_err, ites_res = row["ites"]
                 paper_err, paper_res = row["paper"]
                 speech_bad = speech_inside_pauses(ites_res, truth)
+                stop_lat, move_lat = latencies(ites_res, truth)
+                worst_stop.append(max(stop_lat))
+                worst_move.append(max(move_lat))
+                if kind in ("original", "720p"):
+                    plain_stop.append(max(stop_lat))
+                    plain_move.append(max(move_lat))
                 print(
                     f"{video['name']:7} {kind:9} {len(truth['steps']):>5} | {str(ites_err):14} "
-                    f"{len(ites_res.segments):>4} {speech_bad:>6} | {str(paper_err):22} {len(paper_res.segments):>4}",
+                    f"{len(ites_res.segments):>4} {speech_bad:>6} "
+                    f"{max(stop_lat):7.2f}s {max(move_lat):7.2f}s"
+                    f" | {str(paper_err):22} {len(paper_res.segments):>4}",
                     flush=True,
                 )
         print(f"total errors: ites {totals['ites']}, paper {totals['paper']}")
-        print("(segs: segments found; speech: segments whose pause misses the step's speech)")
+        print(
+            "(segs: segments found; speech: segments whose pause misses the step's speech; "
+            "stop/move lat: worst delay of the live detector's \"hand stopped\" after an annotated "
+            "pause start, and of \"moving again\" after its end)"
+        )
+        if plain_stop:
+            print(
+                f"live latency, originals and 720p: hand stopped <= {max(plain_stop):.2f} s, "
+                f"moving again <= {max(plain_move):.2f} s; all copies: <= {max(worst_stop):.2f} s, "
+                f"<= {max(worst_move):.2f} s"
+            )
 
         if not args.no_throughput:
             target = last_720p
@@ -358,8 +466,9 @@ def main() -> int:
             figures = throughput(target)
             print(
                 "throughput at {size}, one core, {frames} frames: decode {decode_fps:.0f} fps "
-                "({decode_ms:.2f} ms/frame), motion {motion_fps:.0f} fps ({motion_ms:.2f} ms/frame; "
-                "paper signal {motion_paper_fps:.0f} fps), decode+motion {decode_and_motion_fps:.0f} fps".format(**figures)
+                "({decode_ms:.2f} ms/frame), motion {motion_fps:.0f} fps "
+                "({motion_ms:.2f} ms/frame; paper signal {motion_paper_fps:.0f} fps), "
+                "decode+motion {decode_and_motion_fps:.0f} fps".format(**figures)
             )
             verdict = "cheaper" if figures["motion_ms"] < figures["decode_ms"] else "NOT cheaper"
             print(f"motion signal is {verdict} than decoding")

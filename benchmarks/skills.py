@@ -4,8 +4,9 @@ Run: `.venv/bin/python benchmarks/skills.py` (about 3-6 minutes on 2 shared core
 `--only geometry` or `--only demos` runs one part, `--demo NAME` one demonstration,
 `--positions body|hand_model|both` the position source(s) without depth (default both).
 
-Geometry (known truth, Monte Carlo, seeded): hand paths sampled every 5th frame of a 2-3 s
-motion (16-24 points), isotropic Gaussian noise of 3 / 5 / 10 mm plus 5 % outliers displaced by
+Geometry (known truth, Monte Carlo, seeded): hand paths sampled every frame (the daemons'
+`fit_step`=1 for fitted paths) or every 5th frame of a 2-3 s hinge / 1.5-2.5 s slide motion
+at 30 fps, with ease-in-out timing (the hand rests at both ends), isotropic Gaussian noise of 3 / 5 / 10 mm plus 5 % outliers displaced by
 5 cm (a hand mistaken for the other, a depth sample on the background), cleaned and fitted
 exactly as the daemons do (`clean_trajectory`, then `fit_circle_3d` / `fit_line`).
 - Hinge: random axis orientation, radius 0.25-0.60 m, swept angle 50-100 degrees. Targets:
@@ -63,13 +64,13 @@ def _noisy(rng, pts: np.ndarray, sigma: float, outliers: float = 0.05) -> np.nda
     return out
 
 
-def hinge_trial(rng, sigma: float) -> tuple[float, float, float, float]:
+def hinge_trial(rng, sigma: float, step: int) -> tuple[float, float, float, float]:
     axis = _random_unit(rng)
     e1 = G.unit(np.cross(axis, _random_unit(rng)))
     e2 = np.cross(axis, e1)
     r = rng.uniform(0.25, 0.60)
     sweep = np.radians(rng.uniform(50, 100))
-    n = int(rng.integers(16, 25))
+    n = int(rng.integers(60, 91)) // step  # 2-3 s at 30 fps
     # a hand starts and stops slowly: angles follow a smooth ease-in-out profile
     s = (1 - np.cos(np.linspace(0, np.pi, n))) / 2
     centre = rng.uniform([-0.3, -0.3, 0.8], [0.3, 0.3, 1.5])
@@ -81,10 +82,10 @@ def hinge_trial(rng, sigma: float) -> tuple[float, float, float, float]:
             abs(fit.radius_m - r) / r * 100, abs(fit.angle_deg - np.degrees(sweep)))
 
 
-def slide_trial(rng, sigma: float) -> tuple[float, float]:
+def slide_trial(rng, sigma: float, step: int) -> tuple[float, float]:
     d = _random_unit(rng)
     dist = rng.uniform(0.15, 0.45)
-    n = int(rng.integers(12, 21))
+    n = int(rng.integers(45, 76)) // step  # 1.5-2.5 s at 30 fps
     s = (1 - np.cos(np.linspace(0, np.pi, n))) / 2
     pts = rng.uniform([-0.3, -0.3, 0.8], [0.3, 0.3, 1.5]) + np.outer(s * dist, d)
     _, clean, _ = G.clean_trajectory(range(n), _noisy(rng, pts, sigma))
@@ -97,16 +98,17 @@ def run_geometry(trials: int) -> dict:
     print("== geometry on synthetic paths (known truth) ==")
     rng = np.random.default_rng(6)
     results = {}
-    for sigma_mm in (3, 5, 10):
+    for step, sigma_mm in ((1, 3), (1, 5), (1, 10), (5, 3), (5, 5)):
         sigma = sigma_mm / 1000
-        h = np.array([hinge_trial(rng, sigma) for _ in range(trials)])
-        sl = np.array([slide_trial(rng, sigma) for _ in range(trials)])
+        h = np.array([hinge_trial(rng, sigma, step) for _ in range(trials)])
+        sl = np.array([slide_trial(rng, sigma, step) for _ in range(trials)])
         ok_axis = np.mean(h[:, 0] <= 5) * 100
         ok_c = np.mean(h[:, 1] <= 2) * 100
         ok_r = np.mean(h[:, 2] <= 5) * 100
         ok_all = np.mean((h[:, 0] <= 5) & (h[:, 1] <= 2) & (h[:, 2] <= 5)) * 100
         ok_s = np.mean(sl[:, 0] <= 5) * 100
-        print(f"noise {sigma_mm:2d} mm + 5% outliers, {trials} trials each:")
+        print(f"every {'frame' if step == 1 else f'{step}th frame'} (fit_step={step}), noise "
+              f"{sigma_mm:2d} mm + 5% outliers, {trials} trials each:")
         print(f"  hinge axis   median {np.median(h[:, 0]):5.2f} deg  p95 {np.percentile(h[:, 0], 95):5.2f}"
               f"  within 5 deg: {ok_axis:5.1f} %")
         print(f"  hinge centre median {np.median(h[:, 1]):5.2f} cm   p95 {np.percentile(h[:, 1], 95):5.2f}"
@@ -118,7 +120,7 @@ def run_geometry(trials: int) -> dict:
         print(f"  slide direction median {np.median(sl[:, 0]):5.2f} deg  p95 "
               f"{np.percentile(sl[:, 0], 95):5.2f}  within 5 deg: {ok_s:5.1f} %;"
               f" distance median error {np.median(sl[:, 1]):.2f} cm")
-        results[sigma_mm] = {"axis_deg_median": float(np.median(h[:, 0])),
+        results[(step, sigma_mm)] = {"axis_deg_median": float(np.median(h[:, 0])),
                              "centre_cm_median": float(np.median(h[:, 1])),
                              "radius_pct_median": float(np.median(h[:, 2])),
                              "hinge_ok_pct": float(ok_all), "slide_ok_pct": float(ok_s)}

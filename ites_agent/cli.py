@@ -168,7 +168,27 @@ def segment(
     plot: Annotated[Optional[Path], typer.Option(help="Write a picture of the signal (PNG).")] = None,
 ) -> None:
     """Find the hand's stops and cut the demonstration into segments."""
-    raise NotBuiltYet("ites segment: the stop detector is not built yet")
+    import os
+
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # FFmpeg's own chatter off stderr
+    from ites_agent.config import get_settings
+    from ites_agent.perception.segmentation import segment_video
+
+    result = segment_video(video, settings=get_settings().segmentation)
+    if plot is not None:
+        from ites_agent.perception.plot import plot_segmentation
+
+        plot_segmentation(result, plot, title=f"{video.name}: {len(result.segments)} segments")
+        typer.echo(f"ites: plot written to {plot}", err=True)
+    if as_json:
+        _emit(result.to_json())
+    else:
+        for seg in result.segments:
+            typer.echo(
+                f"segment {seg.index + 1}: frames {seg.start_frame}-{seg.end_frame} "
+                f"({seg.start_s:.2f}-{seg.end_s:.2f} s), instruction in frames "
+                f"{seg.pause[0]}-{seg.pause[1]}"
+            )
 
 
 @app.command()
@@ -371,8 +391,18 @@ def review(
             speak=settings.tts.engine != "none").run()
 
 
+def _quiet_native_logs() -> None:
+    """Keep MediaPipe/TensorFlow Lite's C++ chatter off stderr, which carries our progress."""
+    import os
+
+    os.environ.setdefault("GLOG_minloglevel", "2")
+    os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+
+
 def main() -> None:
     """Entry point: run the app, turning user errors into one line on stderr."""
+    _quiet_native_logs()
     try:
         app(standalone_mode=True)
     except ItesError as exc:

@@ -117,6 +117,11 @@ class SegmentationSettings(BaseModel):
     """ites: the signal must stay high this long before the hand counts as moving again."""
     move_confirm_speaking_s: float = 0.3
     """ites: ...and this long while someone speaks (gestures during an instruction are no move)."""
+    clear_move_margin: float = 0.3
+    """ites: movement this far (log10) above the moving threshold needs no longer confirmation
+    while speaking (a user may finish the sentence while already moving)."""
+    warmup_s: float = 1.0
+    """ites: the first second is decided at its end, once a level of stillness can be learnt."""
     history_s: float = 60.0
     """ites: the level of stillness is learnt from this much of the recent past."""
     min_spread: float = 0.05
@@ -137,6 +142,10 @@ class SegmentationSettings(BaseModel):
     """ites: ...or this fraction of the way from stillness to movement (90th percentile)."""
     move_fraction: float = 0.2
     """ites: ...or this fraction of the way from stillness to movement."""
+    min_move_s: float = 0.3
+    """ites: a movement shorter than this between two still stretches does not split the pause."""
+    split_gap_s: float = 1.0
+    """ites: two utterances this far apart in one still stretch split it at the motion between."""
     min_pause_s: float = 0.3
     """ites: shortest still stretch that can be an instruction pause."""
     min_speech_in_pause_s: float = 0.15
@@ -158,6 +167,9 @@ class PerceptionSettings(BaseModel):
     """Analyse every n-th frame for trajectories."""
     workers: int = 2
     """Parallel daemons (bounded by the machine's cores)."""
+    fit_step: int = 1
+    """Analyse every n-th frame for paths that are fitted (hinge circle, slide line, wiped
+    plane): the fits' errors shrink with the number of points (benchmarks/skills.py)."""
     min_hand_confidence: float = 0.5
     """MediaPipe Hands' palm-detection confidence below which a hand is not reported."""
     pose_model_complexity: Literal[1] = 1
@@ -165,11 +177,12 @@ class PerceptionSettings(BaseModel):
     pose_seed_attempts: int = 24
     """Frames tried, beyond the ones a task needs, to find a person to track the pose from
     when the pose detector fails (it needs a face; the demonstrator's head is often cut off)."""
-    positions_without_depth: Literal["body", "hand_model"] = "body"
-    """Hand positions without depth: `body` = MediaPipe Pose's metric world landmarks (hip
-    centred); `hand_model` = camera frame from MediaPipe's metric hand model and the intrinsics
-    (an average-sized hand, so depth is only roughly right; turned into the marker's world
-    frame when there is one)."""
+    positions_without_depth: Literal["body", "hand_model"] = "hand_model"
+    """Hand positions without depth: `hand_model` = camera frame from MediaPipe's metric hand
+    model and the intrinsics (an average-sized hand, so the distance from the camera is only
+    roughly right; turned into the marker's world frame when there is one); `body` = MediaPipe
+    Pose's metric world landmarks (hip centred), which need a pose and are mostly null when the
+    head is out of view (benchmarks/skills.py)."""
     boundary_search_frames: int = 6
     """How far inside the segment to look for the hand when it is not found in the very first
     or last frame (the ends are stops, so nearby frames show the same pose)."""
@@ -233,8 +246,9 @@ class CaptureSettings(BaseModel):
     """Length of the audio chunks a source delivers (32 ms: one VAD frame)."""
     realtime: bool = True
     """Play FILE sources at recorded speed, as a camera would; False reads as fast as possible."""
-    buffer_frames: int = 8
-    """Frames a live source holds for a slow reader before it drops the oldest (a driver ring)."""
+    buffer_frames: int = 30
+    """Frames a live source holds for a slow reader before it drops the oldest (one second:
+    a busy machine may stall the reader that long without losing frames)."""
     open_timeout_s: float = 5.0
     """Give up on a camera that delivers no first frame within this time."""
     recorder_codec: str = "libx264"

@@ -175,17 +175,17 @@ def segment_session(session: Session, settings: Settings) -> None:
         session.state.warnings.append(message)
     result = segment_video(
         video, audio=Path(session.state.inputs.audio) if session.state.inputs.audio else None,
-        settings=settings,
+        settings=settings.segmentation,
     )
     records = []
-    for seg in result.segments:
+    for number, seg in enumerate(result.segments, start=1):  # users count from 1
         clip = instruction_audio(samples, result, seg)
         record = SegmentRecord(
-            index=seg.index, start_frame=seg.start_frame, end_frame=seg.end_frame,
+            index=number, start_frame=seg.start_frame, end_frame=seg.end_frame,
             start_s=seg.start_s, end_s=seg.end_s, pause=tuple(seg.pause),
         )
         if clip.size:
-            rel = f"audio/segment_{seg.index:02d}.wav"
+            rel = f"audio/segment_{number:02d}.wav"
             media.write_wav(session.path(rel), clip, AUDIO_RATE)
             record.audio_file = rel
         records.append(record)

@@ -73,11 +73,21 @@ def test_file_source_plays_a_part_at_recorded_speed(clip):
 def test_realtime_source_drops_frames_a_slow_reader_misses(clip):
     src = FileSource(clip["video"], realtime=True, buffer_frames=4, use_video_audio=False)
     with src:
-        time.sleep(1.0)  # a reader that stalls for a second
-        frames = [p for p in src if isinstance(p, FramePacket)]
+        first = src.read(timeout=1.0)  # the playback clock starts at the first read
+        time.sleep(1.0)  # then a reader that stalls for a second
+        frames = [first] + [p for p in src if isinstance(p, FramePacket)]
     assert src.dropped >= 20
     assert len(frames) + src.dropped == 60
     assert frames[-1].index == 59
+
+
+def test_realtime_playback_starts_at_the_first_read(clip):
+    """Opening does not start the clock: models loaded after `open()` cost no frames."""
+    src = FileSource(clip["video"], realtime=True, buffer_frames=4, use_video_audio=False)
+    with src:
+        time.sleep(0.5)
+        frames = [p for p in src if isinstance(p, FramePacket)]
+    assert len(frames) == 60 and src.dropped == 0
 
 
 def test_video_without_audio_track_has_no_audio(clip):

@@ -21,6 +21,7 @@ class FixedScores:
         self.table = table
 
     def classify(self, texts):
+        """(task or UNKNOWN, confidence, scores) per text, like `TaskRecognizer.classify`."""
         out = []
         for text in texts:
             given = self.table[text]
@@ -130,7 +131,7 @@ def test_grasp_while_holding_and_ending_while_holding_are_flagged(recognizer):
     assert result.steps[2].object == "bottle"
 
 
-def test_clear_forbidden_step_is_kept_but_unsure_one_is_redecided():
+def test_unsure_forbidden_step_is_redecided_from_context():
     rec = FixedScores({
         "grab it": {"GRASP": 0.9},
         "take it": {"GRASP": 0.55, "PTG12": 0.30},
@@ -164,3 +165,16 @@ def test_unrecognized_step_is_reported():
 )
 def test_object_kind(name, attribute, kind):
     assert object_kind(name, attribute) == kind
+
+
+def test_bringing_an_object_before_any_grasp_is_flagged(recognizer):
+    result = recognize_sequence(["Bring the spam.", "Release it."], recognizer)
+    assert result.roles[0] == "carry"
+    assert [w.step_index for w in result.warnings] == [0]
+    assert "before any grasp" in result.warnings[0].message
+
+
+def test_a_bare_grasp_takes_the_object_the_hand_approached(recognizer):
+    result = recognize_sequence(["Move your hand to the kettle.", "Grasp.", "Lift."], recognizer)
+    assert [s.task for s in result.steps][:2] == ["PTG12", "GRASP"]
+    assert result.steps[1].object == "kettle" and result.steps[2].object == "kettle"

@@ -10,7 +10,6 @@ import json
 import re
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -135,7 +134,7 @@ def test_object_and_attribute_come_with_the_task(recognizer):
 def test_recognize_many_matches_recognize(recognizer):
     texts = ["Grasp the spam.", "Open the fridge.", "okay"]
     many = recognizer.recognize_many(texts)
-    for text, rec in zip(texts, many):
+    for text, rec in zip(texts, many, strict=True):
         one = recognizer.recognize(text)
         assert (one.task, one.object) == (rec.task, rec.object)
         assert one.confidence == pytest.approx(rec.confidence, abs=1e-4)
@@ -237,7 +236,7 @@ def test_training_is_deterministic(tmp_path):
         (corpus / f"{label}.jsonl").write_text(
             "".join(json.dumps({"text": t, "task": label}) + "\n" for t in texts))
     a = tasks.train(corpus, tmp_path / "a.npz")
-    b = tasks.train(corpus, tmp_path / "b.npz")
+    tasks.train(corpus, tmp_path / "b.npz")
     assert (tmp_path / "a.npz").read_bytes() == (tmp_path / "b.npz").read_bytes()
     assert a.n_sentences == 12 and a.per_label == {"GRASP": 4, "NONE": 4, "RELEASE": 4}
     small = TaskRecognizer.load(tmp_path / "a.npz")
@@ -246,7 +245,8 @@ def test_training_is_deterministic(tmp_path):
 
 
 def test_corpus_errors_name_file_and_line(tmp_path):
-    (tmp_path / "bad.jsonl").write_text('{"text": "grasp it", "task": "GRASP"}\n{"text": "x", "task": "FLY"}\n')
+    (tmp_path / "bad.jsonl").write_text(
+        '{"text": "grasp it", "task": "GRASP"}\n{"text": "x", "task": "FLY"}\n')
     with pytest.raises(ItesError, match=r"bad.jsonl:2: unknown task label 'FLY'"):
         load_corpus(tmp_path)
     (tmp_path / "bad.jsonl").write_text("not json\n")
@@ -284,7 +284,7 @@ def test_testset_is_separate_and_covers_every_label():
 def test_plain_testset_accuracy(recognizer):
     rows = [r for r in _testset() if r["style"] == "plain"]
     got = [r.best_guess for r in recognizer.recognize_many([r["text"] for r in rows])]
-    accuracy = np.mean([g == r["task"] for g, r in zip(got, rows)])
+    accuracy = np.mean([g == r["task"] for g, r in zip(got, rows, strict=True)])
     assert accuracy >= 0.97, accuracy
 
 

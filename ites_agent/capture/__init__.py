@@ -66,8 +66,12 @@ def _is_kinect_recording(path: Path) -> bool:
 
             playback = PyK4APlayback(path)
             playback.open()
-            playback.close()
-        return True
+            try:
+                config = playback.configuration
+            finally:
+                playback.close()
+        # libk4arecord opens any Matroska file; a Kinect recording has its COLOR track
+        return bool(config["color_track_enabled"])
     except Exception:  # not a k4a recording, or pyk4a unusable here
         return False
 

@@ -3,9 +3,10 @@
 Why files are a `Source` like the devices: live teaching, the recorder and their tests then run
 on the real demonstrations exactly as they would in front of a camera. With `realtime=True` a
 producer thread releases every frame at its recorded time (and every audio chunk when its last
-sample would have been captured), into a small ring that drops the oldest frame when the reader
-falls behind, as a camera driver does; with `realtime=False` packets come as fast as they are
-decoded and none is dropped.
+sample would have been captured), into a ring (`capture.buffer_frames`) that drops the oldest
+frame when the reader falls behind, as a camera does; the clock starts at the first `read()`,
+so models loaded between `open()` and reading cost no frames. With `realtime=False` packets
+come as fast as they are decoded and none is dropped.
 
 Timing: `t` is the file's own time (frame `i` at `i / fps`, audio by sample position), so a part
 played from `start_s` keeps the file's frame numbers and a demonstration's annotations apply
@@ -133,7 +134,7 @@ class RecordedSource(Source):
         stop_s: float | None = None,
         sample_rate: int = 48000,
         chunk_s: float = 0.032,
-        buffer_frames: int = 8,
+        buffer_frames: int = 30,
         settings=None,
     ) -> None:
         super().__init__()
@@ -183,8 +184,12 @@ class RecordedSource(Source):
         self._opened = True
         if self.live:
             self._buffer = PacketBuffer(self._buffer_frames)
-            self._thread = threading.Thread(target=self._produce, name="playback", daemon=True)
-            self._thread.start()
+
+    def _start_playback(self) -> None:
+        """Realtime: start the clock and the producer at the first `read()`, so the models a
+        reader loads after opening do not eat into the recording."""
+        self._thread = threading.Thread(target=self._produce, name="playback", daemon=True)
+        self._thread.start()
 
     @staticmethod
     def due(packet: Packet) -> float:
@@ -214,6 +219,8 @@ class RecordedSource(Source):
         if not self._opened:
             raise RuntimeError("read() before open()")
         if self._buffer is not None:
+            if self._thread is None and not self._stop.is_set():
+                self._start_playback()
             packet = self._buffer.get(timeout)
             if packet is None and self._buffer.closed and len(self._buffer) == 0:
                 self._ended = True

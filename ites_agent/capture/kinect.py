@@ -437,7 +437,7 @@ class KinectPlayback(RecordedSource):
         try:
             config = playback.configuration
             if not config["color_track_enabled"]:
-                raise MediaError(path, "Kinect recording has no colour track")
+                raise MediaError(path, "not an Azure Kinect recording with colour (no COLOR track)")
             self._color_format = int(config["color_format"])
             self._fps = FPS_VALUES.get(int(config["camera_fps"]), 30.0)
             self._size = COLOR_SIZES.get(int(config["color_resolution"]), COLOR_SIZES[1])

@@ -5,12 +5,17 @@ The driver knows no screen. It turns what the camera shows into dialogue events 
 `HandMoving`, `UtteranceHeard`, `SegmentTranscribed`), hands them to the dialogue manager (or
 anything with `handle(event) -> list[Action]`), and carries out the actions that concern live
 teaching: `Say` (spoken by the speaker in a worker thread), `Listen` (the next utterance is cut
-from the microphone stream and recognized in a worker thread), `NoteInstruction` (kept for the
-segment cut at the next stop). `Show`, `Save` and every action go to `on_action` for a screen.
-Typed `LiveEvent`s (stop seen, prompted, heard, segment cut, ended) go to `on_event`, for the
-app's status line, the tests and the benchmark. When the demonstration ends ("that's all", the
-`finish()` key, the end of a file) the segments are in the session and the manager has moved
-to review: `run()` returns the actions it answered with, for the review driver to carry on.
+from the microphone stream and recognized in a worker thread). Every action also goes to
+`on_action` (a screen shows `Say`, `Show`, `Save`), and typed `LiveEvent`s (stop seen,
+prompted, heard, segment cut, ended) go to `on_event`, for the app's status line, the tests and
+the benchmark. When the demonstration ends ("that's all", the `finish()` key, the end of a file)
+the segments are in the session and the manager has moved to review: `run()` returns the
+actions it answered with (`LiveResult.pending`), for the review driver to carry on.
+
+Segments are cut as `perception.segmentation` cuts a recording: between the stops of the pauses
+the streaming detector judges instruction pauses. A segment's instruction is the utterance
+heard in the pause that begins it, matched by time, so a recognizer slower than the teaching
+(whisper on a busy CPU) fills the segment in when it answers.
 
 Why the instruction is searched from the stop on, not from the prompt: demonstrators start
 speaking as soon as the hand is still, often before any prompt could be heard (in the real
@@ -18,15 +23,17 @@ demonstrations 0.2-0.6 s after the pause begins). A voice activity detector runs
 stream; when a `Listen` comes, the first utterance that ends after the pause began (and began at
 most `lead_s` before it) is the answer. With a loudspeaker in the room the agent would hear itself:
 `gate_own_voice` (on for live devices with a speaker) ignores speech that starts while it speaks.
+A stop right after an unanswered prompt (the hand twitched) does not prompt again.
 
 Frame numbers are those of the recording (0 = the first frame shown), on the source's constant
-frame clock: a frame the source lost is replaced by the previous one for the detector, as the
-recorder does, so a stop's frame number is the same in both.
+frame clock: across frames the source lost, the motion is shared out over the gap, so a stop's
+frame number is the same in the detector and in the recording (which repeats the last frame).
 """
 
 from __future__ import annotations
 
 import logging
+import os
 import queue
 import threading
 import time
@@ -50,17 +57,23 @@ VAD_RATE = 16000
 
 class Decimator:
     """Streaming integer-ratio resampler (48 kHz -> 16 kHz): one FIR low-pass with state, so
-    chunk edges leave no clicks; `push` returns the output samples of each chunk."""
+    chunk edges leave no clicks; `push` returns the output samples of each chunk.
 
-    def __init__(self, rate_in: int, rate_out: int = VAD_RATE, taps: int = 95) -> None:
+    The filter's delay (half its length, a whole number of output samples) is taken off the
+    start, so output sample i is input time i / rate_out, as with an offline resampler.
+    """
+
+    def __init__(self, rate_in: int, rate_out: int = VAD_RATE, half_taps_out: int = 16) -> None:
         from scipy.signal import firwin
 
         if rate_in % rate_out:
             raise ValueError(f"{rate_in} Hz is not a multiple of {rate_out} Hz")
         self.factor = rate_in // rate_out
+        taps = 2 * half_taps_out * self.factor + 1
         self._b = firwin(taps, 0.9 / self.factor).astype(np.float64) if self.factor > 1 else None
         self._zi = np.zeros(taps - 1) if self._b is not None else None
         self._phase = 0
+        self._skip = half_taps_out if self._b is not None else 0
 
     def push(self, x: np.ndarray) -> np.ndarray:
         if self._b is None:
@@ -70,6 +83,9 @@ class Decimator:
         y, self._zi = lfilter(self._b, 1.0, np.asarray(x, np.float64), zi=self._zi)
         out = y[self._phase :: self.factor]
         self._phase = (self._phase - len(x)) % self.factor
+        if self._skip:
+            cut = min(self._skip, len(out))
+            out, self._skip = out[cut:], self._skip - cut
         return out.astype(np.float32)
 
 
@@ -161,13 +177,23 @@ class StopSeen(LiveEvent):
 
 @dataclass(frozen=True)
 class MoveSeen(LiveEvent):
-    """The hand moves again; the pause `start`..`end` with its least-motion `stop` closed."""
+    """The hand moves again from `frame`, ending the still stretch `start`..`end`."""
 
     frame: int
     start: int
     end: int
-    stop: int
     pause_no: int
+
+
+@dataclass(frozen=True)
+class PauseJudged(LiveEvent):
+    """The detector's final word on a still stretch: `instruction` when it begins a segment
+    (its least-motion frame `stop` is then a segment boundary)."""
+
+    start: int
+    end: int
+    stop: int
+    instruction: bool
 
 
 @dataclass(frozen=True)
@@ -229,22 +255,24 @@ class Ended(LiveEvent):
 
 @dataclass
 class PauseSeen:
-    """A pause as the live driver knows it (frames of the recording)."""
+    """A still stretch as the live driver saw it begin (frames of the recording)."""
 
     no: int
     start: int
     end: int | None = None
-    stop: int | None = None
 
 
 @dataclass
 class Instruction:
+    """An utterance heard and recognized, with its time in the recording."""
+
     text: str
     confidence: float | None
     engine: str | None
     audio: np.ndarray | None
     start_s: float
     end_s: float
+    used: bool = False
 
 
 @dataclass
@@ -286,9 +314,17 @@ class LiveTeaching:
     """Drive one live demonstration from `source` into `session` (see the module docstring).
 
     `manager`: the dialogue (default: a live `DialogueManager` over the session). `recognizer`:
-    speech to text for instructions (default: the configured one). `speaker`: something with
-    `speak(text)`, or None to only report what is said. `detector`: a streaming stop detector
-    with `push(frame_bgr)` (default: `perception.streaming.StreamingStopDetector`).
+    speech to text for instructions (default: the configured one, with one thread on a 2-core
+    machine so that the camera loop keeps its core). `speaker`: something with `speak(text)`
+    (`dialogue.voice.make_speaker_or_none(settings)`), or None to only report what is said.
+    `detector`: a streaming stop detector (default: `perception.streaming.StreamingStopDetector`).
+    `record`: write the source into `<session>/recording/` and point the session's inputs at it
+    (for a FILE played from its start, `record=False` keeps the session on the file itself:
+    the frame numbers are the same).
+
+    Segments follow `perception.segmentation.segments_from_pauses`: the parts between the stops
+    of the pauses the detector judges instruction pauses, the first from frame 0, the last to
+    the end; a segment's instruction is what was heard in the pause that begins it.
     """
 
     def __init__(
@@ -306,11 +342,13 @@ class LiveTeaching:
         on_action: Callable[[Any], None] | None = None,
         listen_timeout_s: float = 10.0,
         lead_s: float = 1.0,
-        preroll_s: float = 0.25,
+        preroll_s: float = 0.4,
         end_of_turn_s: float = 0.6,
         max_utterance_s: float = 15.0,
         gate_own_voice: bool | None = None,
         synchronous: bool | None = None,
+        reprompt_after_s: float = 2.0,
+        asr_threads: int | None = None,
     ) -> None:
         from ites_agent.config import get_settings
 
@@ -331,36 +369,48 @@ class LiveTeaching:
         self.max_utterance_s = max_utterance_s
         self.gate_own_voice = gate_own_voice
         self.synchronous = synchronous
+        self.reprompt_after_s = reprompt_after_s
+        self.asr_threads = asr_threads
+        self.recorder = None
+        self.fps = 30.0
         self._finish = threading.Event()
         self._results: queue.Queue = queue.Queue()
         self._events: list[LiveEvent] = []
-        # state of the run
-        self.fps = 30.0
-        self.recorder = None
+        self._recognizers: dict[str, Any] = {}
+        # the picture
         self._first_index: int | None = None
+        self._first_t = 0.0
         self._next_frame = 0
         self._last_frame: np.ndarray | None = None
         self._last_frame_t = 0.0
         self._last_frame_host = 0.0
-        self._moved = False
         self._pauses: list[PauseSeen] = []
         self._open_pause: PauseSeen | None = None
-        self._instructions: dict[int, Instruction] = {}
+        # segments
+        self._judged: list = []
+        self._bound = 0
+        self._span: tuple[int, int] = (0, 0)
         self._segments_cut = 0
-        self._listen: _ListenRequest | None = None
-        self._pending_recognition = 0
-        self._speech: list[tuple[float, float]] = []
-        self._speech_open: float | None = None
-        self._speaking_until = 0.0
-        self._speaking = 0
+        self._cut: list[tuple[Any, tuple[int, int], int]] = []
+        """Segments cut so far, with their pause span and the frame their words must precede."""
+        # the voice
         self._timeline: AudioTimeline | None = None
         self._vad = None
+        self._speech: list[tuple[float, float]] = []
+        self._speech_open: float | None = None
+        self._heard_list: list[Instruction] = []
+        self._listen: _ListenRequest | None = None
+        self._pending_recognition = 0
+        self._speaking = 0
+        self._speaking_until = 0.0
+        self._last_prompt_s: float | None = None
+        self._last_listen = None
+        self._heard_since_prompt = False
+        # the dialogue
         self._done_reason: str | None = None
-        self._pending_actions: list = []
+        self._closed = False
         self._in_review = False
-        self._note_pause: int | None = None
-        self._first_t = 0.0
-        self._recognizers: dict[str, Any] = {}
+        self._pending_actions: list = []
 
     # -- the public surface -------------------------------------------------------------
 
@@ -377,7 +427,8 @@ class LiveTeaching:
         return self._manager
 
     def run(self, max_s: float | None = None) -> LiveResult:
-        """Teach until the demonstration ends; the source is opened if it is not yet."""
+        """Teach until the demonstration ends (or `max_s` seconds of it); the source is opened
+        if it is not yet. The recording is closed before returning."""
         from ites_agent.dialogue.events import Started
 
         source = self.source
@@ -388,7 +439,8 @@ class LiveTeaching:
         if self._detector is None:
             from ites_agent.perception.streaming import StreamingStopDetector
 
-            self._detector = StreamingStopDetector(self.fps, (height, width, 3), self.settings)
+            self._detector = StreamingStopDetector(self.fps, (height, width, 3),
+                                                   self.settings.segmentation)
         if self.synchronous is None:
             self.synchronous = not source.live
         if self.gate_own_voice is None:
@@ -399,11 +451,15 @@ class LiveTeaching:
             from ites_agent.speech.vad import StreamingVad
 
             self._vad = StreamingVad(VAD_RATE, stop_s=self.end_of_turn_s, start_s=0.15)
+            # Load the recognizer now: its model takes seconds to load, which the frame loop
+            # cannot spare once the camera runs.
+            self.recognizer_for("instruction")
         if self.record and self.session is not None:
             from ites_agent.capture.recorder import recorder_for_session
 
             self.recorder = recorder_for_session(self.session, source, settings=self.settings)
             self.recorder.start()
+        dropped_before = source.dropped  # a camera opened earlier lost frames while models loaded
         self._workers = ThreadPoolExecutor(max_workers=1, thread_name_prefix="recognize")
         self._voice = ThreadPoolExecutor(max_workers=1, thread_name_prefix="speak")
         recording = None
@@ -425,7 +481,8 @@ class LiveTeaching:
             reason=self._done_reason or "source ended", session=self.session,
             manager=self._manager, recording=recording, pending=self._pending_actions,
             events=list(self._events), n_frames=n_frames,
-            first_source_index=self._first_index or 0, dropped_frames=source.dropped,
+            first_source_index=self._first_index or 0,
+            dropped_frames=source.dropped - dropped_before,
         )
 
     # -- the loop -----------------------------------------------------------------------
@@ -453,7 +510,7 @@ class LiveTeaching:
                 self._on_frame(packet)
             else:
                 self._on_audio(packet)
-            if max_s is not None and self._now_s() >= max_s and self._done_reason is None:
+            if max_s is not None and self._done_reason is None and self._now_s() >= max_s:
                 self._wait_for_recognition()
                 if self._done_reason is None:
                     self._end("time limit")
@@ -477,8 +534,8 @@ class LiveTeaching:
             callback()
 
     def _now_s(self) -> float:
-        """Recording time now: the last frame's time plus what has passed since it came."""
-        base = self._last_frame_t - (self._first_t if self._first_index is not None else 0.0)
+        """Recording time now: the last frame's, plus what has passed since it came (live)."""
+        base = self._last_frame_t - self._first_t
         if not self.source.live or self._last_frame_host == 0.0:
             return base
         return base + max(0.0, time.monotonic() - self._last_frame_host)
@@ -495,135 +552,210 @@ class LiveTeaching:
         slot = packet.index - self._first_index
         if slot < self._next_frame:
             return
-        while self._next_frame < slot and self._last_frame is not None:
-            self._push_detector(self._last_frame)
+        missing = slot - self._next_frame if self._last_frame is not None else 0
         self._last_frame = packet.color_bgr
         self._last_frame_t = packet.t
         self._last_frame_host = packet.host_t or time.monotonic()
-        self._push_detector(packet.color_bgr)
+        if missing:
+            self._push_gap(packet.color_bgr, missing)
+        else:
+            current = self._next_frame
+            self._next_frame += 1
+            self._detector_events(self._detector.push(packet.color_bgr), current)
 
-    def _push_detector(self, frame: np.ndarray) -> None:
-        current = self._next_frame
-        self._next_frame += 1
-        for event in self._detector.push(frame):
+    def _push_gap(self, frame: np.ndarray, missing: int) -> None:
+        """A frame after `missing` lost ones: its motion is spread evenly over the gap.
+
+        Repeating the previous frame would show the detector a still hand (zero motion) in the
+        middle of a movement; the change across the gap, shared over its frames, does not.
+        """
+        meter = getattr(self._detector, "meter", None)
+        push_value = getattr(self._detector, "push_value", None)
+        if meter is None or push_value is None:
+            for _ in range(missing + 1):
+                current = self._next_frame
+                self._next_frame += 1
+                self._detector_events(self._detector.push(frame), current)
+            return
+        value = meter.push(frame) / (missing + 1)
+        for _ in range(missing + 1):
+            current = self._next_frame
+            self._next_frame += 1
+            self._detector_events(push_value(value), current)
+
+    def _detector_events(self, events, current: int) -> None:
+        for event in events:
             kind = type(event).__name__
             if kind == "HandStopped":
-                self._hand_stopped(event, current)
+                self._hand_stopped(int(event.frame), current)
             elif kind == "HandMoving":
                 self._hand_moving(event, current)
+            elif kind == "PauseFound":
+                self._pause_found(event.pause)
 
-    def _hand_stopped(self, event, current: int) -> None:
+    def _hand_stopped(self, start: int, current: int) -> None:
         from ites_agent.dialogue.events import HandStopped
 
-        start = int(getattr(event, "frame", None) if getattr(event, "frame", None) is not None
-                    else current)
         opening = not self._pauses and start <= round(0.5 * self.fps)
-        if not self._pauses and not opening:
-            # The demonstrator moved from the start: an empty opening pause at frame 0 begins
-            # the first segment (and holds what was said to the first-step prompt).
-            self._pauses.append(PauseSeen(no=0, start=0, end=0, stop=0))
-            if self._listen is not None and self._listen.pause_no == 0:
-                self._listen.since_s = 0.0
         pause = PauseSeen(no=len(self._pauses), start=start)
         self._pauses.append(pause)
         self._open_pause = pause
         self._emit(StopSeen(start, current, pause.no))
         if opening:
-            # Still from the start: the first-step prompt already asked; its Listen is this pause's.
-            if self._listen is not None and not self._listen.captured:
-                self._listen.pause_no = pause.no
+            # Still from the start: the first-step prompt already asked for this pause's words.
+            return
+        if (self._last_prompt_s is not None and self._last_listen is not None
+                and not self._heard_since_prompt
+                and self._now_s() - self._last_prompt_s < self.reprompt_after_s):
+            # A stop right after a prompt nobody has answered yet (the hand twitched): do not
+            # ask again, listen on from this pause.
+            self._listen_for(self._last_listen)
             return
         self._dispatch(HandStopped(t_s=start / self.fps, frame=start), stop_frame=start)
 
     def _hand_moving(self, event, current: int) -> None:
         from ites_agent.dialogue.events import HandMoving
 
-        self._moved = True
+        frame = int(event.frame)
         pause = self._open_pause
-        frame = int(getattr(event, "frame", None) if getattr(event, "frame", None) is not None
-                    else current)
         if pause is not None:
-            closed = getattr(event, "pause", None)
-            pause.end = int(getattr(closed, "end", frame - 1)) if closed is not None else frame - 1
-            stop = getattr(closed, "stop", None) if closed is not None else None
-            pause.stop = int(stop) if stop is not None else (pause.start + pause.end) // 2
+            span = getattr(event, "pause", None) or (pause.start, frame - 1)
+            pause.end = int(span[1])
             self._open_pause = None
-            self._emit(MoveSeen(frame, pause.start, pause.end, pause.stop, pause.no))
+            self._emit(MoveSeen(frame, pause.start, pause.end, pause.no))
             listen = self._listen
-            if listen is not None and not listen.captured and listen.pause_no == pause.no:
-                if self._speech_open is None:
-                    self._listen = None
-                    self._emit(ListenDropped(pause.no, "the hand moved on before speaking"))
-            if pause.no >= 1:
-                self._cut_segment(self._pauses[pause.no - 1], pause)
+            if (listen is not None and not listen.captured and listen.pause_no == pause.no
+                    and self._speech_open is None):
+                self._listen = None
+                self._emit(ListenDropped(pause.no, "the hand moved on before speaking"))
         self._dispatch(HandMoving(t_s=frame / self.fps, frame=frame))
 
     # -- segments ------------------------------------------------------------------------
 
-    def _cut_segment(self, opening: PauseSeen, closing: PauseSeen | None, end_frame: int | None = None) -> None:
-        """Segment between the stops of two pauses; its instruction is the opening pause's."""
-        from ites_agent import media
+    def _pause_found(self, pause) -> None:
+        """A still stretch judged: an instruction pause ends the segment before it."""
+        self._emit(PauseJudged(int(pause.start), int(pause.end), int(pause.stop),
+                               bool(pause.instruction)))
+        if not pause.instruction:
+            return
+        if not self._judged and pause.start == 0:
+            self._span = (int(pause.start), int(pause.end))  # the opening stretch
+        else:
+            self._cut_segment(self._bound, int(pause.stop), self._span, int(pause.start))
+            self._bound = int(pause.stop)
+            self._span = (int(pause.start), int(pause.end))
+        self._judged.append(pause)
+
+    def _window(self, span: tuple[int, int], before: int) -> tuple[float, float]:
+        """Seconds in which a segment's instruction is spoken: its pause (half a second either
+        side), or, for the (0, 0) of a video that opens moving, before frame `before`."""
+        if span == (0, 0):
+            return 0.0, before / self.fps
+        return span[0] / self.fps - 0.5, (span[1] + 1) / self.fps + 0.5
+
+    def _instruction_for(self, span: tuple[int, int], before: int) -> Instruction | None:
+        """What was heard in the pause `span` (see `_window`); each utterance belongs to one
+        segment."""
+        a, b = self._window(span, before)
+        found = [h for h in self._heard_list if not h.used and h.end_s > a and h.start_s < b]
+        if not found:
+            return None
+        for h in found:
+            h.used = True
+        if len(found) == 1:
+            return found[0]
+        audio = [h.audio for h in found if h.audio is not None]
+        return Instruction(
+            text=" ".join(h.text for h in found),
+            confidence=min((h.confidence or 0.0) for h in found),
+            engine=found[0].engine,
+            audio=np.concatenate(audio) if audio else None,
+            start_s=found[0].start_s, end_s=found[-1].end_s, used=True,
+        )
+
+    def _cut_segment(self, start: int, end: int, span: tuple[int, int], before: int) -> None:
         from ites_agent.dialogue.events import SegmentTranscribed
         from ites_agent.session import SegmentRecord
 
-        start = opening.stop if opening.stop is not None else opening.start
-        if closing is not None:
-            end = closing.stop if closing.stop is not None else closing.start
-        else:
-            end = end_frame if end_frame is not None else self._next_frame - 1
         if end <= start:
             return
         self._segments_cut += 1
         index = self._segments_cut
-        heard = self._instructions.get(opening.no)
+        heard = self._instruction_for(span, before)
         record = SegmentRecord(
             index=index, start_frame=start, end_frame=end,
-            start_s=round(start / self.fps, 3), end_s=round(end / self.fps, 3),
-            pause=(opening.start, opening.end if opening.end is not None else start),
+            start_s=round(start / self.fps, 3), end_s=round(end / self.fps, 3), pause=span,
         )
         if heard is not None:
-            record.transcript = heard.text
-            record.transcript_engine = heard.engine
-            record.transcript_confidence = (
-                round(float(heard.confidence), 4) if heard.confidence is not None else None
-            )
-            if heard.audio is not None and len(heard.audio):
-                rel = f"audio/segment_{index:02d}.wav"
-                media.write_wav(self.session.path(rel), heard.audio, VAD_RATE)
-                record.audio_file = rel
+            self._fill(record, heard)
+        self._cut.append((record, span, before))
         if self.session is not None:
             self.session.state.segments.append(record)
-            self.session.state.stops.append(end)
+            if end < self._next_frame - 1:
+                self.session.state.stops.append(end)
             self.session.save()
             self.session.log("live_segment", segment=index, start=start, end=end,
                              text=record.transcript)
         self._emit(SegmentCut(index, start, end, record.transcript))
         self._dispatch(SegmentTranscribed(index, record.transcript, record.transcript_confidence))
 
-    def _close_demonstration(self) -> None:
-        """Cut the last segment (up to the still stretch after the last movement) and mark
-        the session transcribed, before the dialogue goes to review."""
-        if not self._pauses:
-            return
-        last_closed = [p for p in self._pauses if p.end is not None]
-        tail = self._open_pause
-        if tail is not None and last_closed:
-            tail.end = self._next_frame - 1
-            tail.stop = tail.start
-            self._cut_segment(last_closed[-1], tail)
-        elif last_closed and self._moved:
-            # ended while moving: the last segment runs to the last frame
-            self._cut_segment(last_closed[-1], None, self._next_frame - 1)
-        if self.session is not None and self.session.state.segments:
-            try:
-                from ites_agent.pipeline import propose
+    def _fill(self, record, heard: Instruction) -> None:
+        """Put an utterance into a segment record (its transcript and its clip)."""
+        from ites_agent import media
 
-                propose(self.session, self.settings)
-            except Exception as exc:  # proposals are advice; review works without them
-                log.warning("live: no review proposals (%s)", exc)
-            self.session.state.fps = self.fps
-            self.session.state.segmentation_method = "live"
-            self.session.advance("transcribed")
+        record.transcript = heard.text
+        record.transcript_engine = heard.engine
+        if heard.confidence is not None:
+            record.transcript_confidence = round(float(heard.confidence), 4)
+        if heard.audio is not None and len(heard.audio) and self.session is not None:
+            rel = f"audio/segment_{record.index:02d}.wav"
+            media.write_wav(self.session.path(rel), heard.audio, VAD_RATE)
+            record.audio_file = rel
+
+    def _fill_late(self, heard: Instruction) -> bool:
+        """A recognition that came after its segment was cut (a slow recognizer): fill it in
+        and tell the dialogue again. Returns whether a segment took it."""
+        from ites_agent.dialogue.events import SegmentTranscribed
+
+        for record, span, before in self._cut:
+            a, b = self._window(span, before)
+            if record.transcript is None and heard.end_s > a and heard.start_s < b:
+                heard.used = True
+                self._fill(record, heard)
+                if self.session is not None:
+                    self.session.save()
+                    self.session.log("live_segment_heard", segment=record.index,
+                                     text=record.transcript)
+                self._emit(SegmentCut(record.index, record.start_frame, record.end_frame,
+                                      record.transcript))
+                self._dispatch(SegmentTranscribed(record.index, record.transcript,
+                                                  record.transcript_confidence))
+                return True
+        return False
+
+    def _close_demonstration(self) -> None:
+        """The detector's last decisions, the last segment (to the end), the session marked
+        transcribed with review proposals: before the dialogue goes to review."""
+        if self._closed:
+            return
+        self._closed = True
+        finish = getattr(self._detector, "finish", None)
+        if finish is not None:
+            self._detector_events(finish(), self._next_frame - 1)
+        last = self._next_frame - 1
+        if last > self._bound:
+            self._cut_segment(self._bound, last, self._span, last)
+        if self.session is None or not self.session.state.segments:
+            return
+        try:
+            from ites_agent.pipeline import propose
+
+            propose(self.session, self.settings)
+        except Exception as exc:  # proposals are advice; review works without them
+            log.warning("live: no review proposals (%s)", exc)
+        self.session.state.fps = self.fps
+        self.session.state.segmentation_method = "live"
+        self.session.advance("transcribed")
 
     def _end(self, reason: str) -> None:
         from ites_agent.dialogue.events import KeyPressed
@@ -641,22 +773,28 @@ class LiveTeaching:
         from ites_agent.speech.vad import SpeechStarted, SpeechStopped
 
         x = self._timeline.push(chunk)
-        origin = self._timeline.origin_t - self._first_t
         for event in self._vad.push(x):
-            t = origin + event.t
+            t = event.t  # the timeline starts at frame 0: VAD times are recording times
             if isinstance(event, SpeechStarted):
                 if self.gate_own_voice and (self._speaking or t < self._speaking_until):
-                    continue
+                    continue  # the agent hearing itself through the room
                 self._speech_open = t
+                self._speech_to_detector(True, t)
             elif isinstance(event, SpeechStopped) and self._speech_open is not None:
                 self._speech.append((self._speech_open, t))
                 self._speech = [s for s in self._speech if s[1] > t - 60.0]
                 self._speech_open = None
+                self._speech_to_detector(False, t)
         self._check_listen()
+
+    def _speech_to_detector(self, active: bool, t: float) -> None:
+        push = getattr(self._detector, "push_speech", None)
+        if push is not None:
+            push(active, t)
 
     def _check_listen(self) -> None:
         listen = self._listen
-        if listen is None or listen.captured:
+        if listen is None or listen.captured or self._timeline is None:
             return
         now = self._timeline.time_s() - self._first_t
         for start, end in self._speech:
@@ -668,10 +806,10 @@ class LiveTeaching:
                 self._capture(listen, self._speech_open, now)
             return
         if now - max(listen.opened_s, listen.since_s) > self.listen_timeout_s:
-            self._listen = None
-            self._emit(ListenDropped(listen.pause_no, "nobody spoke"))
             from ites_agent.dialogue.events import UtteranceHeard
 
+            self._listen = None
+            self._emit(ListenDropped(listen.pause_no, "nobody spoke"))
             if self._open_pause is not None:
                 self._dispatch(UtteranceHeard("", via="speech"))
 
@@ -682,9 +820,8 @@ class LiveTeaching:
         self._speech = [s for s in self._speech if s[0] > end]
         recognizer = self.recognizer_for(listen.purpose)
 
-        def work() -> tuple:
-            result = recognizer.transcribe(samples, VAD_RATE, hints=listen.hints)
-            return result
+        def work():
+            return recognizer.transcribe(samples, VAD_RATE, hints=listen.hints)
 
         def deliver(result) -> None:
             self._pending_recognition -= 1
@@ -713,14 +850,23 @@ class LiveTeaching:
         if purpose not in self._recognizers:
             from ites_agent.speech.recognizers import make_recognizer
 
-            self._recognizers[purpose] = make_recognizer(self.settings, purpose=purpose)
+            settings = self.settings
+            threads = self.asr_threads
+            if threads is None and self.source.live and (os.cpu_count() or 1) <= 2:
+                threads = 1  # leave a core to the camera loop, or it drops frames
+            if threads is not None and hasattr(settings.asr, "whisper_threads"):
+                settings = settings.model_copy(deep=True)
+                settings.asr.whisper_threads = threads
+            self._recognizers[purpose] = make_recognizer(settings, purpose=purpose)
         return self._recognizers[purpose]
 
-    def _heard(self, listen: _ListenRequest, result, samples: np.ndarray, start: float, end: float) -> None:
+    def _heard(self, listen: _ListenRequest, result, samples: np.ndarray, start: float,
+               end: float) -> None:
         from ites_agent.dialogue.events import UtteranceHeard
 
         if self._listen is listen:
             self._listen = None
+        self._heard_since_prompt = True
         text = result.text.strip() if result is not None else ""
         confidence = float(result.confidence) if result is not None else 0.0
         engine = result.engine if result is not None else "none"
@@ -728,20 +874,16 @@ class LiveTeaching:
                          max(0.0, self._now_s() - end)))
         if self._done_reason is not None or self._in_review:
             return
-        if text:
-            self._instructions[listen.pause_no] = Instruction(text, confidence, engine, samples,
-                                                              start, end)
         if _is_finish(text, self.manager):
             self._done_reason = "phrase"
             self._emit(Ended("phrase", max(0, self._next_frame - 1)))
-            self._instructions.pop(listen.pause_no, None)
             self._close_demonstration()
-        self._note_pause = listen.pause_no
-        try:
-            self._dispatch(UtteranceHeard(text, confidence=confidence, audio=samples,
-                                          via="speech", engine=engine))
-        finally:
-            self._note_pause = None
+        elif text:
+            heard = Instruction(text, confidence, engine, samples, start, end)
+            self._heard_list.append(heard)
+            self._fill_late(heard)
+        self._dispatch(UtteranceHeard(text, confidence=confidence, audio=samples, via="speech",
+                                      engine=engine))
 
     # -- the dialogue --------------------------------------------------------------------
 
@@ -750,12 +892,12 @@ class LiveTeaching:
             return
         actions = self.manager.handle(event)
         for i, action in enumerate(actions):
-            name = type(action).__name__
-            if name == "Show" and getattr(action, "view", "") == "review":
+            if type(action).__name__ == "Show" and getattr(action, "view", "") == "review":
+                # the demonstration is over: the rest is the review driver's
                 self._in_review = True
                 self._pending_actions = list(actions[i:])
                 if self._done_reason is None:
-                    self._done_reason = "phrase"
+                    self._done_reason = "dialogue"
                 return
             self._execute(action, stop_frame)
 
@@ -767,15 +909,10 @@ class LiveTeaching:
             self._say(action, stop_frame)
         elif name == "Listen":
             self._listen_for(action)
-        elif name == "NoteInstruction":
-            pause_no = self._note_pause if self._note_pause is not None else (
-                self._pauses[-1].no if self._pauses else 0)
-            known = self._instructions.get(pause_no)
-            if known is None or known.text != action.text:
-                self._instructions[pause_no] = Instruction(action.text, action.confidence,
-                                                           None, None, 0.0, 0.0)
         elif name == "Finish":
             self._in_review = True
+        # NoteInstruction: the utterance is already kept with its time (`_heard`); Show and
+        # Save concern a screen (on_action)
 
     def _say(self, say, stop_frame: int | None) -> None:
         now = self._now_s()
@@ -784,6 +921,8 @@ class LiveTeaching:
         if key.startswith("prompt_"):
             delay = None if stop_frame is None else now - stop_frame / self.fps
             self._emit(Prompted(say.text, key, now, stop_frame, delay))
+            self._last_prompt_s = now
+            self._heard_since_prompt = False
         if self.speaker is None:
             return
         self._speaking += 1
@@ -810,21 +949,20 @@ class LiveTeaching:
         self._speaking_until = self._now_s() + 0.2
 
     def _listen_for(self, listen) -> None:
+        self._last_listen = listen
         now = self._now_s()
         pause = self._open_pause
         if pause is not None:
-            since = pause.start / self.fps
-            pause_no = pause.no
-        elif not self._moved:
-            since, pause_no = 0.0, 0  # the opening stretch (its pause not seen yet)
+            since, pause_no = pause.start / self.fps, pause.no
+        elif not self._pauses:
+            since, pause_no = 0.0, 0  # the opening stretch, before its pause is seen
         else:
             since, pause_no = now, len(self._pauses)
         self._listen = _ListenRequest(
             pause_no=pause_no, since_s=since, opened_s=now, purpose=listen.purpose,
             hints=tuple(getattr(listen, "hints", ()) or ()), key=getattr(listen, "key", ""),
         )
-        if self._timeline is not None:
-            self._check_listen()
+        self._check_listen()
 
     def _emit(self, event: LiveEvent) -> None:
         self._events.append(event)

@@ -269,6 +269,8 @@ class Recorder:
         if self._thread is not None:
             self._thread.join()
         self.stats.dropped = self._queue.dropped
+        if self._error is None:
+            self._pad_audio_to_video()
         self._close_files()
         self._write_meta(final=True)
         self._closed = True
@@ -294,8 +296,12 @@ class Recorder:
         width, height = self.frame_size
         rate = Fraction(self.fps).limit_denominator(1001)
         try:
+            # Matroska keeps a cluster in memory until it is full: close one every half second
+            # (and write each packet through at once) so a crash loses at most that much.
             self._container = av.open(
-                str(self.video_path), "w", format="matroska", options={"flush_packets": "1"}
+                str(self.video_path), "w", format="matroska",
+                options={"flush_packets": "1", "cluster_time_limit": "500",
+                         "cluster_size_limit": str(4 << 20)},
             )
             stream = self._container.add_stream(self.codec, rate=rate)
         except Exception as exc:  # av raises its own error types (codec not found, I/O)
@@ -486,6 +492,16 @@ class Recorder:
             self.stats.audio_trimmed_s += cut / WAV_RATE
         if len(samples):
             self._append_pcm(samples)
+
+    def _pad_audio_to_video(self) -> None:
+        """End the WAV with the video: silence after a microphone (or a file's track) that
+        stopped before the last frame, so both files last as long."""
+        if self._wav is None or self._first_index is None:
+            return
+        missing = int(round(self._next_index / self.fps * WAV_RATE)) - self.stats.audio_samples
+        if missing > 0:
+            self._append_pcm(np.zeros(missing, np.float32))
+            self.stats.audio_padded_s += missing / WAV_RATE
 
     def _append_pcm(self, samples: np.ndarray) -> None:
         pcm = (np.clip(samples, -1.0, 1.0) * 32767.0).astype("<i2")

@@ -43,7 +43,7 @@ class Listen(Action):
     """Wait for the user's answer to the question `question` (the text last said).
 
     `purpose` picks the recognizer (`command` for short replies, `instruction` for steps);
-    `hints` are phrases the recognizer should expect (domain biasing).
+    `hints` are the scene's object names the recognizer should expect (domain biasing).
     """
 
     purpose: Purpose

@@ -71,6 +71,8 @@ KEYMAP: dict[str, tuple[str, str | None]] = {
     "s": ("SAVE", None),
 }
 
+_NOT_OBJECTS = frozenset({"hand", "previous", "next", "same", "other", "left", "right", "table"})
+
 _KEEP = re.compile(r"\b(keep|bring back|restore|put back|include)\b")
 
 #: Tasks recognized with less confidence than this are read back as a question.
@@ -252,7 +254,22 @@ class DialogueManager:
         return Say(text, key)
 
     def _listen(self, q: Question, purpose: str = "command") -> Listen:
-        return Listen(purpose, q.text, q.key, self.prompts.hints)  # type: ignore[arg-type]
+        return Listen(purpose, q.text, q.key, self.object_hints())  # type: ignore[arg-type]
+
+    def object_hints(self, most: int = 3) -> tuple[str, ...]:
+        """The scene's object names, for the recognizer's domain biasing ("the spam").
+
+        The recognized objects once there are any; before that the word after "the" in the
+        instructions heard, most frequent first (instructions name their object so).
+        """
+        counts: dict[str, int] = {}
+        for s in self.session.state.segments:
+            names = [s.object] if s.object else re.findall(r"\bthe ([a-z]+)\b",
+                                                           (s.transcript or "").lower())
+            for name in names:
+                if name and name not in _NOT_OBJECTS:
+                    counts[name] = counts.get(name, 0) + 1
+        return tuple(sorted(counts, key=lambda n: (-counts[n], n))[:most])
 
     # -- start and jobs --------------------------------------------------------------------
 
@@ -264,7 +281,7 @@ class DialogueManager:
             q = Question("instruction", "prompt_first_step", "")
             say = self._say("prompt_first_step")
             self.question = Question(q.kind, q.key, say.text)
-            return [*out, say, Listen("instruction", say.text, q.key)]
+            return [*out, say, Listen("instruction", say.text, q.key, hints=self.object_hints())]
         seg = self.session.state
         if not seg.segments or not self.session.reached("transcribed"):
             return self._run("stage1", [Show("teach"), self._say("working_stage1")])
@@ -463,7 +480,7 @@ class DialogueManager:
         if self.phase == "live" and self.question is not None:
             say = Say(self.question.text, self.question.key)
             self.turns.append(Turn("agent", say.text, key=say.key))
-            return [say, Listen("instruction", say.text, self.question.key)]
+            return [say, Listen("instruction", say.text, self.question.key, hints=self.object_hints())]
         return self._next()
 
     def _command(self, cmd: Command) -> list[Action]:
@@ -659,7 +676,7 @@ class DialogueManager:
                     self._history.pop()
             say = self._say("redo_live")
             self.question = Question("instruction", "redo_live", say.text)
-            return [say, Save("redo"), Listen("instruction", say.text, "redo_live")]
+            return [say, Save("redo"), Listen("instruction", say.text, "redo_live", hints=self.object_hints())]
         n = self._target(cmd)
         if n is None:
             return [self._say("need_segment", example="redo segment 2"), *self._reask()]
@@ -672,7 +689,7 @@ class DialogueManager:
             return []
         say = self._say("prompt_step")
         self.question = Question("instruction", "prompt_step", say.text)
-        return [Show("teach"), say, Listen("instruction", say.text, "prompt_step")]
+        return [Show("teach"), say, Listen("instruction", say.text, "prompt_step", hints=self.object_hints())]
 
     def _live_instruction(self, event: UtteranceHeard) -> list[Action]:
         self._live_step += 1

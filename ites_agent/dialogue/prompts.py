@@ -91,7 +91,6 @@ class Prompts:
     say_table: dict[str, list[str]]
     names: dict[str, str] = field(default_factory=dict)
     finish_phrases: tuple[str, ...] = ()
-    hints: tuple[str, ...] = ()
     _turn: dict[str, int] = field(default_factory=dict, repr=False)
 
     @classmethod
@@ -130,7 +129,6 @@ class Prompts:
             say_table=say,
             names=names,
             finish_phrases=tuple(p.lower() for p in listen.get("finish", ())),
-            hints=tuple(listen.get("hints", ())),
         )
 
     def say(self, key: str, **fields: object) -> str:

@@ -187,20 +187,14 @@ class ScriptedAnswers:
     """Answers each `Listen` with the next reply; a WAV goes through the recognizer."""
 
     def __init__(self, replies: list[Reply], settings: Settings | None = None,
-                 recognizers: dict[str, object] | None = None) -> None:
+                 recognizers=None) -> None:
+        from ites_agent.dialogue.voice import Recognizers
+
         self.replies = list(replies)
         self.settings = settings or get_settings()
         self._next = 0
         self._repeat: Reply | None = None
-        self._recognizers: dict[str, object] = dict(recognizers or {})
-
-    def recognizer(self, purpose: str):
-        """The configured recognizer for `purpose`, made once."""
-        if purpose not in self._recognizers:
-            from ites_agent.speech.recognizers import make_recognizer
-
-            self._recognizers[purpose] = make_recognizer(self.settings, purpose=purpose)
-        return self._recognizers[purpose]
+        self.recognizers = recognizers or Recognizers(self.settings)
 
     def __call__(self, listen: Listen) -> UtteranceHeard | None:
         if self._repeat is not None:
@@ -217,13 +211,17 @@ class ScriptedAnswers:
         return self.transcribe(reply.wav, listen)
 
     def transcribe(self, wav: Path, listen: Listen) -> UtteranceHeard:
-        """Recognize a recorded reply as the live app would."""
-        from ites_agent import media
+        """Recognize a recorded reply as the live app would: cut by voice activity, then
+        heard by the recognizer the question's purpose calls for."""
+        from dataclasses import replace
 
-        samples = media.read_audio(wav, 16000)
-        result = self.recognizer(listen.purpose).transcribe(samples, 16000, hints=listen.hints)
-        return UtteranceHeard(result.text, confidence=result.confidence, audio=samples,
-                              via="speech", engine=result.engine, source=str(wav))
+        from ites_agent import media
+        from ites_agent.dialogue.voice import cut_reply
+
+        speech = cut_reply(media.read_audio(wav, 16000))
+        if not speech.size:
+            return UtteranceHeard("", confidence=0.0, via="speech", source=str(wav))
+        return replace(self.recognizers.hear(speech, listen), source=str(wav))
 
 
 def run_script(

@@ -104,6 +104,8 @@ class Heard:
 
     samples: np.ndarray
     speech_end_s: float
+    detected_s: float = 0.0
+    """Stream time when the end of the turn was detected (speech end + the stop duration)."""
     detected_at: float = field(default_factory=time.perf_counter)
     """perf_counter() when the end of the turn was detected."""
 
@@ -147,14 +149,14 @@ class TurnListener:
                 if isinstance(event, SpeechStarted) and start is None:
                     start = event.t
                 elif isinstance(event, SpeechStopped) and start is not None:
-                    return Heard(self._cut(audio, start, event.t), event.t)
+                    return Heard(self._cut(audio, start, event.t), event.t, total / RATE)
             now = total / RATE
             if start is None and now > self.start_timeout_s:
                 return None
             if start is not None and now - start > self.max_s:
-                return Heard(self._cut(audio, start, now), now)
+                return Heard(self._cut(audio, start, now), now, now)
         if start is not None:
-            return Heard(self._cut(audio, start, total / RATE), total / RATE)
+            return Heard(self._cut(audio, start, total / RATE), total / RATE, total / RATE)
         return None
 
     def _cut(self, audio: list[np.ndarray], start: float, end: float) -> np.ndarray:
@@ -164,12 +166,26 @@ class TurnListener:
         return x[a:b]
 
 
-class Recognizers:
-    """The configured recognizer for each purpose, made on first use."""
+#: Reply intents a command grammar can say in full: no free text follows them.
+_CLOSED_INTENTS = frozenset({"CONFIRM", "REJECT", "IGNORE", "MERGE", "UNDO", "HELP", "REDO"})
 
-    def __init__(self, settings: Settings | None = None, made: dict[str, Any] | None = None):
+
+class Recognizers:
+    """Which recognizer hears a reply: the configured one for the question's purpose.
+
+    When replies go to a command grammar (`asr.command_engine = "pocketsphinx"`), a reply the
+    grammar hears as a closed command (yes, no, ignore segment 2, merge 2 and 3, undo...) is
+    taken at once (tens of milliseconds); one it hears as a correction or not at all is heard
+    again by the instruction recognizer, because a correction carries free text ("segment 3
+    says close the fridge") that no grammar holds, and a grammar forces any speech onto its
+    nearest phrase.
+    """
+
+    def __init__(self, settings: Settings | None = None, made: dict[str, Any] | None = None,
+                 parse: Callable[[str], Any] | None = None):
         self.settings = settings or get_settings()
         self._made: dict[str, Any] = dict(made or {})
+        self._parse = parse
 
     def get(self, purpose: str) -> Any:
         """The recognizer for `purpose` ("command" or "instruction")."""
@@ -179,11 +195,29 @@ class Recognizers:
             self._made[purpose] = make_recognizer(self.settings, purpose=purpose)
         return self._made[purpose]
 
+    def _closed(self, text: str) -> bool:
+        if self._parse is None:
+            from ites_agent.language.intents import parse_intent
+
+            self._parse = parse_intent
+        return getattr(self._parse(text), "intent", "UNKNOWN") in _CLOSED_INTENTS
+
     def hear(self, samples: np.ndarray, listen: Listen) -> UtteranceHeard:
         """Transcribe one reply for the question `listen` asks."""
         result = self.get(listen.purpose).transcribe(samples, RATE, hints=listen.hints)
+        grammar = listen.purpose == "command" and result.engine == "pocketsphinx"
+        if grammar and not self._closed(result.text):
+            result = self.get("instruction").transcribe(samples, RATE, hints=listen.hints)
         return UtteranceHeard(result.text, confidence=result.confidence, audio=samples,
                               via="speech", engine=result.engine)
+
+
+def cut_reply(samples: np.ndarray, sample_rate: int = RATE) -> np.ndarray:
+    """The spoken part of a recorded reply, cut by the same voice activity detector as live
+    listening (a recording with silence around it is heard as the microphone would hear it)."""
+    source = ArraySource(np.asarray(samples, dtype=np.float32), sample_rate)
+    heard = TurnListener(source, start_timeout_s=1e9).listen()
+    return heard.samples if heard is not None else np.zeros(0, np.float32)
 
 
 class VoiceDriver:

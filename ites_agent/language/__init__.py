@@ -32,7 +32,18 @@ _EXPORTS = {
     "train": "tasks",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [
+    "Intent",
+    "Recognition",
+    "SequenceResult",
+    "SequenceWarning",
+    "TaskRecognizer",
+    "TrainReport",
+    "extract_object",
+    "parse_intent",
+    "recognize_sequence",
+    "train",
+]
 
 
 def __getattr__(name: str) -> Any:

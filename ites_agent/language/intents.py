@@ -85,7 +85,9 @@ def load_phrases(path: Path | None = None) -> Phrases:
     try:
         data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
         task_names = {
-            clean_words(name): label for label, names in data["task_names"].items() for name in names
+            clean_words(name): label
+            for label, names in data["task_names"].items()
+            for name in names
         }
         return Phrases(
             fillers=_longest_first(data["fillers"]),
@@ -108,7 +110,8 @@ def load_phrases(path: Path | None = None) -> Phrases:
     except FileNotFoundError:
         raise ConfigError(f"{path}: phrase file of the reply intents not found") from None
     except (tomllib.TOMLDecodeError, KeyError, TypeError, ValueError, AttributeError) as exc:
-        raise ConfigError(f"{path}: phrase file of the reply intents is malformed ({exc})") from None
+        problem = f"phrase file of the reply intents is malformed ({exc})"
+        raise ConfigError(f"{path}: {problem}") from None
 
 
 def clean_words(text: str) -> str:
@@ -251,6 +254,28 @@ def _correction(remainder: str, phrases: Phrases) -> tuple[str | None, str | Non
     return (None, task) if task else (remainder, None)
 
 
+def _verdict(remainder: str, phrases: Phrases) -> str | None:
+    """CONFIRM or REJECT when the whole remainder is a yes/no phrase ("segment 2 is wrong")."""
+    remainder = _drop_fillers(remainder, phrases)
+    for intent in ("REJECT", "CONFIRM"):
+        if remainder in phrases.intents.get(intent, ()):
+            return intent
+    return None
+
+
+def _strip_prefixes(text: str, prefixes: tuple[str, ...]) -> str:
+    """`text` without any chain of leading prefixes ("wrong its place it" -> "place it")."""
+    changed = True
+    while changed:
+        changed = False
+        for prefix in prefixes:
+            if text == prefix or text.startswith(prefix + " "):
+                text = text[len(prefix):].strip()
+                changed = True
+                break
+    return text
+
+
 def parse_intent(text: str, phrases: Phrases | None = None) -> Intent:
     """Understand one reply; `intent` is UNKNOWN when nothing in it matches."""
     phrases = phrases or load_phrases()
@@ -274,6 +299,10 @@ def parse_intent(text: str, phrases: Phrases | None = None) -> Intent:
     if m and _number(m.group(1), phrases, True) is not None:
         before = raw[: m.start()]
         if not (command and _first_command(_drop_fillers(before, phrases), phrases)):
+            number = _number(m.group(1), phrases, True)
+            verdict = _verdict(m.group(2), phrases)
+            if verdict:
+                return Intent(text, verdict, number)
             new_text, task = _correction(m.group(2), phrases)
             if task == "NONE":  # "step 3 is nothing": that segment is no step
                 return Intent(text, "IGNORE", _number(m.group(1), phrases, True))
@@ -285,6 +314,9 @@ def parse_intent(text: str, phrases: Phrases | None = None) -> Intent:
     for prefix in phrases.correct_explicit:
         pos = _find(raw, prefix)
         if pos >= 0:
+            verdict = _verdict(raw[pos + len(prefix):], phrases)
+            if verdict:
+                return Intent(text, verdict, seg)
             new_text, task = _correction(raw[pos + len(prefix):], phrases)
             if new_text or task:
                 return Intent(text, "CORRECT", seg, None, new_text, task, None)
@@ -301,13 +333,14 @@ def parse_intent(text: str, phrases: Phrases | None = None) -> Intent:
         intent = command[1]
         if intent == "MERGE":
             return Intent(text, "MERGE", seg, seg2, None, None, direction)
-        return Intent(text, intent, seg, None, None, None,
+        return Intent(text, intent, seg, seg2, None, None,
                       direction if intent in ("REDO", "IGNORE") else None)
 
     # 5. "no, grasp the cup" / "grasp the cup instead": a correction without a keyword
     for prefix in phrases.correct_if_instruction:
         if core.startswith(prefix + " "):
-            rest = raw[_find(raw, prefix) + len(prefix):]
+            rest = _strip_prefixes(raw[_find(raw, prefix) + len(prefix):].strip(),
+                                   phrases.correct_if_instruction)
             if _has_instruction(rest, phrases):
                 new_text, task = _correction(rest, phrases)
                 if new_text or task:

@@ -43,8 +43,8 @@ NOT_OBJECTS = frozenset(
 
 PART_OF = frozenset(
     {"edge", "corner", "rim", "neck", "stem", "end", "ends", "part", "piece", "pieces", "skin",
-     "peel", "shell", "rind", "side", "top", "bottom", "middle", "rest", "inside", "base", "slice", "label", "sticker",
-     "film", "tape"}
+     "peel", "shell", "rind", "side", "top", "bottom", "middle", "rest", "inside", "base",
+     "slice", "label", "sticker", "film", "tape"}
 )
 """Nouns naming part of an object: "the edge of the plate" is about the plate."""
 
@@ -198,4 +198,4 @@ def extract_objects(
     """`extract_object` for many texts in one spaCy pass."""
     lasts = list(last_objects) if last_objects is not None else [None] * len(texts)
     docs = get_nlp().pipe(list(texts), batch_size=64)
-    return [object_from_doc(doc, last) for doc, last in zip(docs, lasts)]
+    return [object_from_doc(doc, last) for doc, last in zip(docs, lasts, strict=True)]

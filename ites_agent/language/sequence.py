@@ -84,6 +84,11 @@ HINGED_THINGS = frozenset(
      "chest", "mailbox", "cooler", "notebook", "box"}
 )
 """Head nouns opened on a hinge (PTG51/PTG53), unless said to slide ("the sliding door")."""
+HAND_MOTION_WORDS = frozenset(
+    {"hand", "hands", "arm", "arms", "reach", "approach", "go", "come", "retreat", "retract",
+     "back", "away", "yourself"}
+)
+"""Words that make a PTG12 a movement of the hand (approach, retreat), not carrying an object."""
 _OPEN_CLOSE = {"PTG31": "open", "PTG51": "open", "PTG33": "close", "PTG53": "close"}
 _BY_KIND = {("open", "slide"): "PTG31", ("open", "hinge"): "PTG51",
             ("close", "slide"): "PTG33", ("close", "hinge"): "PTG53"}
@@ -178,7 +183,8 @@ def recognize_sequence(
     grasped_at: int | None = None
     any_grasp = False
 
-    for index, (text, (task, conf, scores), doc) in enumerate(zip(texts, classified, docs)):
+    steps_in = zip(texts, classified, docs, strict=True)
+    for index, (text, (task, conf, scores), doc) in enumerate(steps_in):
         obj, attr = object_from_doc(doc, last[0])  # a pronoun becomes the last named object
         if obj is not None and obj == last[0] and attr is None:
             attr = last[1]
@@ -205,28 +211,33 @@ def recognize_sequence(
                     task, decided_by = wanted, "context"
                     conf = max(conf, float(scores.get(wanted, 0.0)))
 
+        if task == "GRASP" and obj is None:
+            obj, attr = last  # "move your hand to the cup" ... "grasp": the cup
+
         role: str | None = None
+        carries_unheld = False
         if task == "PTG12":
             role = "carry" if holding else ("retreat" if previous == "RELEASE" else "approach")
+            words = {t.text.lower() for t in doc}
+            if not holding and obj is not None and not words & HAND_MOTION_WORDS:
+                role, carries_unheld = "carry", True  # "bring the spam" with an empty hand
         elif holding and task not in (NONE, UNKNOWN, "GRASP") and obj is None:
             obj, attr = held  # "lift it" / "pick up." act on what the hand holds
 
         # grammar checks
         if task not in (NONE, UNKNOWN):
             name = TASK_NAMES.get(task, task)
-            if not holding and task not in EMPTY_HAND_TASKS:
+            if not holding and (task not in EMPTY_HAND_TASKS or carries_unheld):
                 when = "before any grasp" if not any_grasp else "after the release"
                 warnings.append(SequenceWarning(
-                    index, f"step {index + 1} ({name}: {text.strip()!r}) comes {when}: "
-                           "the hand holds nothing"))
+                    index, f"{name} ({text.strip()!r}) comes {when}: the hand holds nothing"))
             if holding and task == "GRASP":
-                what = f" {held[0]}" if held[0] else " something"
+                what = held[0] or "something"
                 warnings.append(SequenceWarning(
-                    index, f"step {index + 1} grasps while the hand still holds{what} "
+                    index, f"grasping while the hand still holds {what} "
                            f"(grasped at step {(grasped_at or 0) + 1}, no release since)"))
         elif task == UNKNOWN:
-            warnings.append(SequenceWarning(
-                index, f"step {index + 1} ({text.strip()!r}) was not recognized"))
+            warnings.append(SequenceWarning(index, f"{text.strip()!r} was not recognized"))
 
         steps.append(Recognition(text, task, round(float(conf), 6), scores, obj, attr, decided_by))
         roles.append(role)
@@ -240,6 +251,7 @@ def recognize_sequence(
         elif task == "RELEASE":
             holding, previous = False, "RELEASE"
         elif task == "PTG12":
+            holding = holding or carries_unheld  # carrying implies the grasp nobody said
             previous = "carry" if holding else "approach"
         elif task in ("PTG11", "PTG13"):
             previous = task

@@ -122,7 +122,7 @@ def word_features(text: str) -> set[str]:
     words = [w.replace("'", "") for w in normalize_text(text).split()]
     feats = set(words)
     padded = ["<s>", *words, "</s>"]
-    feats.update(f"{a}_{b}" for a, b in zip(padded, padded[1:]))
+    feats.update(f"{a}_{b}" for a, b in zip(padded, padded[1:], strict=False))
     return feats
 
 
@@ -175,21 +175,23 @@ class TaskRecognizer:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {k: data[k] for k in data.files}
         except Exception as exc:  # zip, header or pickle-refusal errors all mean "corrupt"
-            raise _model_error(path, f"task recognizer model is corrupt ({type(exc).__name__})")
+            problem = f"task recognizer model is corrupt ({type(exc).__name__})"
+            raise _model_error(path, problem) from None
         try:
             meta = json.loads(str(arrays["meta"]))
             weights, bias = arrays["weights"], arrays["bias"]
             vocabulary = [str(v) for v in arrays["vocabulary"]]
             labels = [str(v) for v in arrays["labels"]]
         except (KeyError, ValueError) as exc:
-            raise _model_error(path, f"task recognizer model is corrupt (missing {exc})")
+            raise _model_error(path, f"task recognizer model is corrupt (missing {exc})") from None
         if meta.get("format_version") != FORMAT_VERSION:
-            raise _model_error(path, f"task recognizer model has format {meta.get('format_version')}")
+            version = meta.get("format_version")
+            raise _model_error(path, f"task recognizer model has format {version}")
         expected_rows = int(meta.get("embedding_dim", -1)) + len(vocabulary)
-        if weights.ndim != 2 or weights.shape != (expected_rows, len(labels)) or bias.shape != (
-            len(labels),
-        ):
-            raise _model_error(path, f"task recognizer model has inconsistent shapes {weights.shape}")
+        shapes_ok = weights.ndim == 2 and weights.shape == (expected_rows, len(labels))
+        if not shapes_ok or bias.shape != (len(labels),):
+            problem = f"task recognizer model has inconsistent shapes {weights.shape}"
+            raise _model_error(path, problem)
         if not np.all(np.isfinite(weights)) or not set(labels) <= set(CLASS_LABELS):
             raise _model_error(path, "task recognizer model holds invalid values")
         return cls(weights, bias, vocabulary, labels, meta.get("lexical_weight", 1.0), meta, path)
@@ -198,7 +200,8 @@ class TaskRecognizer:
         """Write the model as a deterministic `.npz` (no pickles); returns its size in bytes."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        meta = {**self.meta, "format_version": FORMAT_VERSION, "lexical_weight": self.lexical_weight}
+        meta = {**self.meta, "format_version": FORMAT_VERSION,
+                "lexical_weight": self.lexical_weight}
         arrays = {
             "weights": self.weights.astype(np.float32),
             "bias": self.bias.astype(np.float32),
@@ -258,8 +261,8 @@ class TaskRecognizer:
         probs = self.predict_proba(texts, embeddings)
         threshold = self._threshold()
         out = []
-        for text, row in zip(texts, probs):
-            scores = {lab: round(float(p), 6) for lab, p in zip(self.labels, row)}
+        for text, row in zip(texts, probs, strict=True):
+            scores = {lab: round(float(p), 6) for lab, p in zip(self.labels, row, strict=True)}
             best = int(row.argmax())
             conf = float(row[best])
             task = self.labels[best] if conf >= threshold and normalize_text(text) else UNKNOWN
@@ -279,7 +282,7 @@ class TaskRecognizer:
         objects = extract_objects(texts)
         return [
             Recognition(text, task, conf, scores, obj, attr)
-            for text, (task, conf, scores), (obj, attr) in zip(texts, results, objects)
+            for text, (task, conf, scores), (obj, attr) in zip(texts, results, objects, strict=True)
         ]
 
 
@@ -303,7 +306,8 @@ def load_corpus(corpus_dir: Path | str | None = None) -> list[tuple[str, str]]:
                 row = json.loads(line)
                 text, label = str(row["text"]), str(row["task"])
             except (json.JSONDecodeError, KeyError, TypeError):
-                raise ItesError(f"{file}:{number}: not a JSON object with `text` and `task`")
+                problem = "not a JSON object with `text` and `task`"
+                raise ItesError(f"{file}:{number}: {problem}") from None
             if label not in CLASS_LABELS:
                 raise ItesError(f"{file}:{number}: unknown task label {label!r}")
             pairs.append((text, label))
@@ -368,7 +372,7 @@ def train(corpus_dir: Path | str | None = None, out: Path | str | None = None) -
     recognizer.meta.update({"corpus_sha256": digest, "n_sentences": len(pairs)})
     probs = recognizer.predict_proba(texts, np.round(embeddings, EMBEDDING_DECIMALS))
     predicted = [recognizer.labels[i] for i in probs.argmax(axis=1)]
-    accuracy = float(np.mean([p == y for p, y in zip(predicted, labels)]))
+    accuracy = float(np.mean([p == y for p, y in zip(predicted, labels, strict=True)]))
     size = recognizer.save(out)
     return TrainReport(
         out=out,

@@ -145,6 +145,9 @@ class SegmentPerception:
         self.intr = (ctx.intrinsics or Intrinsics.from_camera()).scaled_to((w, h))
         self.frames: dict[int, np.ndarray] = {}
         self._hands: dict[int, list[Hand]] = {}
+        self._zoomed: dict[int, list[Hand]] = {}
+        self.pose_problems: dict[int, str] = {}
+        """Why poses found in a frame were refused (the first reason), for the reasons given."""
         self._poses: dict[int, Any] = {}
         self._missing: set[int] = set()
         self.side: str | None = ctx.laterality if ctx.laterality in ("left", "right") else None
@@ -187,8 +190,16 @@ class SegmentPerception:
                 self.load(idx)
                 return {i: self.rgb(i) for i in idx if i in self.frames}
 
+            def plausible(i: int, pose) -> bool:
+                from ites_agent.perception.pose import pose_problem
+
+                problem = pose_problem(pose, self.hands(i))
+                if problem:
+                    self.pose_problems.setdefault(i, problem)
+                return problem is None
+
             found = estimate_poses({i: self.rgb(i) for i in todo}, self.ctx.video, est,
-                                   load_frames=load_more)
+                                   load_frames=load_more, accept=plausible)
             self._poses.update(found)
         return {i: self._poses.get(i) for i in indices}
 
@@ -199,7 +210,13 @@ class SegmentPerception:
         near where the hand was (`near`): MediaPipe's side label flips on hands seen from the
         back, so a single hand at the right place is taken whatever its label.
         """
-        hands = self.hands(i)
+        hand = self._pick(self.hands(i), side, near)
+        if hand is None:
+            hand = self._pick(self.zoomed_hands(i, near), side, near)
+        return hand
+
+    @staticmethod
+    def _pick(hands: list[Hand], side: str | None, near: np.ndarray | None) -> Hand | None:
         if not hands:
             return None
         if side is None:
@@ -211,6 +228,15 @@ class SegmentPerception:
                                 or np.linalg.norm(hands[0].palm - near) < 2.0 * hands[0].size_px):
             return hands[0]
         return None
+
+    def zoomed_hands(self, i: int, near: np.ndarray | None = None) -> list[Hand]:
+        """Hands found in enlarged crops of frame i (when the full frame showed none usable)."""
+        from ites_agent.perception.hands import detect_zoomed
+
+        if i not in self._zoomed:
+            rgb = self.rgb(i)
+            self._zoomed[i] = detect_zoomed(self.detector, rgb, near) if rgb is not None else []
+        return self._zoomed[i]
 
     # positions ---------------------------------------------------------------------------------
 
@@ -261,8 +287,8 @@ class SegmentPerception:
 
         pose = self.poses([i])[i]
         if pose is None:
-            return Position(i, None, f"no person found in frame {i} (body coordinates need "
-                                     "the pose)", hand)
+            why = self.pose_problems.get(i, "no person found")
+            return Position(i, None, f"frame {i}: {why} (body coordinates need the pose)", hand)
         hands = self.hands(i)
         problem = pose_problem(pose, hands)
         if problem:
@@ -296,8 +322,10 @@ class SegmentPerception:
         return first
 
     def trajectory_frames(self) -> list[int]:
+        """Every `trajectory_step`-th frame, or every `fit_step`-th for fitted paths."""
         s, e = self.ctx.start_frame, self.ctx.end_frame
-        step = max(1, self.settings.trajectory_step)
+        fitted = self.ctx.task in _FITTED_TASKS
+        step = max(1, self.settings.fit_step if fitted else self.settings.trajectory_step)
         frames = list(range(s, e + 1, step))
         if frames[-1] != e:
             frames.append(e)
@@ -371,13 +399,18 @@ def _laban(sp: SegmentPerception, at: str) -> ParamValue:
     from ites_agent.perception.laban import laban_from_pose
     from ites_agent.perception.pose import oriented, pose_problem
 
-    frames = sp.boundary_frames(at)
-    poses = sp.poses(frames)
+    # two frames at most: a pose lost at a stop stays lost a few frames on, and each failed
+    # frame costs a detection and up to four tracking attempts
+    frames = sp.boundary_frames(at)[:2]
     first_problem = None
     for f in frames:
-        pose = poses.get(f)
+        pose = sp.poses([f])[f]
         if pose is None:
-            first_problem = first_problem or f"no person found in {_frames_text(frames)}"
+            why = sp.pose_problems.get(f)
+            first_problem = first_problem or (
+                f"frame {f}: {why}" if why else
+                f"no person found in frame {f} (MediaPipe Pose finds people by their face; "
+                "the head is out of view or hidden)")
             continue
         hands = sp.hands(f)
         problem = pose_problem(pose, hands)
@@ -682,6 +715,7 @@ def _cut_direction(traj: Trajectory) -> ParamValue:
     return ParamValue(_vec(d), coordinate_system=cs)
 
 
+_FITTED_TASKS = {"PTG31", "PTG33", "PTG51", "PTG53", "STG2"}
 _TRAJECTORY_TASKS = {"GRASP", "RELEASE", "PTG11", "PTG12", "PTG13", "PTG31", "PTG33", "PTG51",
                      "PTG53", "STG2", "STG3", "STG5", "MTG1"}
 

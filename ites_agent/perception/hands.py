@@ -171,6 +171,41 @@ class MediaPipeHands:
             self._graph.close()
 
 
+def detect_zoomed(
+    detector: HandDetector, rgb: np.ndarray, centre: np.ndarray | None = None, zoom: float = 2.0
+) -> list[Hand]:
+    """Hands found in enlarged crops of `rgb`, in the full frame's pixels.
+
+    Why: the palm detector sees the whole frame at 192x192, so a hand of 30 pixels in a 640x360
+    frame, partly hidden by a shelf's post, is often missed; the same hand enlarged twice is
+    found. The crop is centred on `centre` (where the hand was in a neighbouring frame), or
+    four overlapping crops cover the frame. Metric landmarks do not depend on the crop.
+    """
+    import cv2
+
+    h, w = rgb.shape[:2]
+    cw, ch = min(w, int(w / zoom * 1.2)), min(h, int(h / zoom * 1.2))
+    if centre is not None:
+        x0 = int(np.clip(centre[0] - cw / 2, 0, w - cw))
+        y0 = int(np.clip(centre[1] - ch / 2, 0, h - ch))
+        corners = [(x0, y0)]
+    else:
+        corners = [(x, y) for y in (0, h - ch) for x in (0, w - cw)]
+    found: list[Hand] = []
+    for x0, y0 in corners:
+        crop = np.ascontiguousarray(rgb[y0:y0 + ch, x0:x0 + cw])
+        big = cv2.resize(crop, None, fx=zoom, fy=zoom, interpolation=cv2.INTER_CUBIC)
+        for hand in detector.detect(big):
+            image = hand.image / zoom + np.array([x0, y0], dtype=float)
+            found.append(Hand(side=hand.side, score=hand.score, image=image, world=hand.world))
+    # the same hand seen in overlapping crops: keep the surest
+    kept: list[Hand] = []
+    for hand in sorted(found, key=lambda x: -x.score):
+        if all(np.linalg.norm(hand.palm - k.palm) > 0.5 * k.size_px for k in kept):
+            kept.append(hand)
+    return resolve_sides(kept[:2])
+
+
 _default: MediaPipeHands | None = None
 _default_lock = threading.Lock()
 

@@ -156,7 +156,7 @@ def determine_laterality(
     operation_frames: tuple[int, int],
     object_hint=None,
     detector: HandDetector | None = None,
-    motion_samples: int = 7,
+    motion_samples: int = 15,
     still_offsets: Sequence[int] = (-8, -4, 4, 8),
 ):
     """The manipulating hand of one GMR operation, as a `ParamValue` ("left" / "right" / null).
@@ -188,6 +188,15 @@ def determine_laterality(
         )
         if holder is not None:
             holder_votes.append(vote_side(holder, [hands.get(f, []) for f in still[g]]))
+    # a lone hand in view across the operation is the manipulating one (the other rests out of
+    # view, in a pocket or behind the body): its labels vote too, which outweighs a label that
+    # flipped at the grasp
+    lone = {"left": 0.0, "right": 0.0}
+    for f in motion:
+        if len(hands.get(f, [])) == 1:
+            h = hands[f][0]
+            lone[h.side] += h.score
+    holder_votes.append(lone)
     travel = travel_by_side([hands.get(f, []) for f in motion], info.width)
     d = decide(holder_votes, travel)
     if d.side is None:

@@ -136,16 +136,20 @@ class MotionMeter:
         compensated, overlay- and noise-robust form; see the module docstring)."""
         if not self.compensate:
             return float(np.mean(np.abs(current - previous)))
-        bright = previous > _MIN_GAIN_LUMA
-        gain = float(np.median(current[bright] / previous[bright])) if bright.any() else 1.0
+        # medians from every 4th cell: as robust, and a quarter of the cost
+        prev_s, cur_s = previous.ravel()[::4], current.ravel()[::4]
+        bright = prev_s > _MIN_GAIN_LUMA
+        gain = float(np.median(cur_s[bright] / prev_s[bright])) if bright.any() else 1.0
         diff = current - gain * previous
-        diff -= np.median(diff)
+        diff -= np.median(diff.ravel()[::4])
         np.abs(diff, out=diff)
         self._recent.append(diff)
         if len(self._recent) > TRANSIENT_FRAMES:
             self._recent.pop(0)
-        lasting = self._recent[0] if len(self._recent) == 1 else np.minimum.reduce(self._recent)
-        noise = NOISE_FACTOR * float(np.median(lasting))
+        lasting = self._recent[0]
+        for other in self._recent[1:]:
+            lasting = np.minimum(lasting, other)
+        noise = NOISE_FACTOR * float(np.median(lasting.ravel()[::4]))
         excess = np.maximum(lasting - noise, 0.0)
         level = max(float(np.mean(current)), 1.0)
         return float(np.mean(excess)) * 100.0 / level

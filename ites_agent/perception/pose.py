@@ -170,10 +170,14 @@ def default_pose_estimator() -> MediaPipePose:
 
 
 class SeedBank:
-    """Frames of each video where the detector found the person (small, most recent videos)."""
+    """Frames of each video where a person was found (small; the most recent videos only).
 
-    def __init__(self, max_videos: int = 4, max_seeds: int = 24) -> None:
-        self._videos: OrderedDict[str, dict[int, np.ndarray]] = OrderedDict()
+    A seed is `good` when its pose also passed the caller's plausibility check; good seeds are
+    tried first, because tracking starts from the seed pose's region.
+    """
+
+    def __init__(self, max_videos: int = 4, max_seeds: int = 32) -> None:
+        self._videos: OrderedDict[str, dict[int, tuple[np.ndarray, bool]]] = OrderedDict()
         self._tried: dict[str, set[int]] = {}
         self.max_videos, self.max_seeds = max_videos, max_seeds
         self._lock = threading.Lock()
@@ -187,16 +191,23 @@ class SeedBank:
         except OSError:
             return str(p)
 
-    def seeds(self, video: str | Path) -> dict[int, np.ndarray]:
+    def seeds(self, video: str | Path | None) -> dict[int, tuple[np.ndarray, bool]]:
+        if video is None:
+            return {}
         with self._lock:
             return dict(self._videos.get(self.key(video), {}))
 
-    def tried(self, video: str | Path) -> set[int]:
+    def tried(self, video: str | Path | None) -> set[int]:
+        if video is None:
+            return set()
         with self._lock:
             return set(self._tried.get(self.key(video), set()))
 
-    def record(self, video: str | Path, index: int, rgb: np.ndarray | None) -> None:
-        """Remember that `index` was tried, and its frame if the detector found a person."""
+    def record(self, video: str | Path | None, index: int, rgb: np.ndarray | None,
+               good: bool = False) -> None:
+        """Remember that `index` was tried, and its frame if a person was found in it."""
+        if video is None:
+            return
         k = self.key(video)
         with self._lock:
             self._tried.setdefault(k, set()).add(int(index))
@@ -204,12 +215,14 @@ class SeedBank:
                 return
             seeds = self._videos.setdefault(k, {})
             self._videos.move_to_end(k)
-            seeds[int(index)] = rgb
+            old = seeds.get(int(index))
+            seeds[int(index)] = (rgb, good or bool(old and old[1]))
             while len(seeds) > self.max_seeds:
-                seeds.pop(next(iter(seeds)))
+                drop = next((i for i, (_, g) in seeds.items() if not g), next(iter(seeds)))
+                seeds.pop(drop)
             while len(self._videos) > self.max_videos:
-                old, _ = self._videos.popitem(last=False)
-                self._tried.pop(old, None)
+                gone, _ = self._videos.popitem(last=False)
+                self._tried.pop(gone, None)
 
 
 SEEDS = SeedBank()
@@ -222,38 +235,41 @@ def estimate_poses(
     load_frames: Callable[[list[int]], dict[int, np.ndarray]] | None = None,
     n_frames: int | None = None,
     seed_attempts: int | None = None,
+    accept: Callable[[int, Pose], bool] | None = None,
     seed_step: int = 10,
     seed_window: int = 300,
     tries_per_frame: int = 4,
 ) -> dict[int, Pose | None]:
     """The pose in each of `frames` (index -> RGB): detected, else tracked from a seed frame.
 
-    Seeds are the frames among `frames` where detection worked, seeds remembered for `video`,
-    and up to `seed_attempts` more frames of the video (every `seed_step` frames, nearest to the
-    failures first, within `seed_window` frames of them) read through `load_frames`. Each
-    failed frame is tracked from its `tries_per_frame` nearest seeds until one gives a pose.
+    `accept(index, pose)` (optional) is the caller's plausibility check: a pose it refuses
+    counts as not found (tracking is tried instead), and seeds whose pose it accepted are tried
+    first. Seeds are the frames among `frames` where a person was found, seeds remembered for
+    `video`, and up to `seed_attempts` more frames of the video (every `seed_step`-th, spread
+    over `seed_window` frames around the failures) read through `load_frames`. Each failed frame
+    is tracked from its `tries_per_frame` best seeds (good ones first, then the nearest).
     """
     est = estimator or default_pose_estimator()
+    ok = accept or (lambda _i, _p: True)
     if seed_attempts is None:
         from ites_agent.config import get_settings
 
         seed_attempts = get_settings().perception.pose_seed_attempts
     out: dict[int, Pose | None] = {}
-    seeds: dict[int, np.ndarray] = SEEDS.seeds(video) if video is not None else {}
+    seeds: dict[int, tuple[np.ndarray, bool]] = SEEDS.seeds(video)
     for i, rgb in sorted(frames.items()):
         pose = est.detect(rgb)
-        out[i] = pose
+        good = pose is not None and ok(i, pose)
+        out[i] = pose if good else None
         if pose is not None:
-            seeds[i] = rgb
-        if video is not None:
-            SEEDS.record(video, i, rgb if pose is not None else None)
+            seeds[i] = (rgb, good)
+        SEEDS.record(video, i, rgb if pose is not None else None, good)
     failed = [i for i, p in out.items() if p is None]
     if not failed:
         return out
     near = [s for s in seeds if min(abs(s - f) for f in failed) <= seed_window]
     if len(near) < tries_per_frame and load_frames is not None and seed_attempts > 0:
-        tried = SEEDS.tried(video) if video is not None else set()
-        tried |= set(frames)
+        tried = SEEDS.tried(video) | set(frames)
         lo = max(0, min(failed) - seed_window)
         hi = max(failed) + seed_window
         if n_frames is not None:
@@ -265,23 +281,23 @@ def estimate_poses(
         candidates = [grid[int(k)] for k in pick] if grid else []
         if candidates:
             for i, rgb in sorted(load_frames(candidates).items()):
-                found = est.detect(rgb) is not None
-                if found:
-                    seeds[i] = rgb
-                if video is not None:
-                    SEEDS.record(video, i, rgb if found else None)
+                pose = est.detect(rgb)
+                if pose is not None:
+                    seeds[i] = (rgb, False)
+                SEEDS.record(video, i, rgb if pose is not None else None)
     if not seeds:
         return out
-    # nearest failures first; a tracked frame then seeds the ones after it (the landmark model
-    # re-estimates every frame, so a chain does not accumulate the seed's pose)
+    # nearest failures first; a frame tracked and accepted then seeds the others (the landmark
+    # model re-estimates every frame, so a chain does not accumulate the seed's pose)
     pending = sorted(failed, key=lambda i: min(abs(s - i) for s in seeds))
-    chain = dict(seeds)
     for i in pending:
-        for s in sorted(chain, key=lambda s: abs(s - i))[:tries_per_frame]:
-            pose = est.track(chain[s], frames[i])
-            if pose is not None:
+        order = sorted(seeds, key=lambda s: (not seeds[s][1], abs(s - i)))[:tries_per_frame]
+        for s in order:
+            pose = est.track(seeds[s][0], frames[i])
+            if pose is not None and ok(i, pose):
                 out[i] = pose
-                chain[i] = frames[i]
+                seeds[i] = (frames[i], True)
+                SEEDS.record(video, i, frames[i], True)
                 break
     return out
 

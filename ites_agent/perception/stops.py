@@ -6,15 +6,21 @@ stop; each stop's pause runs between the neighbouring maxima (where the referenc
 On real demonstrations this over-splits: the cut-off leaves extra minima inside slow movements,
 at pauses within a movement, and in the still stretch after the last movement.
 
-`method="ites"` (the default) decides "still" and "moving" with hysteresis instead of looking
-for minima, in the log of the motion signal, against the level of stillness learnt from the
-recent past (its 25th percentile and spread), so thresholds follow noise, lighting and frame size
-on their own. Every decision is causal: `StillnessTracker` sees one value at a time and is the
-same object the live detector (`streaming.py`) drives, so offline and live agree. A still
-stretch is an instruction pause when movement follows it and the demonstrator speaks in it (the
-instruction of a stop-and-go demonstration is spoken while the hand is still); a dip without
-speech inside a movement is not a pause. Without audio a still stretch must last
-`min_silent_pause_s`. Each pause's stop is its frame of least motion.
+`method="ites"` (the default) decides "still" and "moving" with hysteresis instead of looking for
+minima, on the log of the (overlay- and exposure-robust) motion signal, against thresholds learnt
+from the recent past: the level of stillness (25th percentile), its spread, and how far movement
+rises above it (90th percentile). So the thresholds follow noise, lighting, speed and frame size
+on their own. Every decision is causal: `StillnessTracker` sees one value at a time and
+`PauseAssembler` makes the final call on each still stretch; the live detector
+(`streaming.py`) drives the same two objects, so offline and live agree.
+
+Speech is the second signal. The instruction of a stop-and-go demonstration is spoken while the
+hand is still, so (1) while someone speaks, leaving a pause needs longer evidence of movement
+(a gesture during the instruction is not the next movement), and (2) a still stretch is an
+instruction pause when someone speaks in it; a dip without speech inside a movement is not
+(unless it lasts `long_silent_pause_s`). Without audio, a still stretch must last
+`min_silent_pause_s`. Movement shorter than `min_move_s` does not split a pause; the still
+stretch after the last movement is never a stop. Each pause's stop is its frame of least motion.
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ class Pause:
 
     @property
     def frames(self) -> int:
+        """Length in frames."""
         return self.end - self.start + 1
 
 
@@ -102,9 +109,9 @@ def paper_stops(signal: np.ndarray, fps: float, lowpass_hz: float = 0.5) -> Stop
     for m in minima:
         before = [x for x in maxima if x < m]
         after = [x for x in maxima if x > m]
-        pauses.append(
-            Pause(start=int(before[-1]) if before else 0, end=int(after[0]) if after else last, stop=int(m))
-        )
+        start = int(before[-1]) if before else 0
+        end = int(after[0]) if after else last
+        pauses.append(Pause(start=start, end=end, stop=int(m)))
     return StopDetection("paper", [int(m) for m in minima], pauses, list(pauses), curve)
 
 
@@ -158,6 +165,10 @@ class StillnessTracker:
         self._pause_start: int | None = None
         self.curve: list[float] = []
         self.thresholds: list[tuple[float, float]] = []
+        self._warm_n = max(1, int(round(s.warmup_s * fps)))
+        self._warm: list[tuple[float, bool]] | None = []
+        self._moved = False
+        self._opening_n = int(round(s.min_move_s * fps))
 
     @property
     def in_pause_since(self) -> int | None:
@@ -172,15 +183,18 @@ class StillnessTracker:
         level = min(p25, np.log10(self.s.max_still_level))
         span = max(p90 - level, 0.0)
         s = self.s
-        still = level + max(s.still_margin_sigmas * spread, s.min_still_margin, s.still_fraction * span)
-        move = level + max(s.move_margin_sigmas * spread, s.min_move_margin, s.move_fraction * span)
-        return still, move
+        still = max(s.still_margin_sigmas * spread, s.min_still_margin, s.still_fraction * span)
+        move = max(s.move_margin_sigmas * spread, s.min_move_margin, s.move_fraction * span)
+        return level + still, level + move
 
     def push(self, value: float, speaking: bool = False) -> list[TrackerEvent]:
         """One motion value (frame `t` = number of values pushed before) and whether someone is
-        speaking now; returns the events decided now. While speaking, leaving a pause needs
-        `move_confirm_speaking_s` of movement: the instruction is spoken with the hand still,
-        so a gesture during it is not the next movement."""
+        speaking now; returns the events decided now.
+
+        While speaking, leaving a pause needs `move_confirm_speaking_s` of movement: the
+        instruction is spoken with the hand still, so a gesture during it is not the next
+        movement. The first `warmup_s` are decided together at its end, with the level learnt
+        from them (a handful of values says nothing about the level of stillness)."""
         self.t += 1
         t = self.t
         self._raw.append(float(np.log10(max(value, SIGNAL_FLOOR))))
@@ -188,27 +202,50 @@ class StillnessTracker:
         y = float(np.mean(self._med))
         self._history.append(y)
         self.curve.append(y)
-        still_thr, move_thr = self._level()
-        self.thresholds.append((still_thr, move_thr))
+        if self._warm is not None:
+            self._warm.append((y, speaking))
+            return self.flush() if len(self._warm) >= self._warm_n else []
+        thresholds = self._level()
+        self.thresholds.append(thresholds)
+        return self._decide(t, y, thresholds, speaking, t)
+
+    def flush(self) -> list[TrackerEvent]:
+        """Decide the warm-up frames now (a stream shorter than `warmup_s` ended)."""
+        if not self._warm:
+            return []
+        thresholds = self._level()
+        warm, self._warm = self._warm, None
+        events: list[TrackerEvent] = []
+        for k, (yk, spk) in enumerate(warm):
+            self.thresholds.append(thresholds)
+            events += self._decide(self.t - len(warm) + 1 + k, yk, thresholds, spk, self.t)
+        return events
+
+    def _decide(
+        self, t: int, y: float, thresholds: tuple[float, float], speaking: bool, now: int
+    ) -> list[TrackerEvent]:
+        still_thr, move_thr = thresholds
         frame = max(0, t - self.lag)  # the frame this smoothed value is about
         events: list[TrackerEvent] = []
         if self.still:
             self._count = self._count + 1 if y > move_thr else 0
-            needed = self._move_speaking_n if speaking else self._move_n
+            clear = y > move_thr + self.s.clear_move_margin
+            needed = self._move_speaking_n if speaking and not clear else self._move_n
             if self._count >= needed:
                 end = max(self._pause_start or 0, frame - self._count)
                 pause = self._close(end)
                 self.still, self._count = False, 0
-                events.append(TrackerEvent("moving", end + 1, t, pause))
+                self._moved = True
+                events.append(TrackerEvent("moving", end + 1, now, pause))
         else:
             self._count = self._count + 1 if y < still_thr else 0
             if self._count >= self._still_n:
                 start = max(0, frame - self._still_n + 1)
-                if t < self._still_n + self.lag + 1:
-                    start = 0  # still from the first frame: the opening stretch
+                if not self._moved and start <= self._opening_n:
+                    start = 0  # still from (nearly) the first frame: the opening stretch
                 self.still, self._count = True, 0
                 self._pause_start = start
-                events.append(TrackerEvent("stopped", start, t))
+                events.append(TrackerEvent("stopped", start, now))
         return events
 
     def _about(self, start: int, end: int) -> np.ndarray:
@@ -223,7 +260,10 @@ class StillnessTracker:
         return Pause(start=start, end=end, stop=min(max(stop, start), end))
 
     def finish(self) -> Pause | None:
-        """End of the stream: the pause still open (the still stretch after the last movement)."""
+        """End of the stream: the pause still open (the still stretch after the last movement).
+
+        Call `flush()` first and handle its events when the stream may be shorter than the
+        warm-up."""
         if not self.still:
             return None
         end = max(0, self.t)
@@ -232,20 +272,31 @@ class StillnessTracker:
         return Pause(start=start, end=end, stop=min(max(stop, start), end), instruction=False)
 
 
-def least_motion(values: np.ndarray, fps: float) -> int:
-    """Index of the least motion in a pause's curve, smoothed over half a second, away from the
-    edges (where the hand is still settling); the middle of the flattest part on ties."""
+def least_motion(values: np.ndarray, fps: float, tolerance: float = 0.3) -> int:
+    """Index of the least motion in a pause's curve (log10 values).
+
+    The curve is smoothed over a second; the frames within `tolerance` (log10) of its minimum
+    form the stillest part, and the stop is the middle of its longest run. Taking the middle
+    rather than the raw minimum makes the stop stable: in a truly still pause the minimum of
+    noise is anywhere, its middle is not.
+    """
     n = len(values)
     if n == 0:
         return 0
     from scipy.ndimage import uniform_filter1d
 
-    width = max(1, int(round(0.5 * fps)))
-    smooth = uniform_filter1d(np.asarray(values, dtype=np.float64), size=min(width, n), mode="nearest")
-    margin = min(int(round(0.2 * fps)), (n - 1) // 3)
-    core = smooth[margin : n - margin] if n - 2 * margin > 0 else smooth
-    low = np.flatnonzero(core <= core.min() + 1e-9)
-    return int(margin + low[len(low) // 2])
+    width = max(1, min(int(round(fps)), n))
+    smooth = uniform_filter1d(np.asarray(values, dtype=np.float64), width, mode="nearest")
+    low = smooth <= smooth.min() + tolerance
+    best, best_len, run_start = 0, 0, None
+    for i, flag in enumerate(np.append(low, False)):
+        if flag and run_start is None:
+            run_start = i
+        elif not flag and run_start is not None:
+            if i - run_start > best_len:
+                best, best_len = run_start, i - run_start
+            run_start = None
+    return int(best + (best_len - 1) // 2)
 
 
 def speech_overlap(pause: Pause, speech_frames: list[tuple[float, float]]) -> float:
@@ -271,7 +322,101 @@ def judge(
     frames = [(a * fps, b * fps) for a, b in speech]
     spoken = speech_overlap(pause, frames) >= settings.min_speech_in_pause_s * fps
     ok = spoken or pause.frames >= settings.long_silent_pause_s * fps
-    return replace(pause, speech=spoken, instruction=ok and pause.frames >= settings.min_pause_s * fps)
+    long_enough = pause.frames >= settings.min_pause_s * fps
+    return replace(pause, speech=spoken, instruction=ok and long_enough)
+
+
+class PauseAssembler:
+    """Closed still stretches in, final instruction decisions out (offline and live alike).
+
+    A stretch is final once the movement after it has lasted `min_move_s`; a new stretch that
+    begins sooner is merged with it (a twitch does not split a pause). Final stretches are
+    judged with the speech known by then (`judge`).
+    """
+
+    def __init__(self, tracker: StillnessTracker, settings: SegmentationSettings) -> None:
+        self.tracker = tracker
+        self.s = settings
+        self.min_move = max(1, int(round(settings.min_move_s * tracker.fps)))
+        self.pending: Pause | None = None
+
+    def _merge(self, a: Pause, b: Pause) -> Pause:
+        start, end = a.start, b.end
+        stop = start + least_motion(self.tracker._about(start, end), self.tracker.fps)
+        stop = min(max(stop, start), end)
+        return Pause(start=start, end=end, stop=stop, instruction=b.instruction)
+
+    def closed(self, pause: Pause) -> None:
+        """A still stretch ended (movement confirmed after it)."""
+        if self.pending is not None and pause.start - self.pending.end - 1 < self.min_move:
+            self.pending = self._merge(self.pending, pause)
+        else:
+            self.pending = pause  # the previous one was finalised by `tick` already
+
+    def tick(self, frame: int, speech: list[tuple[float, float]] | None) -> list[Pause]:
+        """Call once per frame while moving; returns the pause that became final, judged."""
+        if self.pending is None or frame - self.pending.end <= self.min_move:
+            return []
+        if self.tracker.still:
+            return []
+        final, self.pending = self.pending, None
+        return self._final(final, speech)
+
+    def _final(self, pause: Pause, speech: list[tuple[float, float]] | None) -> list[Pause]:
+        """Judge a final still stretch, split first where two instructions were spoken in it."""
+        return [judge(p, self.tracker.fps, speech, self.s) for p in self.split(pause, speech)]
+
+    def split(self, pause: Pause, speech: list[tuple[float, float]] | None) -> list[Pause]:
+        """One stretch per instruction: two utterances in one still stretch, `split_gap_s` of
+        silence apart, mean the movement between them was too faint to see (dim light, a small
+        placing motion). The stretch is cut at the most motion between the two utterances, if
+        the curve rises above the still threshold there."""
+        if not speech:
+            return [pause]
+        fps, tracker = self.tracker.fps, self.tracker
+        inside = sorted(
+            (a * fps, b * fps) for a, b in speech if b * fps > pause.start and a * fps < pause.end + 1
+        )
+        gap = self.s.split_gap_s * fps
+        cuts: list[int] = []
+        for (_, end_a), (start_b, _) in zip(inside, inside[1:]):
+            lo, hi = max(pause.start, int(np.ceil(end_a))), min(pause.end, int(start_b))
+            if hi - lo < gap:
+                continue
+            values = tracker._about(lo, hi)
+            if len(values) == 0:
+                continue
+            k = int(np.argmax(values))
+            threshold = tracker.thresholds[min(lo + k + tracker.lag, len(tracker.thresholds) - 1)][0]
+            if values[k] > threshold:
+                cuts.append(lo + k)
+        if not cuts:
+            return [pause]
+        out, start = [], pause.start
+        for cut in cuts + [pause.end + 1]:
+            end = cut - 1
+            stop = start + least_motion(tracker._about(start, end), fps)
+            out.append(Pause(start=start, end=end, stop=min(max(stop, start), end)))
+            start = cut + 1
+        return out
+
+    def restarted(self, start: int) -> bool:
+        """A new still stretch begins at `start`: whether it continues the pending pause."""
+        return self.pending is not None and start - self.pending.end - 1 < self.min_move
+
+    def finish(self, tail: Pause | None, speech: list[tuple[float, float]] | None) -> list[Pause]:
+        """End of stream: the pending pause judged, and the open tail (never an instruction)."""
+        from dataclasses import replace
+
+        out: list[Pause] = []
+        if self.pending is not None and tail is not None and self.restarted(tail.start):
+            tail = replace(self._merge(self.pending, tail), instruction=False)
+        elif self.pending is not None:
+            out += self._final(self.pending, speech)
+        self.pending = None
+        if tail is not None:
+            out.append(tail)
+        return out
 
 
 def speaking_frames(
@@ -290,19 +435,21 @@ def ites_stops(
     speech: list[tuple[float, float]] | None = None,
     settings: SegmentationSettings | None = None,
 ) -> StopDetection:
-    """The robust default on a whole signal: the causal tracker run over it, then judged."""
+    """The robust default on a whole signal: the causal tracker and assembler run over it."""
     s = settings or SegmentationSettings()
     tracker = StillnessTracker(fps, s)
+    assembler = PauseAssembler(tracker, s)
     talking = speaking_frames(speech, fps, len(signal))
-    closed: list[Pause] = []
+    candidates: list[Pause] = []
     for value, spoken in zip(signal, talking):
         for event in tracker.push(float(value), bool(spoken)):
             if event.kind == "moving" and event.pause is not None:
-                closed.append(event.pause)
-    candidates = [judge(p, fps, speech, s) for p in closed]
-    tail = tracker.finish()
-    if tail is not None:
-        candidates.append(tail)
+                assembler.closed(event.pause)
+        candidates += assembler.tick(tracker.t - tracker.lag, speech)
+    for event in tracker.flush():
+        if event.kind == "moving" and event.pause is not None:
+            assembler.closed(event.pause)
+    candidates += assembler.finish(tracker.finish(), speech)
     chosen = [p for p in candidates if p.instruction]
     curve = np.power(10.0, np.asarray(tracker.curve))
     # the curve lags its frames; move it back so curve[i] is about frame i

@@ -45,6 +45,7 @@ COMMAND_PHRASES: tuple[str, ...] = (
 MAX_PROMPT_OBJECTS = 3
 
 _WORD_RE = re.compile(r"[a-z0-9']+")
+_ARTICLES = {"the", "a", "an"}
 
 
 def normalize(text: str) -> list[str]:
@@ -55,7 +56,10 @@ def normalize(text: str) -> list[str]:
 def _clean_hints(hints: Iterable[str]) -> list[str]:
     seen: list[str] = []
     for hint in hints:
-        h = " ".join(normalize(str(hint)))
+        tokens = normalize(str(hint))
+        while tokens and tokens[0] in _ARTICLES:  # "the tray" -> "tray": the prompt adds its own
+            tokens = tokens[1:]
+        h = " ".join(tokens)
         if h and h not in seen:
             seen.append(h)
     return seen
@@ -133,16 +137,29 @@ def _inside(word: Word, speech: Sequence[tuple[float, float]]) -> bool:
     return inside >= MIN_INSIDE_S or inside / span >= MIN_INSIDE
 
 
-def _loop_starts(tokens: Sequence[str], min_len: int = 2) -> set[int]:
-    """Indices of tokens that repeat the run of tokens right before them (a decoding loop)."""
+def _loop_starts(tokens: Sequence[str], min_len: int = 2, loop_times: int = 3) -> set[int]:
+    """Indices of tokens in a decoding loop.
+
+    A run repeating the run right before it is a repeat (the first occurrence may be real
+    speech: "Grasp, pick up. Grasp, pick up." keeps one); a run said `loop_times` times or more
+    in a row is whisper looping ("I'm sorry, I'm sorry, I'm sorry"), and all of it goes.
+    """
     repeated: set[int] = set()
     n = len(tokens)
-    for size in range(min_len, n // 2 + 1):
-        i = size
+    for size in range(1 if n >= loop_times else min_len, n // 2 + 1):
+        i = 0
         while i + size <= n:
-            if tokens[i : i + size] == tokens[i - size : i] and i not in repeated:
-                repeated.update(range(i, i + size))
-                i += size
+            times = 1
+            while i + (times + 1) * size <= n and (
+                tokens[i + times * size : i + (times + 1) * size] == tokens[i : i + size]
+            ):
+                times += 1
+            if times >= loop_times:
+                repeated.update(range(i, i + times * size))
+                i += times * size
+            elif times == 2 and size >= min_len:
+                repeated.update(range(i + size, i + 2 * size))
+                i += 2 * size
             else:
                 i += 1
     return repeated

@@ -235,7 +235,7 @@ class ItesApp(App):
                 self.run_job(action)
             elif isinstance(action, Finish):
                 if action.code == 0:
-                    self.notify(f"task model written: {action.path}", timeout=8)
+                    self.notify(f"task model written: {short_path(action.path)}", timeout=8)
                 else:
                     self.notify("; ".join(action.messages) or "failed", severity="error",
                                 timeout=15)

@@ -62,6 +62,10 @@ class ReviewScreen(Screen):
     def on_screen_resume(self) -> None:
         self.sync()
 
+    def on_resize(self) -> None:
+        """A taller terminal gets a bigger preview (7 rows at 24 lines, up to 16)."""
+        self.query_one(FramePreview).styles.height = max(7, min(16, self.size.height // 3))
+
     @property
     def table(self) -> SegmentTable:
         """The segment table."""

@@ -1,29 +1,52 @@
-"""What the agent said and what it heard, as a scrolling log."""
+"""What the agent said and what it heard, as a scrolling log that re-wraps to its width.
+
+Why not RichLog: RichLog wraps a line once, at the width it has when the line is written, so
+lines written while the screen is still being laid out stay cut. Here the whole conversation
+is one Text that Textual wraps at draw time; it is short (a few hundred lines at most).
+"""
 
 from __future__ import annotations
 
 from rich.text import Text
-from textual.widgets import RichLog
+from textual.app import ComposeResult
+from textual.containers import VerticalScroll
+from textual.widgets import Static
 
 from ites_agent.dialogue.manager import Turn
 
 
-class ConversationLog(RichLog):
-    """One line per turn: `agent:` in the accent colour, `you:` plain."""
+def turn_text(turn: Turn) -> Text:
+    """One turn: `agent:` in the accent colour, `you:` (and how it came in) in green."""
+    line = Text()
+    if turn.speaker == "agent":
+        line.append("agent: ", style="bold cyan")
+    else:
+        via = f" ({turn.via})" if turn.via and turn.via != "typed" else ""
+        line.append(f"you{via}: ", style="bold green")
+    line.append(turn.text)
+    return line
+
+
+class ConversationLog(VerticalScroll):
+    """The turns of the dialogue, newest at the bottom (scrolled into view)."""
+
+    DEFAULT_CSS = """
+    ConversationLog { overflow-x: hidden; }
+    ConversationLog > Static { width: 1fr; }
+    """
 
     def __init__(self, *, id: str | None = None) -> None:
-        super().__init__(id=id, wrap=True, markup=False, highlight=False, auto_scroll=True)
+        super().__init__(id=id)
         self.shown = 0
 
+    def compose(self) -> ComposeResult:
+        yield Static("", id="conversation-text")
+
     def sync(self, turns: list[Turn]) -> None:
-        """Append the turns not shown yet."""
-        for turn in turns[self.shown:]:
-            line = Text()
-            if turn.speaker == "agent":
-                line.append("agent: ", style="bold cyan")
-            else:
-                via = f" ({turn.via})" if turn.via and turn.via != "typed" else ""
-                line.append(f"you{via}: ", style="bold green")
-            line.append(turn.text)
-            self.write(line)
+        """Show `turns` (redrawn only when there are new ones)."""
+        if len(turns) == self.shown:
+            return
+        self.query_one("#conversation-text", Static).update(
+            Text("\n").join(turn_text(t) for t in turns))
         self.shown = len(turns)
+        self.call_after_refresh(self.scroll_end, animate=False)

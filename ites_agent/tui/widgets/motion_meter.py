@@ -11,7 +11,6 @@ from collections import deque
 from collections.abc import Sequence
 
 from textual.app import ComposeResult
-from textual.containers import Horizontal
 from textual.widget import Widget
 from textual.widgets import Label, Sparkline
 
@@ -21,7 +20,7 @@ class MotionMeter(Widget):
 
     DEFAULT_CSS = """
     MotionMeter { height: 2; layout: horizontal; }
-    MotionMeter #meter-label { width: 14; }
+    MotionMeter #meter-label { width: 18; padding: 0 1; }
     MotionMeter Sparkline { width: 1fr; height: 2; }
     """
 
@@ -33,7 +32,9 @@ class MotionMeter(Widget):
 
     def compose(self) -> ComposeResult:
         yield Label("motion: -", id="meter-label")
-        yield Sparkline([0.0], id="meter-line")
+        line = Sparkline([], id="meter-line")
+        line.display = False
+        yield line
 
     def push(self, value: float) -> None:
         """One new motion value (percent of mean brightness per frame)."""
@@ -49,10 +50,14 @@ class MotionMeter(Widget):
         step = max(1, len(data) // width)
         self.values = deque((max(data[i:i + step]) for i in range(0, len(data), step)),
                             maxlen=max(width, 10))
-        self.query_one(Sparkline).data = list(self.values)
+        line = self.query_one(Sparkline)
+        line.data = list(self.values)
+        line.display = True
         self.query_one("#meter-label", Label).update(f"motion: {label}")
 
     def _redraw(self, value: float) -> None:
         state = "still" if value < self.still_below else "moving"
         self.query_one("#meter-label", Label).update(f"motion: {state}")
-        self.query_one(Sparkline).data = list(self.values)
+        line = self.query_one(Sparkline)
+        line.data = list(self.values)
+        line.display = True

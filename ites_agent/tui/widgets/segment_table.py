@@ -29,29 +29,45 @@ class SegmentTable(DataTable):
             self.add_column(label, width=width, key=label)
 
     def load(self, session: Session) -> None:
-        """Show the session's segments, keeping the selected row."""
+        """Show the session's segments, keeping the selected row.
+
+        Segments keep their numbers through every edit, so after the first load the cells are
+        updated in place (a rebuild would lay the whole table out again on every answer).
+        """
+        keys = [str(s.index) for s in session.state.segments]
+        if self.row_count and [k.value for k in self.rows] == keys:
+            for seg in session.state.segments:
+                for column, cell in zip(self.columns, self._cells(seg), strict=True):
+                    old = self.get_cell(str(seg.index), column)
+                    if (old.plain, str(old.style)) != (cell.plain, str(cell.style)):
+                        self.update_cell(str(seg.index), column, cell)
+            return
         selected = self.selected_segment()
         self.clear()
         for seg in session.state.segments:
-            style = _STATE_STYLE.get(seg.state, "")
-            state = seg.state if seg.state != "merged" else f"→{seg.merged_into}"
-            if seg.state == "kept" and seg.proposal:
-                state = proposal_text(seg)
-                style = "bold yellow"
-            text = (seg.transcript or "").strip() or "(no speech)"
-            task = seg.task or ("" if seg.state != "kept" else "?")
-            if seg.task_from_user:
-                task += "*"
-            self.add_row(
-                Text(str(seg.index), style=style),
-                Text(f"{seg.start_s:5.1f}-{seg.end_s:5.1f}", style=style),
-                Text(text, style=style, overflow="ellipsis", no_wrap=True),
-                Text(task, style=style),
-                Text(state, style=style),
-                key=str(seg.index),
-            )
+            self.add_row(*self._cells(seg), key=str(seg.index))
         if selected is not None:
             self.select_segment(selected)
+
+    @staticmethod
+    def _cells(seg: SegmentRecord) -> tuple[Text, ...]:
+        """The row of one segment."""
+        style = _STATE_STYLE.get(seg.state, "")
+        state = seg.state if seg.state != "merged" else f"→{seg.merged_into}"
+        if seg.state == "kept" and seg.proposal:
+            state = proposal_text(seg)
+            style = "bold yellow"
+        text = (seg.transcript or "").strip() or "(no speech)"
+        task = seg.task or ("" if seg.state != "kept" else "?")
+        if seg.task_from_user:
+            task += "*"
+        return (
+            Text(str(seg.index), style=style),
+            Text(f"{seg.start_s:5.1f}-{seg.end_s:5.1f}", style=style),
+            Text(text, style=style, overflow="ellipsis", no_wrap=True),
+            Text(task, style=style),
+            Text(state, style=style),
+        )
 
     def selected_segment(self) -> int | None:
         """The segment number of the highlighted row."""

@@ -1,0 +1,343 @@
+"""Speech figures: recognition of the real demonstrators' instructions, commands, end of turn.
+
+Run: `.venv/bin/python benchmarks/speech.py [--sections instructions,guard,commands,turns]`
+
+1. instructions: every step's pause of the three real demonstrations (ground_truth.json's
+   pause_start..pause_end at 30 fps) transcribed by whisper-base without biasing, with the
+   verbs only, with verbs + the scene's object name but no leak guard, and the default (verbs +
+   object + guard). Word error rate against the spoken sentence; the share of steps whose task
+   comes out right (the trained task recognizer of ites_agent.language, UNKNOWN counted wrong;
+   and a plain first-verb check); prompt words that leaked; latency and real-time factor.
+2. guard: the annotated speech +-0.5 s decoded with a longer list-style prompt (which leaks
+   more), raw and guarded: leaked words and word error rate.
+3. commands: review replies synthesized with piper and espeak-ng, pocketsphinx's grammar vs
+   whisper with the command prompt: exact-match accuracy (out-of-grammar replies included) and
+   latency.
+4. turns: end-of-turn delay (decision time - end of speech) on piper sentences and on the real
+   recordings streamed in 32 ms chunks.
+Peak memory (max RSS of this process) at the end. Timing figures depend on the machine's load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+
+RATE = 16000
+FPS = 30.0
+DIGITS = {str(i): w for i, w in enumerate(
+    "zero one two three four five six seven eight nine ten eleven twelve thirteen fourteen "
+    "fifteen sixteen seventeen eighteen nineteen twenty".split())}
+
+
+def demos_dir() -> Path:
+    env = os.environ.get("ITES_DEMOS_DIR")
+    return Path(env) if env else ROOT.parent / "shared" / "data" / "demos"
+
+
+def tokens(text: str) -> list[str]:
+    from ites_agent.speech.vocabulary import normalize
+
+    return [DIGITS.get(t, t) for t in normalize(text)]
+
+
+def edit_distance(ref: list[str], hyp: list[str]) -> int:
+    d = list(range(len(hyp) + 1))
+    for i, r in enumerate(ref, 1):
+        prev, d[0] = d[0], i
+        for j, h in enumerate(hyp, 1):
+            prev, d[j] = d[j], min(d[j] + 1, d[j - 1] + 1, prev + (r != h))
+    return d[-1]
+
+
+VERB_TABLE = [
+    ("your hand", "PTG12"), ("grasp", "GRASP"), ("grab", "GRASP"), ("pick", "PTG11"),
+    ("lift", "PTG11"), ("bring", "PTG12"), ("carry", "PTG12"), ("move", "PTG12"),
+    ("place", "PTG13"), ("put", "PTG13"), ("release", "RELEASE"), ("let go", "RELEASE"),
+]
+
+
+def verb_check(text: str) -> str:
+    """The task of the earliest task word in the text (a deliberately simple baseline)."""
+    t = " " + " ".join(tokens(text)) + " "
+    hits = [(t.find(" " + k), label) for k, label in VERB_TABLE if (" " + k) in t]
+    return min(hits)[1] if hits else "UNKNOWN"
+
+
+def leaked(ref: str, hyp: str, prompt: str | None) -> int:
+    """Prompt words in the hypothesis beyond what the reference holds."""
+    if not prompt:
+        return 0
+    words = set(tokens(prompt))
+    extra = Counter(tokens(hyp)) - Counter(tokens(ref))
+    return sum(n for w, n in extra.items() if w in words)
+
+
+def load_steps():
+    from ites_agent.media import read_audio
+
+    gt = json.loads((demos_dir() / "ground_truth.json").read_text())
+    steps = []
+    for video in gt["videos"]:
+        audio = read_audio(demos_dir() / video["file"], RATE)
+        obj = "spam" if video["name"] == "place" else "juice"
+        for i, s in enumerate(video["steps"]):
+            steps.append({
+                "video": video["name"], "index": i, "label": s["label"],
+                "ref": s.get("sentence", s["text"]), "object": obj, "audio": audio,
+                "pause": (s["pause_start"] / FPS, (s["pause_end"] + 1) / FPS),
+                "speech": (s["speech_start"] / FPS, (s["speech_end"] + 1) / FPS),
+            })
+    return steps
+
+
+def cut(audio: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    return audio[int(max(0.0, lo) * RATE): int(hi * RATE)]
+
+
+def rss_mb() -> float:
+    for line in Path("/proc/self/status").read_text().splitlines():
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1]) / 1024
+    return float("nan")
+
+
+def task_recognizer():
+    try:
+        from ites_agent.language.tasks import default_recognizer
+
+        r = default_recognizer()
+        r.recognize("grasp the cup")
+        return r
+    except Exception as exc:  # the language stage may not be built here
+        print(f"  (task recognizer unavailable: {exc}; using the verb check only)")
+        return None
+
+
+def section_instructions(steps, whisper_cls, model_dir) -> None:
+    print("\n== 1. instructions: each step's pause of the real demonstrations (21 steps)")
+    tasks = task_recognizer()
+    configs = [
+        ("plain (no biasing)", dict(biasing=False, guard=False), False),
+        ("verbs prompt + guard", dict(biasing=True, guard=True), False),
+        ("verbs+object prompt, no guard", dict(biasing=True, guard=False), True),
+        ("verbs+object prompt + guard (default)", dict(biasing=True, guard=True), True),
+    ]
+    header = f"{'configuration':40} {'WER':>6} {'task ok':>8} {'verb ok':>8} {'leaks':>6} {'lat mean':>9} {'lat max':>8} {'RTF':>6}"
+    print(header)
+    details = {}
+    for name, options, with_object in configs:
+        rec = whisper_cls(model_dir, **options)
+        errors = words = ok = vok = leaks = 0
+        latencies, audio_s, rows = [], 0.0, []
+        for st in steps:
+            clip = cut(st["audio"], *st["pause"])
+            hints = [st["object"]] if with_object else []
+            t0 = time.perf_counter()
+            tr = rec.transcribe(clip, RATE, hints=hints)
+            latencies.append(time.perf_counter() - t0)
+            audio_s += len(clip) / RATE
+            ref, hyp = tokens(st["ref"]), tokens(tr.text)
+            errors += edit_distance(ref, hyp)
+            words += len(ref)
+            task = tasks.recognize(tr.text).task if tasks and tr.text else ("NONE" if tasks else "-")
+            ok += task == st["label"]
+            vok += verb_check(tr.text) == st["label"]
+            leaks += leaked(st["ref"], tr.text, rec.last.prompt if rec.last else None)
+            rows.append((st, tr.text, task, rec.last.dropped if rec.last else []))
+        n = len(steps)
+        print(f"{name:40} {errors / words:6.3f} {ok:>4}/{n:<3} {vok:>4}/{n:<3} {leaks:>6} "
+              f"{np.mean(latencies):8.2f}s {np.max(latencies):7.2f}s {sum(latencies) / audio_s:6.3f}")
+        details[name] = rows
+    print("\n  per step, default configuration (reference | transcript | task | guard dropped):")
+    for st, text, task, dropped in details["verbs+object prompt + guard (default)"]:
+        mark = "ok " if task == st["label"] else "BAD"
+        print(f"  {mark} {st['video']:5} {st['index']} {st['label']:7} {st['ref']:22} | {text:28} | {task:7} {dropped or ''}")
+    print("\n  plain whisper per step (for comparison):")
+    for st, text, task, _ in details["plain (no biasing)"]:
+        mark = "ok " if task == st["label"] else "BAD"
+        print(f"  {mark} {st['video']:5} {st['index']} {st['ref']:22} | {text:28} | {task}")
+
+
+def section_guard(steps, whisper_cls, model_dir) -> None:
+    from ites_agent.speech import vad
+    from ites_agent.speech.vocabulary import guard_words, words_text
+
+    print("\n== 2. leak guard under a longer list prompt (speech +-0.5 s, no VAD cropping)")
+    rec = whisper_cls(model_dir)
+    raw_err = g_err = words = raw_leak = g_leak = 0
+    examples = []
+    for st in steps:
+        clip = cut(st["audio"], st["speech"][0] - 0.5, st["speech"][1] + 0.5)
+        prompt = f"Grasp, pick up, move, bring, place, release the {st['object']}; move your hand here."
+        prompted = rec.decode(clip, prompt)
+        raw = words_text(prompted.words)
+        speech = vad.speech_intervals(clip, RATE)
+        result = guard_words(prompted.words, speech)
+        if result.dropped:
+            result = guard_words(prompted.words, speech, rec.decode(clip, None).words)
+        ref = tokens(st["ref"])
+        raw_err += edit_distance(ref, tokens(raw))
+        g_err += edit_distance(ref, tokens(result.text))
+        words += len(ref)
+        raw_leak += leaked(st["ref"], raw, prompt)
+        g_leak += leaked(st["ref"], result.text, prompt)
+        if result.dropped:
+            examples.append((st["ref"], raw, result.text, [(w.text.strip(), why) for w, why in result.dropped]))
+    print(f"  raw prompted:  WER {raw_err / words:.3f}, leaked prompt words {raw_leak}")
+    print(f"  guarded:       WER {g_err / words:.3f}, leaked prompt words {g_leak}")
+    for ref, raw, guarded, dropped in examples:
+        print(f"    {ref!r}: {raw!r} -> {guarded!r}  dropped {dropped}")
+
+
+COMMANDS_IN = [
+    "Yes.", "No.", "Okay.", "Correct.", "Wrong.", "Ignore it.", "Ignore segment two.",
+    "Keep it.", "Merge them.", "Merge three and four.", "Merge with the previous one.",
+    "Merge with the next one.", "Undo.", "Help.", "Do it again.", "That's all.",
+    "Step two is grasping.", "Segment five is placing.", "Leave it out.", "Repeat.",
+]
+COMMANDS_OUT = [
+    "Segment three says close the fridge.", "No, it says grab the mug.", "What did you say?",
+    "Open the drawer.",
+]
+
+
+def section_commands(whisper_cls, model_dir) -> None:
+    from ites_agent.speech.recognizers.base import to_asr_rate
+    from ites_agent.speech.recognizers.pocketsphinx import PocketSphinxRecognizer
+    from ites_agent.speech.speakers.espeak import EspeakSpeaker
+    from ites_agent.speech.speakers.piper import PiperSpeaker
+
+    print("\n== 3. command replies: pocketsphinx JSGF vs whisper (command prompt)")
+    voices = [("piper", PiperSpeaker(deterministic=True))]
+    try:
+        voices.append(("espeak", EspeakSpeaker()))
+    except Exception as exc:
+        print(f"  (espeak-ng unavailable: {exc})")
+    rng = np.random.default_rng(0)
+    clips = []
+    for vname, voice in voices:
+        for text in COMMANDS_IN + COMMANDS_OUT:
+            a, sr = voice.synthesize(text)
+            x = to_asr_rate(a, sr)
+            x = np.concatenate([np.zeros(8000), x, np.zeros(8000)]).astype(np.float32)
+            x += rng.normal(0, 0.002, len(x)).astype(np.float32)
+            clips.append((vname, text, text in COMMANDS_IN, x))
+    t0 = time.perf_counter()
+    ps = PocketSphinxRecognizer()
+    ps_load = time.perf_counter() - t0
+    engines = [("pocketsphinx", ps), ("whisper", whisper_cls(model_dir, purpose="command"))]
+    print(f"  pocketsphinx loads in {ps_load:.2f}s; {len(clips)} clips "
+          f"({len(COMMANDS_IN)} in-grammar + {len(COMMANDS_OUT)} out-of-grammar, x{len(voices)} voices)")
+    print(f"  {'engine':14} {'in-grammar ok':>14} {'out-of-grammar ok':>18} {'all ok':>8} {'lat mean':>9} {'lat max':>8} {'RTF':>6}")
+    for name, eng in engines:
+        ok_in = ok_out = 0
+        lats, dur = [], 0.0
+        misses = []
+        for vname, text, inside, x in clips:
+            t = time.perf_counter()
+            hyp = eng.transcribe(x, RATE).text
+            lats.append(time.perf_counter() - t)
+            dur += len(x) / RATE
+            good = tokens(hyp) == tokens(text)
+            if inside:
+                ok_in += good
+            else:
+                ok_out += good
+            if not good:
+                misses.append(f"{vname}:{text!r}->{hyp!r}")
+        n_in, n_out = len(COMMANDS_IN) * len(voices), len(COMMANDS_OUT) * len(voices)
+        print(f"  {name:14} {ok_in:>8}/{n_in:<5} {ok_out:>12}/{n_out:<5} {ok_in + ok_out:>4}/{n_in + n_out:<3} "
+              f"{np.mean(lats):8.3f}s {np.max(lats):7.3f}s {sum(lats) / dur:6.3f}")
+        for m in misses[:12]:
+            print(f"      miss {m}")
+
+
+def section_turns(steps) -> None:
+    from ites_agent.speech.listening import TurnListener, chunked, listen
+    from ites_agent.speech.recognizers.base import to_asr_rate
+    from ites_agent.speech.speakers.piper import PiperSpeaker
+
+    print("\n== 4. end of turn (decision time - end of speech), 32 ms chunks, silero VAD")
+    speaker = PiperSpeaker(deterministic=True)
+    delays = []
+    for text in ["Grasp the cup.", "Pick up the red box and bring it here.", "Yes.", "Merge three and four.",
+                 "Open the fridge.", "Move your hand here."]:
+        a, sr = speaker.synthesize(text)
+        x = to_asr_rate(a, sr)
+        loud = np.nonzero(np.abs(x) > 0.02)[0]
+        end = 1.0 + loud[-1] / RATE
+        sig = np.concatenate([np.zeros(RATE), x, np.zeros(2 * RATE)]).astype(np.float32)
+        sig += np.random.default_rng(0).normal(0, 0.002, len(sig)).astype(np.float32)
+        u = listen(chunked(sig))
+        delays.append(u.detected_s - end)
+    print(f"  piper sentences: delay mean {np.mean(delays):.3f}s, max {np.max(delays):.3f}s (n={len(delays)})")
+    real = []
+    by_video = {}
+    for st in steps:
+        by_video.setdefault(st["video"], (st["audio"], []))[1].append(st)
+    turn = TurnListener()
+    for video, (audio, vsteps) in by_video.items():
+        ends = []
+        turn.reset()
+        offset = 0.0
+        for chunk in chunked(audio):
+            u = turn.feed(chunk)
+            if u is not None:
+                ends.append((offset + u.end_s, offset + u.detected_s))
+                offset += turn._consumed / RATE
+                turn.reset()
+        for st in vsteps:
+            spoken_end = st["speech"][1]
+            near = [d for e, d in ends if abs(e - spoken_end) < 0.6]
+            if near:
+                real.append(near[0] - spoken_end)
+    if real:
+        print(f"  real recordings: {len(real)}/{len(steps)} instructions ended a turn; delay mean "
+              f"{np.mean(real):.3f}s, max {np.max(real):.3f}s (annotations have 33 ms resolution)")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--sections", default="instructions,guard,commands,turns")
+    args = parser.parse_args()
+    sections = set(args.sections.split(","))
+    os.environ.setdefault("HF_HUB_OFFLINE", "1")
+    from ites_agent.speech.recognizers.whisper import WhisperRecognizer, load_model
+    from ites_agent.speech.weights import whisper_base_dir
+
+    print(f"speech benchmark; {os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f} (timings are noisy under load)")
+    t0 = time.perf_counter()
+    model_dir = whisper_base_dir()
+    t1 = time.perf_counter()
+    before = rss_mb()
+    load_model(model_dir)
+    t2 = time.perf_counter()
+    print(f"weights ready in {t1 - t0:.2f}s; whisper-base (int8, 2 threads) loads in {t2 - t1:.2f}s, "
+          f"+{rss_mb() - before:.0f} MB RSS")
+    steps = load_steps() if sections & {"instructions", "guard", "turns"} else []
+    if "instructions" in sections:
+        section_instructions(steps, WhisperRecognizer, model_dir)
+    if "guard" in sections:
+        section_guard(steps, WhisperRecognizer, model_dir)
+    if "commands" in sections:
+        section_commands(WhisperRecognizer, model_dir)
+    if "turns" in sections:
+        section_turns(steps)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"\npeak memory (max RSS of this process): {peak:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,73 @@
+"""The instruction audio of each segment: the speech spoken in the pause that begins it.
+
+Why by voice activity: the instruction of a stop-and-go demonstration is spoken while the hand
+is still, so the speech intervals (silero-vad) that overlap a segment's pause are its
+instruction. They are taken whole, since a sentence may start just before the hand settles or end
+after it starts moving again, and padded by `PAD_S`. A pause with no speech in it gives the
+whole pause (the reference's cut, between motion maxima, also held one pause each), so the
+recognizer still gets to try.
+
+Noise reduction (noisereduce's spectral gating) is optional and off by default: it also removes
+some speech, and on the real demonstrations it did not lower the recognizer's word error rate
+(see `benchmarks/segmentation.py --asr`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ites_agent.perception.segmentation import Segment, SegmentationResult
+
+#: The recognizer's rate.
+RATE = 16000
+#: Silence kept around the speech (seconds), so the recognizer sees its onset and decay.
+PAD_S = 0.15
+
+
+def instruction_span(result: SegmentationResult, segment: Segment) -> tuple[float, float]:
+    """(start, end) seconds of the segment's instruction: the speech overlapping its pause,
+    padded; the whole pause when nobody spoke in it."""
+    a = segment.pause[0] / result.fps
+    b = (segment.pause[1] + 1) / result.fps
+    spoken = [(s, e) for s, e in result.speech if e > a and s < b]
+    if spoken:
+        start, end = min(s for s, _ in spoken) - PAD_S, max(e for _, e in spoken) + PAD_S
+    else:
+        start, end = a, b
+    duration = result.n_frames / result.fps
+    return max(0.0, start), min(duration, end)
+
+
+def denoise(samples: np.ndarray, sample_rate: int = RATE) -> np.ndarray:
+    """Spectral-gating noise reduction (noisereduce, stationary noise estimate)."""
+    import noisereduce
+
+    x = np.asarray(samples, dtype=np.float32)
+    out = noisereduce.reduce_noise(y=x, sr=sample_rate, stationary=True)
+    return np.asarray(out, dtype=np.float32)
+
+
+def instruction_audio(
+    audio_16k: np.ndarray,
+    result: SegmentationResult,
+    segment: Segment,
+    *,
+    noise_reduction: bool = False,
+) -> np.ndarray:
+    """The segment's instruction from the whole recording at 16 kHz (mono float32)."""
+    x = np.asarray(audio_16k, dtype=np.float32).reshape(-1)
+    start, end = instruction_span(result, segment)
+    clip = x[int(round(start * RATE)) : int(round(end * RATE))].copy()
+    if noise_reduction and len(clip) > RATE // 10:
+        clip = denoise(clip, RATE)
+    return clip.astype(np.float32)
+
+
+def instruction_clips(
+    audio_16k: np.ndarray, result: SegmentationResult, *, noise_reduction: bool = False
+) -> list[np.ndarray]:
+    """`instruction_audio` for every segment, in order."""
+    return [
+        instruction_audio(audio_16k, result, seg, noise_reduction=noise_reduction)
+        for seg in result.segments
+    ]

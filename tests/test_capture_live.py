@@ -1,0 +1,158 @@
+"""Live teaching: a real demonstration played in real time as the camera and microphone drives
+the stop detector, the recognizer and the dialogue, and is recorded; plus the driver's parts."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from capture_support import write_video
+from ites_agent.capture.base import AudioChunk
+from ites_agent.capture.files import FileSource
+from ites_agent.capture.live import (
+    AudioTimeline,
+    Decimator,
+    Ended,
+    Heard,
+    LiveTeaching,
+    Prompted,
+    SegmentCut,
+    StopSeen,
+    _is_finish,
+)
+from ites_agent.config import Settings
+from ites_agent.session import Session
+
+
+def quiet_settings() -> Settings:
+    settings = Settings()
+    settings.tts.engine = "none"
+    return settings
+
+
+def test_decimator_matches_an_offline_resampler_across_chunk_edges():
+    from scipy.signal import resample_poly
+
+    rng = np.random.default_rng(0)
+    t = np.arange(48000) / 48000
+    x = (0.3 * np.sin(2 * np.pi * 300 * t) + 0.01 * rng.standard_normal(48000)).astype(np.float32)
+    d = Decimator(48000)
+    y = np.concatenate([d.push(x[i : i + 1536]) for i in range(0, len(x), 1536)])
+    ref = resample_poly(x, 1, 3)
+    n = len(y)
+    assert abs(n - 16000) <= 16
+    err = np.abs(y[100 : n - 100] - ref[100 : n - 100]).max()
+    assert err < 0.01  # same signal, same timing: no clicks at the 32 ms chunk edges
+
+
+def test_audio_timeline_places_chunks_by_time_and_cuts_by_time():
+    line = AudioTimeline(origin_t=2.0)
+    one = np.ones(1600, np.float32)
+    line.push(AudioChunk(2.0, one, 16000))
+    line.push(AudioChunk(2.3, 2 * one, 16000))  # 0.2 s lost in between
+    assert line.total == int(0.4 * 16000)
+    assert line.time_s() == pytest.approx(2.4)
+    cut = line.cut(2.05, 2.35)
+    assert len(cut) == 4800
+    assert cut[0] == 1 and cut[2000] == 0 and cut[-1] == 2
+
+
+def test_finish_phrases_are_those_of_the_dialogue():
+    from ites_agent.dialogue.prompts import Prompts
+
+    class Manager:
+        prompts = Prompts.load()
+
+    class NoPhrases:
+        prompts = None
+
+    assert _is_finish("That's all.", Manager())
+    assert _is_finish("I'm done", Manager())
+    assert not _is_finish("Grasp the spam.", Manager())
+    assert not _is_finish("", Manager())
+    assert not _is_finish("that's all", NoPhrases())
+
+
+def test_the_key_ends_a_demonstration_and_hands_over_to_review(tmp_path):
+    """A silent synthetic clip played flat out; the app's key ends it after 40 frames."""
+    video = write_video(tmp_path / "clip.avi", 90)
+    session = Session.create(tmp_path / "session")
+    src = FileSource(video, realtime=False)
+    seen = []
+    live: LiveTeaching
+
+    def on_event(event):
+        seen.append(event)
+        if isinstance(event, StopSeen) or len(seen) > 3:
+            live.finish()
+
+    live = LiveTeaching(src, session, settings=quiet_settings(), on_event=on_event)
+    with src:
+        result = live.run()
+    assert result.reason == "key"
+    assert result.of(Ended)[0].reason == "key"
+    assert result.manager.phase == "review"
+    assert type(result.pending[0]).__name__ == "Show"
+    assert result.recording is not None and result.recording.n_frames == result.n_frames
+    assert Session.open(session.root).state.inputs.video == str(result.recording.video.resolve())
+
+
+@pytest.fixture(scope="module")
+def live_place(demos_dir, tmp_path_factory):
+    """The first 13 s of `place` (the opening, "grasp" and "pick up" pauses) in real time."""
+    session = Session.create(tmp_path_factory.mktemp("live") / "session")
+    src = FileSource(demos_dir / "place.webm", realtime=True, stop_s=13.0)
+    live = LiveTeaching(src, session, settings=quiet_settings())
+    with src:
+        result = live.run()
+    return result
+
+
+def test_live_session_prompts_at_each_stop(live_place, ground_truth):
+    steps = ground_truth["place"]["steps"]
+    prompts = live_place.of(Prompted)
+    assert prompts[0].key == "prompt_first_step"
+    for step in steps[1:3]:  # "Grasp the spam." (pause from frame 120), "Pick up..." (266)
+        start = step["pause_start"] / 30
+        near = [p for p in prompts if p.key == "prompt_step" and start - 0.5 <= p.t_s <= start + 1.0]
+        assert near, f"no prompt within 1 s of the stop at frame {step['pause_start']}"
+
+
+def test_live_session_hears_each_instruction_in_its_pause(live_place, ground_truth):
+    steps = ground_truth["place"]["steps"]
+    heard = live_place.of(Heard)
+    for step in steps[:3]:
+        a, b = step["speech_start"] / 30, step["speech_end"] / 30
+        match = [h for h in heard if h.start_s < b and h.end_s > a]
+        assert match, f"nothing heard while {step['text']!r} was said"
+        assert match[0].text and match[0].engine.startswith("whisper")
+
+
+def test_live_session_cuts_segments_with_their_instructions(live_place, ground_truth):
+    steps = ground_truth["place"]["steps"]
+    segments = live_place.session.state.segments
+    assert len(live_place.of(SegmentCut)) >= 3
+    first, second = segments[0], segments[1]
+    assert first.start_frame == 0 and first.pause[0] == 0  # the opening stretch holds step 1
+    grasp = steps[1]
+    assert grasp["pause_start"] <= first.end_frame <= grasp["pause_end"]
+    assert first.transcript and second.transcript
+    assert (live_place.session.root / first.audio_file).is_file()
+    assert live_place.session.state.stage == "transcribed"
+
+
+def test_live_session_is_recorded_and_handed_to_review(live_place):
+    from ites_agent.capture.recorder import open_recording
+    from ites_agent.media import read_audio
+
+    assert live_place.reason == "source ended"
+    assert live_place.manager.phase == "review"
+    assert type(live_place.pending[0]).__name__ == "Show"
+    recording = open_recording(live_place.session.root)
+    assert recording.n_frames == 390  # every slot of 13 s, whatever the machine dropped
+    audio = read_audio(recording.audio, 16000)
+    assert len(audio) == pytest.approx(13.0 * 16000, abs=32)
+    again = Session.open(live_place.session.root)
+    assert again.state.n_frames == 390 and again.state.inputs.audio
+    said = [t.text for t in live_place.manager.turns if t.speaker == "agent"]
+    assert any(text.startswith("Got it") for text in said)  # read back what it heard

@@ -1,0 +1,137 @@
+"""The dialogue answered by voice: replies synthesized by the offline speaker (piper), cut by
+voice activity, heard by the real recognizers; the result must equal the typed script's.
+
+Commands go to the pocketsphinx grammar (`asr.command_engine = "pocketsphinx"`) and a
+correction, which no grammar holds, is heard again by whisper (see `voice.Recognizers`).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from dialogue_support import RealRecognitionExecutor, make_session
+
+from ites_agent import media
+from ites_agent.config import load_settings
+from ites_agent.dialogue.manager import DialogueManager
+from ites_agent.dialogue.script import Reply, read_dialogue_log, run_script
+from ites_agent.dialogue.voice import ArraySource, Recognizers, TurnListener, VoiceDriver
+
+pytestmark = pytest.mark.slow
+
+#: One script, said or typed: ignore the approach, correct a step, join two, undo, all yes.
+SCRIPT = [
+    "ignore segment 1",
+    "segment 5 says put down the spam",
+    "merge 5 and 6",
+    "undo",
+    "yes",
+    "yes",
+    "yes",
+]
+
+
+@pytest.fixture(scope="module")
+def settings():
+    s = load_settings()
+    s.asr.command_engine = "pocketsphinx"
+    s.tts.engine = "piper"
+    return s
+
+
+@pytest.fixture(scope="module")
+def speaker(settings):
+    from ites_agent.speech.speakers import make_speaker
+
+    return make_speaker(settings)
+
+
+@pytest.fixture(scope="module")
+def recognizers(settings):
+    return Recognizers(settings)
+
+
+def spoken(speaker, text: str) -> np.ndarray:
+    """`text` as 16 kHz speech with half a second of silence before and after."""
+    from scipy.signal import resample_poly
+
+    samples, rate = speaker.synthesize(text)
+    x = resample_poly(samples, 16000, rate).astype(np.float32) if rate != 16000 else samples
+    pad = np.zeros(8000, np.float32)
+    return np.concatenate([pad, x.astype(np.float32), pad])
+
+
+@pytest.fixture(scope="module")
+def wavs(tmp_path_factory, speaker) -> list[Path]:
+    folder = tmp_path_factory.mktemp("replies")
+    return [media.write_wav(folder / f"reply_{i}.wav", spoken(speaker, text), 16000)
+            for i, text in enumerate(SCRIPT)]
+
+
+def outcome(session) -> list[tuple]:
+    return [(s.index, s.state, s.transcript, s.task, s.merged_into)
+            for s in session.state.segments]
+
+
+def test_recorded_speech_gives_the_same_result_as_typing(tmp_path, wavs, settings,
+                                                         recognizers):
+    from ites_agent.dialogue.script import ScriptedAnswers
+
+    typed_session = make_session(tmp_path / "typed")
+    typed = run_script(typed_session, [Reply(say=t) for t in SCRIPT],
+                       output=tmp_path / "typed.json", settings=settings,
+                       execute=RealRecognitionExecutor(typed_session))
+    spoken_session = make_session(tmp_path / "spoken")
+    replies = [Reply(wav=w) for w in wavs]
+    said = run_script(spoken_session, replies, output=tmp_path / "spoken.json",
+                      settings=settings, execute=RealRecognitionExecutor(spoken_session),
+                      answers=ScriptedAnswers(replies, settings, recognizers))
+    assert typed.code == said.code == 0
+    assert outcome(spoken_session) == outcome(typed_session)
+    assert spoken_session.segment(1).state == "ignored"
+    assert spoken_session.segment(5).transcript == "Put down the spam."
+    assert (tmp_path / "spoken.json").read_text() == (tmp_path / "typed.json").read_text()
+    heard = [line for line in read_dialogue_log(tmp_path / "spoken.dialogue.jsonl")
+             if line["speaker"] == "user"]
+    assert [line["via"] for line in heard] == ["speech"] * len(SCRIPT)
+    assert heard[0]["source"].endswith("reply_0.wav")
+
+
+def test_turn_listener_cuts_one_reply_from_a_stream(speaker):
+    stream = np.concatenate([spoken(speaker, "yes"), np.zeros(16000, np.float32),
+                             spoken(speaker, "undo")])
+    listener = TurnListener(ArraySource(stream), stop_s=0.6)
+    first, second = listener.listen(), listener.listen()
+    assert first is not None and second is not None
+    assert 0.2 < len(first.samples) / 16000 < 1.6
+    assert second.speech_end_s > 1.0
+    assert listener.listen() is None  # the stream has ended
+
+
+def test_voice_driver_holds_a_whole_dialogue(tmp_path, speaker, settings, recognizers):
+    session = make_session(tmp_path / "voice", [(None, "ignore"), ("Grasp the spam.", None),
+                                                ("Release the spam.", None)])
+    stream = np.concatenate([spoken(speaker, t) for t in ["undo", "yes", "yes"]])
+    spoken_lines: list[str] = []
+    driver = VoiceDriver(
+        DialogueManager(session, output=tmp_path / "voice.json"), speaker,
+        TurnListener(ArraySource(stream)), recognizers, RealRecognitionExecutor(session),
+        on_turn=lambda who, text: spoken_lines.append(f"{who}: {text}"))
+    result = driver.run()
+    assert result.code == 0 and (tmp_path / "voice.json").is_file()
+    assert [s.state for s in session.state.segments] == ["ignored", "kept", "kept"]
+    assert "user: undo" in spoken_lines and "agent: There is nothing to undo." in spoken_lines
+    assert len(driver.latencies) == 3 and all(t >= 0 for t in driver.latencies)
+
+
+def test_silence_is_not_heard_as_a_reply(speaker, recognizers, settings, tmp_path):
+    session = make_session(tmp_path / "quiet")
+    driver = VoiceDriver(DialogueManager(session), None,
+                         TurnListener(ArraySource(np.zeros(16000 * 3, np.float32)),
+                                      start_timeout_s=1.0),
+                         recognizers, RealRecognitionExecutor(session), max_silences=2)
+    result = driver.run()
+    assert result.code == 3 and result.unanswered.startswith("Segment 1")
+    assert session.segment(1).state == "kept"

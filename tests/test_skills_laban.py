@@ -1,0 +1,129 @@
+"""Labanotation in the body's own frame, and the pose checks it relies on (synthetic bodies)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from ites_agent.perception import pose as P
+from ites_agent.perception.grasp import HandAngles, synthesize_hand
+from ites_agent.perception.hands import Hand
+from ites_agent.perception.laban import body_axes, direction_name, direction_vector, laban_from_pose
+from ites_agent.taskmodel import LABAN_DIRECTIONS
+
+
+def _body(right_elbow, right_wrist, left_elbow, left_wrist, yaw_deg: float = 0.0,
+          scale_px: float = 300.0) -> P.Pose:
+    """A person facing the camera (turned by `yaw_deg`), arms given in the body's own frame.
+
+    Body frame: (forward, right, up); camera axes: x right, y down, z away. Facing the camera,
+    forward is -z and the person's right is -x.
+    """
+    yaw = np.radians(yaw_deg)
+    fwd = np.array([np.sin(yaw), 0.0, -np.cos(yaw)])
+    right = np.array([-np.cos(yaw), 0.0, -np.sin(yaw)])
+    up = np.array([0.0, -1.0, 0.0])
+
+    def cam(v):
+        return v[0] * fwd + v[1] * right + v[2] * up
+
+    world = np.zeros((33, 3))
+    world[P.L_HIP], world[P.R_HIP] = cam([0, -0.1, 0]), cam([0, 0.1, 0])
+    world[P.L_SHOULDER], world[P.R_SHOULDER] = cam([0, -0.18, 0.5]), cam([0, 0.18, 0.5])
+    world[P.R_ELBOW] = world[P.R_SHOULDER] + cam(np.array(right_elbow) * 0.3)
+    world[P.R_WRIST] = world[P.R_ELBOW] + cam(np.array(right_wrist) * 0.25)
+    world[P.L_ELBOW] = world[P.L_SHOULDER] + cam(np.array(left_elbow) * 0.3)
+    world[P.L_WRIST] = world[P.L_ELBOW] + cam(np.array(left_wrist) * 0.25)
+    for w, i, p in ((P.R_WRIST, P.R_INDEX, P.R_PINKY), (P.L_WRIST, P.L_INDEX, P.L_PINKY)):
+        world[i] = world[p] = world[w]
+    image = np.column_stack([320 + scale_px * world[:, 0], 300 + scale_px * world[:, 1]])
+    return P.Pose(image=image, visibility=np.ones(33), world=world)
+
+
+FORWARD, RIGHT, UP = (1, 0, 0), (0, 1, 0), (0, 0, 1)
+DOWN, LEFT = (0, 0, -1), (0, -1, 0)
+
+
+def test_every_direction_name_round_trips():
+    axes = np.eye(3)
+    for name in LABAN_DIRECTIONS:
+        assert direction_name(direction_vector(name), axes) == name
+    assert len(LABAN_DIRECTIONS) == 26
+
+
+def test_levels_and_places():
+    axes = np.eye(3)
+    assert direction_name([0, 0, 1], axes) == "place-high"
+    assert direction_name([0.05, 0, -1], axes) == "place-low"
+    assert direction_name([1, 1, 1.4], axes) == "right-forward-high"
+    assert direction_name([-1, 0, -1], axes) == "backward-low"
+    with pytest.raises(ValueError):
+        direction_name([0, 0, 0], axes)
+
+
+@pytest.mark.parametrize("yaw", [0.0, 40.0, -70.0])
+def test_directions_are_in_the_body_frame_whatever_the_camera(yaw):
+    pose = _body(FORWARD, FORWARD, DOWN, FORWARD, yaw_deg=yaw)
+    assert laban_from_pose(pose) == {
+        "left_upper": "place-low", "left_lower": "forward-middle",
+        "right_upper": "forward-middle", "right_lower": "forward-middle",
+    }
+    pose = _body(RIGHT, UP, LEFT, DOWN, yaw_deg=yaw)
+    out = laban_from_pose(pose)
+    assert out["right_upper"] == "right-middle" and out["right_lower"] == "place-high"
+    assert out["left_upper"] == "left-middle" and out["left_lower"] == "place-low"
+
+
+def test_body_axes_follow_the_person():
+    axes = body_axes(_body(FORWARD, FORWARD, DOWN, DOWN).world)
+    np.testing.assert_allclose(axes[0], [0, 0, -1], atol=1e-9)  # facing the camera
+    np.testing.assert_allclose(axes[1], [-1, 0, 0], atol=1e-9)  # their right: image left
+
+
+def test_unseen_segments_are_null():
+    pose = _body(FORWARD, FORWARD, DOWN, DOWN)
+    pose.visibility[P.L_WRIST] = 0.1
+    out = laban_from_pose(pose)
+    assert out["left_lower"] is None and out["left_upper"] == "place-low"
+
+
+def _hand_at(px: np.ndarray, side: str, size_px: float = 40.0) -> Hand:
+    lm = synthesize_hand(HandAngles(((20, 20, 10),) * 4))
+    image = px + lm[:, :2] / np.linalg.norm(lm[9] - lm[0]) * size_px
+    image = image - image[0] + px
+    return Hand(side=side, score=0.95, image=image, world=lm)
+
+
+def test_a_mirrored_pose_is_turned_back_by_the_hands():
+    true = _body(RIGHT, FORWARD, DOWN, DOWN)
+    # what MediaPipe returns when it takes the person for seen from behind: sides swapped
+    mirrored = P.Pose(image=true.image[P._SWAP], visibility=true.visibility,
+                      world=true.world[P._SWAP])
+    hand = _hand_at(true.image[P.R_WRIST], "right", size_px=25)
+    assert mirrored.mirrored_against([hand]) is True
+    assert true.mirrored_against([hand]) is False
+    fixed = P.oriented(mirrored, [hand])
+    assert laban_from_pose(fixed) == laban_from_pose(true)
+
+
+def test_a_pose_too_small_for_the_hands_is_refused():
+    pose = _body(FORWARD, FORWARD, DOWN, DOWN, scale_px=300)  # shoulders 108 px apart
+    assert P.pose_problem(pose, [_hand_at(pose.image[P.R_WRIST], "right", 25)]) is None
+    problem = P.pose_problem(pose, [_hand_at(pose.image[P.R_WRIST], "right", 60)])
+    assert problem and "too small" in problem
+    assert "no hand" in P.pose_problem(pose, [])
+
+
+def test_wrist_confirmation_needs_the_forearm_to_point_into_the_hand():
+    pose = _body(DOWN, RIGHT, DOWN, DOWN)  # forearm across the image, not toward the camera
+    wrist, elbow = pose.image[P.R_WRIST], pose.image[P.R_ELBOW]
+    along = _hand_at(wrist, "right", 25)
+    # rotate the hand so its wrist->knuckle direction follows the forearm
+    fore = (wrist - elbow) / np.linalg.norm(wrist - elbow)
+    d = along.image[9] - along.image[0]
+    ang = np.arctan2(fore[1], fore[0]) - np.arctan2(d[1], d[0])
+    rot = np.array([[np.cos(ang), -np.sin(ang)], [np.sin(ang), np.cos(ang)]])
+    aligned = Hand("right", 0.9, (along.image - wrist) @ rot.T + wrist, along.world)
+    assert P.wrist_confirmed(pose, aligned)
+    far = Hand("right", 0.9, aligned.image + 200, aligned.world)
+    assert not P.wrist_confirmed(pose, far)

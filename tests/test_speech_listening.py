@@ -1,0 +1,133 @@
+"""End of a live turn with voice activity, and the microphone gated while the agent speaks.
+
+The audio is piper speech with silence and a little room noise around it, fed in the 32 ms
+chunks a microphone delivers, through the real silero model.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from speech_support import RATE, quiet_room, spoken
+
+from ites_agent.config import Settings
+from ites_agent.speech.listening import Gate, HalfDuplex, TurnListener, chunked, listen
+
+SENTENCES = ["Grasp the cup.", "Pick up the red box and bring it here.", "Yes."]
+
+
+@pytest.mark.parametrize("text", SENTENCES)
+def test_turn_ends_within_0_6_s_of_the_end_of_speech(text: str) -> None:
+    clip = spoken(text)
+    u = listen(chunked(clip.samples), end_of_turn_s=Settings().asr.end_of_turn_s)
+    assert u is not None and u.ended_by == "silence"
+    delay = u.detected_s - clip.speech_end_s
+    assert 0.0 < delay <= 0.6, f"end of turn {delay:.3f} s after the speech"
+    # the utterance holds the whole sentence (pre-roll before the start, nothing cut)
+    assert u.start_s <= clip.speech_start_s + 0.05
+    assert u.end_s >= clip.speech_end_s - 0.05
+    assert len(u.samples) / RATE >= clip.speech_end_s - clip.speech_start_s
+
+
+def test_no_speech_times_out() -> None:
+    assert listen(chunked(quiet_room(3.0)), timeout_s=2.0) is None
+
+
+def test_long_speech_is_cut_at_max_length() -> None:
+    clip = spoken("Pick up the red box and bring it here.")
+    u = listen(chunked(clip.samples), max_turn_s=0.8)
+    assert u is not None and u.ended_by == "max_length"
+    assert u.end_s - u.start_s == pytest.approx(0.8, abs=0.05)
+
+
+def test_stream_ending_mid_speech_keeps_what_was_said() -> None:
+    clip = spoken("Pick up the red box and bring it here.", after_s=0.0)
+    cut = clip.samples[: int((clip.speech_end_s - 0.3) * RATE)]
+    u = listen(chunked(cut))
+    assert u is not None and u.ended_by == "end_of_stream"
+
+
+class LoopbackMicrophone:
+    """A 'room' in which the agent's own voice reaches the microphone, as it would.
+
+    `chunks()` plays out the queued room audio; `speak` puts the agent's voice into the room.
+    Like `Microphone`, it drops audio while its gate is closed (at capture time).
+    """
+
+    def __init__(self) -> None:
+        self.gate: Gate | None = None
+        self.room: list[np.ndarray] = []
+
+    def capture(self, samples: np.ndarray) -> None:
+        if self.gate is None or self.gate.is_open():
+            self.room.append(samples)
+
+    def chunks(self):
+        audio = np.concatenate(self.room) if self.room else np.zeros(0, np.float32)
+        self.room = []
+        yield from chunked(audio)
+
+    def drain(self) -> None:
+        self.room = []
+
+
+class EchoingSpeaker:
+    """Piper whose output is captured by the loopback microphone while it plays."""
+
+    name = "piper-echo"
+
+    def __init__(self, mic: LoopbackMicrophone) -> None:
+        from speech_support import speaker
+
+        self.mic = mic
+        self.voice = speaker()
+
+    def synthesize(self, text: str):
+        return self.voice.synthesize(text)
+
+    def speak(self, text: str) -> None:
+        self.mic.capture(spoken(text, before_s=0.0, after_s=0.0).samples)
+
+
+def test_agent_voice_is_not_heard_as_the_user() -> None:
+    s = Settings()
+    s.asr.echo_tail_s = 0.0
+    mic = LoopbackMicrophone()
+    duplex = HalfDuplex(mic, EchoingSpeaker(mic), settings=s)
+    duplex.say("Tell me the next step.")  # its voice is in the room, but the gate is closed
+    user = spoken("Grasp the cup.")
+    mic.capture(user.samples)
+    u = duplex.hear()
+    assert u is not None
+    # the turn heard is the user's sentence, not the agent's longer prompt before it
+    assert u.start_s == pytest.approx(user.speech_start_s, abs=0.2)
+    assert u.end_s - u.start_s < 1.3
+
+
+def test_without_the_gate_the_agent_would_hear_itself() -> None:
+    """The same room with the gate left open: the first turn is the agent's own voice."""
+    mic = LoopbackMicrophone()
+    EchoingSpeaker(mic).speak("Tell me the next step.")
+    mic.capture(spoken("Grasp the cup.").samples)
+    u = listen(mic.chunks())
+    assert u is not None and u.start_s < 0.3  # starts at the agent's prompt
+
+
+def test_gate_reopens_after_the_echo_tail() -> None:
+    now = [0.0]
+    gate = Gate(clock=lambda: now[0])
+    gate.close()
+    assert not gate.is_open()
+    gate.open(after_s=0.3)
+    now[0] = 0.2
+    assert not gate.is_open()
+    now[0] = 0.31
+    assert gate.is_open()
+
+
+def test_listener_resets_between_turns() -> None:
+    turn = TurnListener()
+    first = listen(chunked(spoken("Yes.").samples), listener=turn)
+    second = listen(chunked(spoken("No.").samples), listener=turn)
+    assert first is not None and second is not None
+    assert second.start_s == pytest.approx(first.start_s, abs=0.1)  # clock restarted
