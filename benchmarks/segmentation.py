@@ -190,12 +190,15 @@ def scaled_truth(video: dict, kind: str) -> dict:
 
 @dataclass
 class Errors:
+    """Segmentation errors of one run, by kind."""
+
     outside: int
     missed: int
     duplicate: int
 
     @property
     def total(self) -> int:
+        """All errors."""
         return self.outside + self.missed + self.duplicate
 
     def __str__(self) -> str:
@@ -367,6 +370,7 @@ def throughput(video_720p: Path, n_frames: int = 300) -> dict[str, float]:
 
 
 def main() -> int:
+    """Print the figures; 0 when it ran (the figures say how well)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     demos = Path(os.environ.get("ITES_DEMOS_DIR", DEFAULT_DEMOS))
     parser.add_argument("--demos", type=Path, default=demos)

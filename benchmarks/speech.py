@@ -36,23 +36,30 @@ sys.path.insert(0, str(ROOT))
 
 RATE = 16000
 FPS = 30.0
-DIGITS = {str(i): w for i, w in enumerate(
-    "zero one two three four five six seven eight nine ten eleven twelve thirteen fourteen "
-    "fifteen sixteen seventeen eighteen nineteen twenty".split())}
+DIGITS = {
+    str(i): w
+    for i, w in enumerate(
+        "zero one two three four five six seven eight nine ten eleven twelve thirteen fourteen "
+        "fifteen sixteen seventeen eighteen nineteen twenty".split()
+    )
+}
 
 
 def demos_dir() -> Path:
+    """Where the real demonstrations are (ITES_DEMOS_DIR or ../shared/data/demos)."""
     env = os.environ.get("ITES_DEMOS_DIR")
     return Path(env) if env else ROOT.parent / "shared" / "data" / "demos"
 
 
 def tokens(text: str) -> list[str]:
+    """Normalized word tokens, digits spelled out (whisper writes 2, the reference two)."""
     from ites_agent.speech.vocabulary import normalize
 
     return [DIGITS.get(t, t) for t in normalize(text)]
 
 
 def edit_distance(ref: list[str], hyp: list[str]) -> int:
+    """Word-level Levenshtein distance."""
     d = list(range(len(hyp) + 1))
     for i, r in enumerate(ref, 1):
         prev, d[0] = d[0], i
@@ -62,9 +69,18 @@ def edit_distance(ref: list[str], hyp: list[str]) -> int:
 
 
 VERB_TABLE = [
-    ("your hand", "PTG12"), ("grasp", "GRASP"), ("grab", "GRASP"), ("pick", "PTG11"),
-    ("lift", "PTG11"), ("bring", "PTG12"), ("carry", "PTG12"), ("move", "PTG12"),
-    ("place", "PTG13"), ("put", "PTG13"), ("release", "RELEASE"), ("let go", "RELEASE"),
+    ("your hand", "PTG12"),
+    ("grasp", "GRASP"),
+    ("grab", "GRASP"),
+    ("pick", "PTG11"),
+    ("lift", "PTG11"),
+    ("bring", "PTG12"),
+    ("carry", "PTG12"),
+    ("move", "PTG12"),
+    ("place", "PTG13"),
+    ("put", "PTG13"),
+    ("release", "RELEASE"),
+    ("let go", "RELEASE"),
 ]
 
 
@@ -85,6 +101,7 @@ def leaked(ref: str, hyp: str, prompt: str | None) -> int:
 
 
 def load_steps():
+    """Every step of the three demonstrations with its audio, pause and speech span."""
     from ites_agent.media import read_audio
 
     gt = json.loads((demos_dir() / "ground_truth.json").read_text())
@@ -93,20 +110,28 @@ def load_steps():
         audio = read_audio(demos_dir() / video["file"], RATE)
         obj = "spam" if video["name"] == "place" else "juice"
         for i, s in enumerate(video["steps"]):
-            steps.append({
-                "video": video["name"], "index": i, "label": s["label"],
-                "ref": s.get("sentence", s["text"]), "object": obj, "audio": audio,
-                "pause": (s["pause_start"] / FPS, (s["pause_end"] + 1) / FPS),
-                "speech": (s["speech_start"] / FPS, (s["speech_end"] + 1) / FPS),
-            })
+            steps.append(
+                {
+                    "video": video["name"],
+                    "index": i,
+                    "label": s["label"],
+                    "ref": s.get("sentence", s["text"]),
+                    "object": obj,
+                    "audio": audio,
+                    "pause": (s["pause_start"] / FPS, (s["pause_end"] + 1) / FPS),
+                    "speech": (s["speech_start"] / FPS, (s["speech_end"] + 1) / FPS),
+                }
+            )
     return steps
 
 
 def cut(audio: np.ndarray, lo: float, hi: float) -> np.ndarray:
-    return audio[int(max(0.0, lo) * RATE): int(hi * RATE)]
+    """Samples between `lo` and `hi` seconds."""
+    return audio[int(max(0.0, lo) * RATE) : int(hi * RATE)]
 
 
 def rss_mb() -> float:
+    """Resident memory of this process now."""
     for line in Path("/proc/self/status").read_text().splitlines():
         if line.startswith("VmRSS:"):
             return int(line.split()[1]) / 1024
@@ -114,6 +139,7 @@ def rss_mb() -> float:
 
 
 def task_recognizer():
+    """The trained task recognizer of the language stage, or None."""
     try:
         from ites_agent.language.tasks import default_recognizer
 
@@ -126,6 +152,7 @@ def task_recognizer():
 
 
 def section_instructions(steps, whisper_cls, model_dir) -> None:
+    """Section 1: real instructions, four biasing configurations."""
     print("\n== 1. instructions: each step's pause of the real demonstrations (21 steps)")
     tasks = task_recognizer()
     configs = [
@@ -134,7 +161,10 @@ def section_instructions(steps, whisper_cls, model_dir) -> None:
         ("verbs+object prompt, no guard", dict(biasing=True, guard=False), True),
         ("verbs+object prompt + guard (default)", dict(biasing=True, guard=True), True),
     ]
-    header = f"{'configuration':40} {'WER':>6} {'task ok':>8} {'verb ok':>8} {'leaks':>6} {'lat mean':>9} {'lat max':>8} {'RTF':>6}"
+    header = (
+        f"{'configuration':40} {'WER':>6} {'task ok':>8} {'verb ok':>8} {'leaks':>6} "
+        f"{'lat mean':>9} {'lat max':>8} {'RTF':>6}"
+    )
     print(header)
     details = {}
     for name, options, with_object in configs:
@@ -151,19 +181,26 @@ def section_instructions(steps, whisper_cls, model_dir) -> None:
             ref, hyp = tokens(st["ref"]), tokens(tr.text)
             errors += edit_distance(ref, hyp)
             words += len(ref)
-            task = tasks.recognize(tr.text).task if tasks and tr.text else ("NONE" if tasks else "-")
+            task = (
+                tasks.recognize(tr.text).task if tasks and tr.text else ("NONE" if tasks else "-")
+            )
             ok += task == st["label"]
             vok += verb_check(tr.text) == st["label"]
             leaks += leaked(st["ref"], tr.text, rec.last.prompt if rec.last else None)
             rows.append((st, tr.text, task, rec.last.dropped if rec.last else []))
         n = len(steps)
-        print(f"{name:40} {errors / words:6.3f} {ok:>4}/{n:<3} {vok:>4}/{n:<3} {leaks:>6} "
-              f"{np.mean(latencies):8.2f}s {np.max(latencies):7.2f}s {sum(latencies) / audio_s:6.3f}")
+        print(
+            f"{name:40} {errors / words:6.3f} {ok:>4}/{n:<3} {vok:>4}/{n:<3} {leaks:>6} "
+            f"{np.mean(latencies):8.2f}s {np.max(latencies):7.2f}s {sum(latencies) / audio_s:6.3f}"
+        )
         details[name] = rows
     print("\n  per step, default configuration (reference | transcript | task | guard dropped):")
     for st, text, task, dropped in details["verbs+object prompt + guard (default)"]:
         mark = "ok " if task == st["label"] else "BAD"
-        print(f"  {mark} {st['video']:5} {st['index']} {st['label']:7} {st['ref']:22} | {text:28} | {task:7} {dropped or ''}")
+        print(
+            f"  {mark} {st['video']:5} {st['index']} {st['label']:7} {st['ref']:22} | "
+            f"{text:28} | {task:7} {dropped or ''}"
+        )
     print("\n  plain whisper per step (for comparison):")
     for st, text, task, _ in details["plain (no biasing)"]:
         mark = "ok " if task == st["label"] else "BAD"
@@ -171,6 +208,7 @@ def section_instructions(steps, whisper_cls, model_dir) -> None:
 
 
 def section_guard(steps, whisper_cls, model_dir) -> None:
+    """Section 2: the leak guard against a prompt that leaks."""
     from ites_agent.speech import vad
     from ites_agent.speech.vocabulary import guard_words, words_text
 
@@ -180,7 +218,9 @@ def section_guard(steps, whisper_cls, model_dir) -> None:
     examples = []
     for st in steps:
         clip = cut(st["audio"], st["speech"][0] - 0.5, st["speech"][1] + 0.5)
-        prompt = f"Grasp, pick up, move, bring, place, release the {st['object']}; move your hand here."
+        prompt = (
+            f"Grasp, pick up, move, bring, place, release the {st['object']}; move your hand here."
+        )
         prompted = rec.decode(clip, prompt)
         raw = words_text(prompted.words)
         speech = vad.speech_intervals(clip, RATE)
@@ -194,7 +234,9 @@ def section_guard(steps, whisper_cls, model_dir) -> None:
         raw_leak += leaked(st["ref"], raw, prompt)
         g_leak += leaked(st["ref"], result.text, prompt)
         if result.dropped:
-            examples.append((st["ref"], raw, result.text, [(w.text.strip(), why) for w, why in result.dropped]))
+            examples.append(
+                (st["ref"], raw, result.text, [(w.text.strip(), why) for w, why in result.dropped])
+            )
     print(f"  raw prompted:  WER {raw_err / words:.3f}, leaked prompt words {raw_leak}")
     print(f"  guarded:       WER {g_err / words:.3f}, leaked prompt words {g_leak}")
     for ref, raw, guarded, dropped in examples:
@@ -202,18 +244,37 @@ def section_guard(steps, whisper_cls, model_dir) -> None:
 
 
 COMMANDS_IN = [
-    "Yes.", "No.", "Okay.", "Correct.", "Wrong.", "Ignore it.", "Ignore segment two.",
-    "Keep it.", "Merge them.", "Merge three and four.", "Merge with the previous one.",
-    "Merge with the next one.", "Undo.", "Help.", "Do it again.", "That's all.",
-    "Step two is grasping.", "Segment five is placing.", "Leave it out.", "Repeat.",
+    "Yes.",
+    "No.",
+    "Okay.",
+    "Correct.",
+    "Wrong.",
+    "Ignore it.",
+    "Ignore segment two.",
+    "Keep it.",
+    "Merge them.",
+    "Merge three and four.",
+    "Merge with the previous one.",
+    "Merge with the next one.",
+    "Undo.",
+    "Help.",
+    "Do it again.",
+    "That's all.",
+    "Step two is grasping.",
+    "Segment five is placing.",
+    "Leave it out.",
+    "Repeat.",
 ]
 COMMANDS_OUT = [
-    "Segment three says close the fridge.", "No, it says grab the mug.", "What did you say?",
+    "Segment three says close the fridge.",
+    "No, it says grab the mug.",
+    "What did you say?",
     "Open the drawer.",
 ]
 
 
 def section_commands(whisper_cls, model_dir) -> None:
+    """Section 3: command replies, pocketsphinx vs whisper."""
     from ites_agent.speech.recognizers.base import to_asr_rate
     from ites_agent.speech.recognizers.pocketsphinx import PocketSphinxRecognizer
     from ites_agent.speech.speakers.espeak import EspeakSpeaker
@@ -237,10 +298,20 @@ def section_commands(whisper_cls, model_dir) -> None:
     t0 = time.perf_counter()
     ps = PocketSphinxRecognizer()
     ps_load = time.perf_counter() - t0
-    engines = [("pocketsphinx", ps), ("whisper", whisper_cls(model_dir, purpose="command"))]
-    print(f"  pocketsphinx loads in {ps_load:.2f}s; {len(clips)} clips "
-          f"({len(COMMANDS_IN)} in-grammar + {len(COMMANDS_OUT)} out-of-grammar, x{len(voices)} voices)")
-    print(f"  {'engine':14} {'in-grammar ok':>14} {'out-of-grammar ok':>18} {'all ok':>8} {'lat mean':>9} {'lat max':>8} {'RTF':>6}")
+    engines = [
+        ("pocketsphinx", ps),
+        ("whisper+prompt", whisper_cls(model_dir, purpose="command")),
+        ("whisper plain", whisper_cls(model_dir, purpose="command", biasing=False)),
+    ]
+    print(
+        f"  pocketsphinx loads in {ps_load:.2f}s; {len(clips)} clips "
+        f"({len(COMMANDS_IN)} in-grammar + {len(COMMANDS_OUT)} out-of-grammar, "
+        f"x{len(voices)} voices)"
+    )
+    print(
+        f"  {'engine':14} {'in-grammar ok':>14} {'out-of-grammar ok':>18} {'all ok':>8} "
+        f"{'lat mean':>9} {'lat max':>8} {'RTF':>6}"
+    )
     for name, eng in engines:
         ok_in = ok_out = 0
         lats, dur = [], 0.0
@@ -258,13 +329,17 @@ def section_commands(whisper_cls, model_dir) -> None:
             if not good:
                 misses.append(f"{vname}:{text!r}->{hyp!r}")
         n_in, n_out = len(COMMANDS_IN) * len(voices), len(COMMANDS_OUT) * len(voices)
-        print(f"  {name:14} {ok_in:>8}/{n_in:<5} {ok_out:>12}/{n_out:<5} {ok_in + ok_out:>4}/{n_in + n_out:<3} "
-              f"{np.mean(lats):8.3f}s {np.max(lats):7.3f}s {sum(lats) / dur:6.3f}")
+        print(
+            f"  {name:14} {ok_in:>8}/{n_in:<5} {ok_out:>12}/{n_out:<5} "
+            f"{ok_in + ok_out:>4}/{n_in + n_out:<3} "
+            f"{np.mean(lats):8.3f}s {np.max(lats):7.3f}s {sum(lats) / dur:6.3f}"
+        )
         for m in misses[:12]:
             print(f"      miss {m}")
 
 
 def section_turns(steps) -> None:
+    """Section 4: end-of-turn delay on synthesized and real speech."""
     from ites_agent.speech.listening import TurnListener, chunked, listen
     from ites_agent.speech.recognizers.base import to_asr_rate
     from ites_agent.speech.speakers.piper import PiperSpeaker
@@ -272,8 +347,14 @@ def section_turns(steps) -> None:
     print("\n== 4. end of turn (decision time - end of speech), 32 ms chunks, silero VAD")
     speaker = PiperSpeaker(deterministic=True)
     delays = []
-    for text in ["Grasp the cup.", "Pick up the red box and bring it here.", "Yes.", "Merge three and four.",
-                 "Open the fridge.", "Move your hand here."]:
+    for text in [
+        "Grasp the cup.",
+        "Pick up the red box and bring it here.",
+        "Yes.",
+        "Merge three and four.",
+        "Open the fridge.",
+        "Move your hand here.",
+    ]:
         a, sr = speaker.synthesize(text)
         x = to_asr_rate(a, sr)
         loud = np.nonzero(np.abs(x) > 0.02)[0]
@@ -282,13 +363,16 @@ def section_turns(steps) -> None:
         sig += np.random.default_rng(0).normal(0, 0.002, len(sig)).astype(np.float32)
         u = listen(chunked(sig))
         delays.append(u.detected_s - end)
-    print(f"  piper sentences: delay mean {np.mean(delays):.3f}s, max {np.max(delays):.3f}s (n={len(delays)})")
+    print(
+        f"  piper sentences: delay mean {np.mean(delays):.3f}s, "
+        f"max {np.max(delays):.3f}s (n={len(delays)})"
+    )
     real = []
     by_video = {}
     for st in steps:
         by_video.setdefault(st["video"], (st["audio"], []))[1].append(st)
     turn = TurnListener()
-    for video, (audio, vsteps) in by_video.items():
+    for audio, vsteps in by_video.values():
         ends = []
         turn.reset()
         offset = 0.0
@@ -304,11 +388,14 @@ def section_turns(steps) -> None:
             if near:
                 real.append(near[0] - spoken_end)
     if real:
-        print(f"  real recordings: {len(real)}/{len(steps)} instructions ended a turn; delay mean "
-              f"{np.mean(real):.3f}s, max {np.max(real):.3f}s (annotations have 33 ms resolution)")
+        print(
+            f"  real recordings: {len(real)}/{len(steps)} instructions ended a turn; delay mean "
+            f"{np.mean(real):.3f}s, max {np.max(real):.3f}s (annotations have 33 ms resolution)"
+        )
 
 
 def main() -> None:
+    """Run the chosen sections and print their figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--sections", default="instructions,guard,commands,turns")
     args = parser.parse_args()
@@ -317,15 +404,20 @@ def main() -> None:
     from ites_agent.speech.recognizers.whisper import WhisperRecognizer, load_model
     from ites_agent.speech.weights import whisper_base_dir
 
-    print(f"speech benchmark; {os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f} (timings are noisy under load)")
+    print(
+        f"speech benchmark; {os.cpu_count()} CPUs; load average {os.getloadavg()[0]:.2f} "
+        "(timings are noisy under load)"
+    )
     t0 = time.perf_counter()
     model_dir = whisper_base_dir()
     t1 = time.perf_counter()
     before = rss_mb()
     load_model(model_dir)
     t2 = time.perf_counter()
-    print(f"weights ready in {t1 - t0:.2f}s; whisper-base (int8, 2 threads) loads in {t2 - t1:.2f}s, "
-          f"+{rss_mb() - before:.0f} MB RSS")
+    print(
+        f"weights ready in {t1 - t0:.2f}s; whisper-base (int8, 2 threads) loads in {t2 - t1:.2f}s, "
+        f"+{rss_mb() - before:.0f} MB RSS"
+    )
     steps = load_steps() if sections & {"instructions", "guard", "turns"} else []
     if "instructions" in sections:
         section_instructions(steps, WhisperRecognizer, model_dir)

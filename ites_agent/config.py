@@ -59,7 +59,7 @@ class AsrSettings(BaseModel):
     microphone: str | None = None
     """Input device: an index or part of its name; None prefers an Azure Kinect array, else the
     system default."""
-    end_of_turn_s: float = 0.35
+    end_of_turn_s: float = 0.25
     """Silence after speech that ends a live turn (the turn ends within 0.6 s of the speech)."""
     listen_timeout_s: float = 10.0
     """A live turn with no speech at all gives up after this long."""
@@ -139,9 +139,10 @@ class SegmentationSettings(BaseModel):
     min_move_margin: float = 0.3
     """ites: ...and at least this much (log10; 0.3 is 2x the level)."""
     still_fraction: float = 0.5
-    """ites: ...or this fraction of the way from stillness to movement (90th percentile)."""
+    """ites: the still margin is also at least this fraction of the rise from the stillness
+    level to the movement level (90th percentile), so residual motion counts as still."""
     move_fraction: float = 0.2
-    """ites: ...or this fraction of the way from stillness to movement."""
+    """ites: the moving margin is also at least this fraction of that rise."""
     min_move_s: float = 0.3
     """ites: a movement shorter than this between two still stretches does not split the pause."""
     split_gap_s: float = 1.0

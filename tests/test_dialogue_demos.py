@@ -123,7 +123,7 @@ def test_numbered_correction_changes_that_steps_transcript_and_task(demos, tmp_p
 def test_merge_joins_two_segments(demos, tmp_path):
     session = demos.copy("place", tmp_path / "session")
     out = tmp_path / "out.json"
-    five, six = session.segment(5), session.segment(6)
+    five, six = session.segment(5).model_copy(), session.segment(6).model_copy()
     assert run(session, ["merge 5 and 6", "yes"], out, demos.settings).code == 0
     assert session.segment(6).state == "merged" and session.segment(6).merged_into == 5
     joined = [t for t in tasks_of(out) if t[1] == five.start_frame]

@@ -112,3 +112,19 @@ def test_plot_is_written(results, tmp_path):
     out = plot_segmentation(results["shelf"], tmp_path / "shelf.png")
     assert out.stat().st_size > 20_000
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_burned_in_subtitles_leave_no_spikes(results, ground_truth, demos_dir):
+    """Where a subtitle appears or goes, the paper's signal spikes; the default's does not."""
+    from ites_agent.perception.motion import motion_signal
+
+    paper = motion_signal(demos_dir / "place.webm", compensate=False).signal
+    ites = results["place"].signal
+    ratios = {"paper": [], "ites": []}
+    for step in ground_truth["place"]["steps"]:
+        for f in (step["subtitle_start"], step["subtitle_end"]):
+            for name, s in (("paper", paper), ("ites", ites)):
+                window = s[max(0, f - 15) : f + 15]
+                ratios[name].append(window.max() / np.median(window))
+    assert np.median(ratios["paper"]) > 30
+    assert np.median(ratios["ites"]) < 4

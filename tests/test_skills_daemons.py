@@ -155,7 +155,7 @@ def blank_video(tmp_path_factory):
     rng = np.random.default_rng(0)
     w = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, SIZE)
     base = np.full((SIZE[1], SIZE[0], 3), 150, np.uint8)
-    for _ in range(10):
+    for _ in range(6):
         w.write(np.clip(base + rng.normal(0, 3, base.shape), 0, 255).astype(np.uint8))
     w.release()
     return path
@@ -165,7 +165,7 @@ def blank_video(tmp_path_factory):
 def test_no_hand_no_person_gives_nulls_with_reasons(blank_video, task, perception):
     perception.trajectory_step = 3
     perception.fit_step = 3
-    out = D.extract_skill_parameters(_ctx(blank_video, task, 10, object_name="cup"))
+    out = D.extract_skill_parameters(_ctx(blank_video, task, 6, object_name="cup"))
     assert list(out) == list(TASKS[task].parameters)
     assert out["target_object_name"].value == "cup"
     for name, value in out.items():
@@ -179,7 +179,7 @@ def test_no_hand_no_person_gives_nulls_with_reasons(blank_video, task, perceptio
 
 def test_body_coordinates_say_when_there_is_no_body(blank_video, perception):
     perception.positions_without_depth = "body"
-    out = D.extract_skill_parameters(_ctx(blank_video, "PTG12", 10))
+    out = D.extract_skill_parameters(_ctx(blank_video, "PTG12", 6))
     assert out["start_position"].coordinate_system == "body"
     assert out["hand_trajectory"].value is None and out["hand_trajectory"].reason
 
@@ -220,7 +220,9 @@ def test_real_grasp_in_place(demos_dir, perception):
 def test_real_carry_on_the_shelf_is_in_the_marker_world(demos_dir, perception):
     perception.trajectory_step = 15
     video = demos_dir / "shelf.webm"
-    world = D.find_world_frame(video, [253, 347], get_settings().camera, extra_frames=0)
+    # the subtitle hides the marker in these two frames: the extra frames spread over the
+    # video find it
+    world = D.find_world_frame(video, [253, 347], get_settings().camera, extra_frames=4)
     assert world is not None, "the shelf demonstration shows the ArUco marker"
     # the marker lies on the table: its z axis points up, against the camera's y (down)
     assert (world.rotation.T @ [0, 0, 1])[1] < -0.8

@@ -131,3 +131,24 @@ def test_listener_resets_between_turns() -> None:
     second = listen(chunked(spoken("No.").samples), listener=turn)
     assert first is not None and second is not None
     assert second.start_s == pytest.approx(first.start_s, abs=0.1)  # clock restarted
+
+
+def test_real_instructions_end_their_turns_promptly(demos_dir, ground_truth) -> None:
+    """place.webm streamed like a microphone: each spoken instruction is one turn, decided
+    within 0.65 s of its annotated end (the annotation has 33 ms steps)."""
+    from ites_agent.media import read_audio
+
+    audio = read_audio(demos_dir / "place.webm", RATE)
+    turn = TurnListener(end_of_turn_s=Settings().asr.end_of_turn_s)
+    ends, offset = [], 0.0
+    for chunk in chunked(audio):
+        u = turn.feed(chunk)
+        if u is not None:
+            ends.append((offset + u.end_s, offset + u.detected_s))
+            offset += u.detected_s
+            turn.reset()
+    steps = ground_truth["place"]["steps"]
+    assert len(ends) == len(steps)
+    for step, (_, detected) in zip(steps, ends, strict=True):
+        spoken_end = (step["speech_end"] + 1) / 30
+        assert 0.0 < detected - spoken_end <= 0.65, step["text"]

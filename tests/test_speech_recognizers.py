@@ -1,4 +1,4 @@
-"""Recognizers that run here: whisper (offline default), pocketsphinx, scripted, Azure's failure path.
+"""Recognizers that run here: whisper (offline default), pocketsphinx, scripted, Azure failing.
 
 Whisper is loaded once per test session (the model cache in `recognizers.whisper` is per
 process); every clip is piper speech or a real demonstration's pause.
@@ -83,8 +83,10 @@ def test_prompt_is_not_recited_over_silence(whisper) -> None:
     assert whisper.last.passes == 0
 
 
-def test_biasing_fixes_a_misheard_verb_on_real_speech(whisper, demos_dir: Path, ground_truth) -> None:
-    """place.webm's first pause: plain whisper-base hears "We'll be..." for "Move your hand here"."""
+def test_biasing_fixes_a_misheard_verb_on_real_speech(
+    whisper, demos_dir: Path, ground_truth
+) -> None:
+    """place.webm's first pause: plain whisper-base mishears "Move your hand here"."""
     step = ground_truth["place"]["steps"][0]
     audio = read_audio(demos_dir / "place.webm", RATE)
     pause = audio[int(step["pause_start"] / 30 * RATE) : int((step["pause_end"] + 1) / 30 * RATE)]
@@ -195,7 +197,9 @@ def test_azure_falls_back_to_whisper_and_says_so(settings: Settings, whisper, ca
 # ----------------------------------------------------------------------------- media and CLI
 
 
-def test_transcribe_media_cuts_a_range_and_keeps_file_times(settings: Settings, whisper, tmp_path) -> None:
+def test_transcribe_media_cuts_a_range_and_keeps_file_times(
+    settings: Settings, whisper, tmp_path
+) -> None:
     clip = spoken("Place the box.")
     samples = np.concatenate([quiet_room(2.0), clip.samples])
     wav = write_wav(tmp_path / "reply.wav", samples, RATE)

@@ -39,7 +39,9 @@ def test_piper_deterministic_mode_repeats_itself() -> None:
     assert np.array_equal(a, b)
 
 
-@pytest.mark.skipif(shutil.which("espeak-ng") is None, reason="espeak-ng not installed (apt-get install espeak-ng)")
+@pytest.mark.skipif(
+    shutil.which("espeak-ng") is None, reason="espeak-ng not installed (apt-get install espeak-ng)"
+)
 def test_espeak_speaks() -> None:
     speaker = make_speaker(_settings("espeak"))
     assert speaker.name == "espeak"

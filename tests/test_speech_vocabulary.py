@@ -20,7 +20,9 @@ def W(text: str, start: float, end: float, p: float = 0.5) -> Word:
 def test_prompt_is_short_and_names_the_objects() -> None:
     prompt = whisper_prompt(["Juice", "the tray", "juice", "cup", "bowl"])
     assert prompt.startswith("Move your hand here; grasp, pick up")
-    assert "the juice or the the tray" not in prompt and "the juice or the tray or the cup." in prompt
+    assert (
+        "the juice or the the tray" not in prompt and "the juice or the tray or the cup." in prompt
+    )
     assert "bowl" not in prompt  # at most three objects
     assert len(prompt.split()) < 25
     assert all(v in prompt for v in CORE_VERBS)
@@ -45,8 +47,13 @@ def test_zero_length_word_is_a_leak_and_the_gap_is_filled() -> None:
 
 
 def test_words_after_the_speech_are_dropped() -> None:
-    prompted = [W(" Move", 0.3, 0.7), W(" the", 0.7, 0.9), W(" juice.", 0.9, 1.3),
-                W(" Thank", 2.0, 2.3), W(" you.", 2.3, 2.6)]
+    prompted = [
+        W(" Move", 0.3, 0.7),
+        W(" the", 0.7, 0.9),
+        W(" juice.", 0.9, 1.3),
+        W(" Thank", 2.0, 2.3),
+        W(" you.", 2.3, 2.6),
+    ]
     result = guard_words(prompted, SPEECH)
     assert normalize(result.text) == ["move", "the", "juice"]
     assert {why for _, why in result.dropped} == {"outside the speech"}
@@ -54,27 +61,44 @@ def test_words_after_the_speech_are_dropped() -> None:
 
 def test_first_word_stretched_over_leading_silence_is_kept() -> None:
     # whisper often starts the first word at the clip start, well before the speech
-    prompted = [W(" Move", 0.0, 0.5), W(" your", 0.5, 0.7), W(" hand", 0.7, 1.0), W(" here.", 1.0, 1.3)]
+    prompted = [
+        W(" Move", 0.0, 0.5),
+        W(" your", 0.5, 0.7),
+        W(" hand", 0.7, 1.0),
+        W(" here.", 1.0, 1.3),
+    ]
     assert suspicious_words(prompted, SPEECH) == []
 
 
 def test_decoding_loop_is_dropped() -> None:
-    prompted = [W(" Grasp,", 0.3, 0.5), W(" pick", 0.5, 0.7), W(" up.", 0.7, 0.8),
-                W(" Grasp,", 0.8, 1.0), W(" pick", 1.0, 1.2), W(" up.", 1.2, 1.35)]
+    prompted = [
+        W(" Grasp,", 0.3, 0.5),
+        W(" pick", 0.5, 0.7),
+        W(" up.", 0.7, 0.8),
+        W(" Grasp,", 0.8, 1.0),
+        W(" pick", 1.0, 1.2),
+        W(" up.", 1.2, 1.35),
+    ]
     result = guard_words(prompted, SPEECH)
     assert normalize(result.text) == ["grasp", "pick", "up"]
     assert all(why == "repeats the words before it" for _, why in result.dropped)
 
 
 def test_clean_transcript_passes_untouched() -> None:
-    prompted = [W(" Place", 0.35, 0.8), W(" the", 0.8, 0.95), W(" spam.", 0.95, 1.3), W(".", 1.3, 1.3)]
+    prompted = [
+        W(" Place", 0.35, 0.8),
+        W(" the", 0.8, 0.95),
+        W(" spam.", 0.95, 1.3),
+        W(".", 1.3, 1.3),
+    ]
     result = guard_words(prompted, SPEECH)
     assert result.dropped == [] and result.text == "Place the spam."
 
 
 def test_a_phrase_looped_three_times_goes_entirely() -> None:
     prompted = [W(" Ignore", 0.3, 0.6), W(" it.", 0.6, 0.9), W(" I'm", 0.9, 1.2)] + [
-        W(w, 1.2 + 0.01 * i, 1.2 + 0.01 * i + 0.09) for i, w in enumerate([" sorry,", " I'm", " sorry,", " I'm", " sorry"])
+        W(w, 1.2 + 0.01 * i, 1.2 + 0.01 * i + 0.09)
+        for i, w in enumerate([" sorry,", " I'm", " sorry,", " I'm", " sorry"])
     ]
     result = guard_words(prompted, SPEECH)
     assert normalize(result.text) == ["ignore", "it"]

@@ -61,7 +61,9 @@ def test_truncated_folder_is_rebuilt(small_set: WeightSet, tmp_path: Path) -> No
     assert (dest / "model.bin").read_bytes() == b"first half|second half"
 
 
-def test_corrupt_part_names_the_part_and_leaves_nothing(small_set: WeightSet, tmp_path: Path) -> None:
+def test_corrupt_part_names_the_part_and_leaves_nothing(
+    small_set: WeightSet, tmp_path: Path
+) -> None:
     small_set.parts[1].path.write_bytes(b"second hal!")  # same size, one byte changed
     dest = tmp_path / "cache" / "model"
     with pytest.raises(ModelFileError) as info:

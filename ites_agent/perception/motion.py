@@ -23,7 +23,8 @@ Why `compensate=True` (the default; the paper's baseline uses `False`), four rob
   codec key-frame pulses) but keeps movement.
 - Noise: sensor and codec noise is spread over the whole frame, a hand is not. The per-frame
   noise level is the median cell change (the hand moves a minority of cells); only the part of
-  each cell's change above `NOISE_FACTOR` times that level counts.
+  each cell's change above `NOISE_FACTOR` times that level counts. (The medians are taken on
+  every 4th cell: as robust, a quarter of the cost.)
 - Scale: the mean is expressed in percent of the frame's mean brightness, so a darkened copy of
   a video gives the same signal.
 The difference is taken in float32, never on unsigned integers (the reference wrapped a small

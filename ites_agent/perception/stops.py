@@ -375,7 +375,9 @@ class PauseAssembler:
             return [pause]
         fps, tracker = self.tracker.fps, self.tracker
         inside = sorted(
-            (a * fps, b * fps) for a, b in speech if b * fps > pause.start and a * fps < pause.end + 1
+            (a * fps, b * fps)
+            for a, b in speech
+            if b * fps > pause.start and a * fps < pause.end + 1
         )
         gap = self.s.split_gap_s * fps
         cuts: list[int] = []
@@ -387,8 +389,8 @@ class PauseAssembler:
             if len(values) == 0:
                 continue
             k = int(np.argmax(values))
-            threshold = tracker.thresholds[min(lo + k + tracker.lag, len(tracker.thresholds) - 1)][0]
-            if values[k] > threshold:
+            at = min(lo + k + tracker.lag, len(tracker.thresholds) - 1)
+            if values[k] > tracker.thresholds[at][0]:
                 cuts.append(lo + k)
         if not cuts:
             return [pause]

@@ -7,9 +7,10 @@ after it starts moving again, and padded by `PAD_S`. A pause with no speech in i
 whole pause (the reference's cut, between motion maxima, also held one pause each), so the
 recognizer still gets to try.
 
-Noise reduction (noisereduce's spectral gating) is optional and off by default: it also removes
-some speech, and on the real demonstrations it did not lower the recognizer's word error rate
-(see `benchmarks/segmentation.py --asr`).
+Noise reduction (noisereduce's spectral gating, `noise_reduction=True`) is optional and off by
+default: it also removes some speech, and measured with whisper-base on the 21 instruction clips
+of the real demonstrations it raised the word error rate instead of lowering it, on the real
+audio and with white noise added 10 dB below the speech (`benchmarks/segmentation.py --asr`).
 """
 
 from __future__ import annotations

@@ -1,9 +1,12 @@
 """Listening for one live turn: wait for speech, take it, end the turn soon after it stops.
 
 Why a turn ends on silence and not on a button: the demonstrator's hands are busy. The end of a
-turn is voice activity (`vad.StreamingVad`) staying below its release threshold for
-`asr.end_of_turn_s` (0.35 s): with silero's 32 ms frames and its own release lag the turn is
-closed within 0.6 s of the end of speech (a test checks it on synthesized speech). A start
+turn is voice activity (`vad.StreamingVad`) staying below 0.5 for `asr.end_of_turn_s` (0.25 s).
+Silero's probability stays high for about 0.2 s after the last phoneme of the real recordings,
+so that gives a decision 0.47 s after the annotated end of speech on average and 0.60 s at
+worst over the 21 instructions (`benchmarks/speech.py`), 0.35-0.45 s on synthesized speech (a
+test checks <= 0.6 s). Longer silences would be safer for speakers who pause mid-sentence;
+none of the 21 instructions was split at 0.25 s. A start
 needs 0.15 s of speech, so a click or a cough does not open a turn; 0.5 s of audio from before
 the start is kept, so the first syllable is not cut.
 
@@ -47,16 +50,19 @@ class Gate:
         """Bumped on every close, so a listener can tell that it missed audio."""
 
     def close(self) -> None:
+        """Mute the microphone (the agent starts speaking)."""
         with self._lock:
             self._closed = True
             self.generation += 1
 
     def open(self, after_s: float = 0.0) -> None:
+        """Unmute `after_s` from now (the echo tail)."""
         with self._lock:
             self._closed = False
             self._reopen_at = self._clock() + max(0.0, after_s)
 
     def is_open(self) -> bool:
+        """Whether audio captured now belongs to the user."""
         with self._lock:
             return not self._closed and self._clock() >= self._reopen_at
 
@@ -83,15 +89,21 @@ class TurnListener:
     def __init__(
         self,
         *,
-        end_of_turn_s: float = 0.35,
+        end_of_turn_s: float = 0.25,
         start_s: float = START_S,
         max_turn_s: float = 20.0,
         preroll_s: float = PREROLL_S,
         threshold: float = 0.5,
+        release: float | None = None,
         vad: StreamingVad | None = None,
     ) -> None:
-        self.vad = vad or StreamingVad(VAD_RATE, threshold=threshold, start_s=start_s, stop_s=end_of_turn_s)
+        self.vad = vad or StreamingVad(
+            VAD_RATE, threshold=threshold, start_s=start_s, stop_s=end_of_turn_s
+        )
         self.vad.start_s, self.vad.stop_s = start_s, end_of_turn_s
+        # Release at the start threshold (not silero's usual 0.15 lower): ends a turn ~20 ms
+        # sooner on the real recordings and split none of them.
+        self.vad.release = release if release is not None else self.vad.threshold
         self.max_turn_s = max_turn_s
         self.preroll = int(preroll_s * VAD_RATE)
         self.reset()
@@ -146,7 +158,7 @@ class TurnListener:
 def listen(
     chunks: Iterable[np.ndarray],
     *,
-    end_of_turn_s: float = 0.35,
+    end_of_turn_s: float = 0.25,
     timeout_s: float | None = 10.0,
     max_turn_s: float = 20.0,
     listener: TurnListener | None = None,
@@ -176,7 +188,7 @@ class HalfDuplex:
     `microphone` is a `Microphone` opened with this object's `gate`; `speaker` any Speaker.
     """
 
-    def __init__(self, microphone, speaker: "Speaker", *, settings: "Settings | None" = None) -> None:
+    def __init__(self, microphone, speaker: Speaker, *, settings: Settings | None = None) -> None:
         from ites_agent.config import get_settings
 
         self.settings = settings or get_settings()

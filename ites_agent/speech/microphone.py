@@ -35,7 +35,8 @@ KINECT_NAMES = ("azure kinect", "k4a")
 class GateLike(Protocol):
     """What the microphone asks of a gate (see `listening.Gate`)."""
 
-    def is_open(self) -> bool: ...
+    def is_open(self) -> bool:
+        """Whether audio captured now may be heard."""
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ class MicrophoneInfo:
 
     @property
     def is_kinect(self) -> bool:
+        """Whether this is the Azure Kinect's microphone array."""
         return any(k in self.name.lower() for k in KINECT_NAMES)
 
     def as_json(self) -> dict:
@@ -74,7 +76,9 @@ def _sd():
             "PortAudio library not found; install it (apt-get install libportaudio2)"
         ) from None
     except ImportError:
-        raise EngineUnavailable("sounddevice is not installed (pip install sounddevice==0.5.6)") from None
+        raise EngineUnavailable(
+            "sounddevice is not installed (pip install sounddevice==0.5.6)"
+        ) from None
     return sounddevice
 
 
@@ -154,6 +158,7 @@ class StreamResampler:
         self._last = 0.0  # the last filtered sample of the previous block (for interpolation)
 
     def process(self, block: np.ndarray) -> np.ndarray:
+        """The resampled samples for the next input block."""
         x = np.asarray(block, dtype=np.float64).reshape(-1)
         if self._passthrough or len(x) == 0:
             return x.astype(np.float32)
@@ -200,7 +205,8 @@ class Microphone:
         self.overflows = 0
 
     @classmethod
-    def from_settings(cls, settings: "Settings | None" = None, **kwargs) -> "Microphone":
+    def from_settings(cls, settings: Settings | None = None, **kwargs) -> Microphone:
+        """The microphone `asr.microphone` names."""
         from ites_agent.config import get_settings
 
         settings = settings or get_settings()
@@ -216,7 +222,7 @@ class Microphone:
         except queue.Full:
             self.overflows += 1
 
-    def __enter__(self) -> "Microphone":
+    def __enter__(self) -> Microphone:
         sd = _sd()
         try:
             self._stream = sd.InputStream(
@@ -229,8 +235,12 @@ class Microphone:
             )
             self._stream.start()
         except sd.PortAudioError as exc:
-            raise DeviceNotFound(f"microphone {self.info.name!r} cannot be opened ({exc})") from None
-        log.info("listening on %s at %g Hz, %d channels", self.info.name, self.rate, self.info.channels)
+            raise DeviceNotFound(
+                f"microphone {self.info.name!r} cannot be opened ({exc})"
+            ) from None
+        log.info(
+            "listening on %s at %g Hz, %d channels", self.info.name, self.rate, self.info.channels
+        )
         return self
 
     def __exit__(self, *exc) -> None:
@@ -255,5 +265,7 @@ class Microphone:
             except queue.Empty:
                 if self.gate is not None and not self.gate.is_open():
                     continue  # silence because we are speaking, not a dead device
-                raise DeviceNotFound(f"microphone {self.info.name!r} stopped sending audio") from None
+                raise DeviceNotFound(
+                    f"microphone {self.info.name!r} stopped sending audio"
+                ) from None
             yield self._resampler.process(block)

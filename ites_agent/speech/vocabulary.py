@@ -29,17 +29,64 @@ CORE_VERBS: tuple[str, ...] = ("grasp", "pick up", "bring", "move", "place", "re
 HAND_PHRASE = "move your hand here"
 #: Every task's typical words (DESIGN.md section 3); for phrase lists, which cannot leak.
 TASK_PHRASES: tuple[str, ...] = (
-    "grasp", "grab", "take hold of", "release", "let go", "pick up", "lift", "bring", "carry",
-    "move", "place", "put down", "set down", "open the drawer", "close the drawer",
-    "slide open", "slide shut", "open the door", "close the door", "open the fridge",
-    "close the fridge", "open the lid", "close the lid", "wipe", "clean", "scrub", "peel",
-    "pour", "hold", "cut", "slice", "chop", HAND_PHRASE,
+    "grasp",
+    "grab",
+    "take hold of",
+    "release",
+    "let go",
+    "pick up",
+    "lift",
+    "bring",
+    "carry",
+    "move",
+    "place",
+    "put down",
+    "set down",
+    "open the drawer",
+    "close the drawer",
+    "slide open",
+    "slide shut",
+    "open the door",
+    "close the door",
+    "open the fridge",
+    "close the fridge",
+    "open the lid",
+    "close the lid",
+    "wipe",
+    "clean",
+    "scrub",
+    "peel",
+    "pour",
+    "hold",
+    "cut",
+    "slice",
+    "chop",
+    HAND_PHRASE,
 )
 #: The short replies the agent listens for while reviewing (see also prompts/ for the wording).
 COMMAND_PHRASES: tuple[str, ...] = (
-    "yes", "no", "okay", "correct", "right", "wrong", "ignore", "ignore it", "keep it",
-    "merge", "merge them", "merge with the previous one", "merge with the next one", "undo",
-    "help", "redo", "again", "stop", "that's all", "next", "repeat", "save",
+    "yes",
+    "no",
+    "okay",
+    "correct",
+    "right",
+    "wrong",
+    "ignore",
+    "ignore it",
+    "keep it",
+    "merge",
+    "merge them",
+    "merge with the previous one",
+    "merge with the next one",
+    "undo",
+    "help",
+    "redo",
+    "again",
+    "stop",
+    "that's all",
+    "next",
+    "repeat",
+    "save",
 )
 #: At most this many scene object names go into whisper's prompt (a long prompt leaks more).
 MAX_PROMPT_OBJECTS = 3
@@ -78,7 +125,9 @@ def whisper_prompt(hints: Sequence[str] = ()) -> str:
 
 def command_prompt(hints: Sequence[str] = ()) -> str:
     """The prompt for short review replies (yes/no, ignore, merge, a task name)."""
-    return "Yes. No. Ignore segment two. Merge two and three. Step two is grasping. Undo. That's all."
+    return (
+        "Yes. No. Ignore segment two. Merge two and three. Step two is grasping. Undo. That's all."
+    )
 
 
 def phrase_list(hints: Sequence[str] = (), *, purpose: str = "instruction") -> list[str]:
@@ -113,6 +162,7 @@ class GuardResult:
 
     @property
     def text(self) -> str:
+        """The kept words as text."""
         return words_text(self.words)
 
 

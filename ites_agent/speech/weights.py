@@ -111,7 +111,7 @@ def whisper_base_weights() -> WeightSet:
     )
 
 
-def _copy_hashing(src: WeightPart, out, joined: "hashlib._Hash | None" = None) -> None:
+def _copy_hashing(src: WeightPart, out, joined: hashlib._Hash | None = None) -> None:
     """Stream `src` into the open file `out`, checking its own sum (and feeding `joined`)."""
     if not src.path.is_file():
         raise ModelFileError(

@@ -1,4 +1,4 @@
-"""Recognizers: whisper (offline default), Azure (when configured), pocketsphinx (commands), scripted.
+"""Recognizers: whisper (offline default), Azure (configured), pocketsphinx (commands), scripted.
 
 Import the interface from here; each engine's module imports its SDK only when it is built.
 """

@@ -55,7 +55,7 @@ def import_sdk():
     return speechsdk
 
 
-def speech_config(settings: "Settings"):
+def speech_config(settings: Settings):
     """An SDK SpeechConfig from the settings (key, region, language)."""
     if not settings.azure.configured:
         raise EngineUnavailable("Azure Speech needs a key and a region (AZURE_SPEECH_KEY/REGION)")
@@ -102,7 +102,7 @@ class AzureRecognizer:
 
     name = "azure"
 
-    def __init__(self, settings: "Settings", *, purpose: Purpose = "instruction") -> None:
+    def __init__(self, settings: Settings, *, purpose: Purpose = "instruction") -> None:
         self.settings = settings
         self.purpose = purpose
         self._sdk = import_sdk()
@@ -114,6 +114,7 @@ class AzureRecognizer:
     def transcribe(
         self, samples: np.ndarray, sample_rate: int, *, hints: Sequence[str] = ()
     ) -> Transcript:
+        """Send the utterance to Azure; `EngineUnavailable` when it is canceled or late."""
         from ites_agent.config import redact
         from ites_agent.speech.vocabulary import phrase_list
 
@@ -121,7 +122,9 @@ class AzureRecognizer:
         x = to_asr_rate(samples, sample_rate)
         duration = len(x) / ASR_RATE
         pcm = (np.clip(x, -1.0, 1.0) * 32767).astype("<i2").tobytes()
-        fmt = sdk.audio.AudioStreamFormat(samples_per_second=ASR_RATE, bits_per_sample=16, channels=1)
+        fmt = sdk.audio.AudioStreamFormat(
+            samples_per_second=ASR_RATE, bits_per_sample=16, channels=1
+        )
         stream = sdk.audio.PushAudioInputStream(stream_format=fmt)
         recognizer = sdk.SpeechRecognizer(
             speech_config=self._config, audio_config=sdk.audio.AudioConfig(stream=stream)
@@ -137,7 +140,9 @@ class AzureRecognizer:
         )
         if result.reason == sdk.ResultReason.Canceled:
             details = sdk.CancellationDetails(result)
-            raise EngineUnavailable(redact(f"Azure Speech: canceled ({cancellation_reason(details)})"))
+            raise EngineUnavailable(
+                redact(f"Azure Speech: canceled ({cancellation_reason(details)})")
+            )
         if result.reason != sdk.ResultReason.RecognizedSpeech or not result.text:
             return empty_transcript(self.name, duration)
         return self._transcript(result, duration)

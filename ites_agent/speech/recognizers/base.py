@@ -56,7 +56,7 @@ class Transcript:
     engine: str
     words: list[Word] = field(default_factory=list)
 
-    def shifted(self, offset_s: float) -> "Transcript":
+    def shifted(self, offset_s: float) -> Transcript:
         """The same transcript with its times moved by `offset_s` (a clip cut from a file)."""
         return Transcript(
             text=self.text,
@@ -126,12 +126,14 @@ class FallbackRecognizer:
 
     @property
     def name(self) -> str:
+        """The engine that answers now."""
         if self.fallback_reason is None:
             return self.primary.name
         return f"{self.fallback.name} (fallback from {self.primary.name})"
 
     @property
     def fallback(self) -> Recognizer:
+        """The offline recognizer, built on first need."""
         if self._fallback is None:
             self._fallback = self._fallback_factory()
         return self._fallback
@@ -139,6 +141,7 @@ class FallbackRecognizer:
     def transcribe(
         self, samples: np.ndarray, sample_rate: int, *, hints: Sequence[str] = ()
     ) -> Transcript:
+        """The primary's transcript, or the fallback's once the primary has failed."""
         if self.fallback_reason is None:
             try:
                 return self.primary.transcribe(samples, sample_rate, hints=hints)
@@ -156,7 +159,7 @@ class FallbackRecognizer:
 
 
 def make_recognizer(
-    settings: "Settings | None" = None, *, purpose: Purpose = "instruction"
+    settings: Settings | None = None, *, purpose: Purpose = "instruction"
 ) -> Recognizer:
     """The recognizer the settings ask for.
 

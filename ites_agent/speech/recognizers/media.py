@@ -21,7 +21,7 @@ def transcribe_media(
     path: Path,
     start_s: float | None = None,
     end_s: float | None = None,
-    settings: "Settings | None" = None,
+    settings: Settings | None = None,
     *,
     hints: Sequence[str] = (),
 ) -> Transcript:
@@ -51,8 +51,12 @@ def transcript_json(transcript: Transcript) -> dict:
         "start": round(float(transcript.start_s), 3),
         "end": round(float(transcript.end_s), 3),
         "words": [
-            {"text": w.text, "start": round(w.start_s, 3), "end": round(w.end_s, 3),
-             "probability": round(w.probability, 4)}
+            {
+                "text": w.text,
+                "start": round(w.start_s, 3),
+                "end": round(w.end_s, 3),
+                "probability": round(w.probability, 4),
+            }
             for w in transcript.words
         ],
     }

@@ -23,8 +23,19 @@ NUMBERS = (
     "sixteen seventeen eighteen nineteen twenty"
 ).split()
 TASK_WORDS = (
-    "grasping", "releasing", "picking", "picking up", "bringing", "placing", "opening",
-    "closing", "wiping", "peeling", "pouring", "holding", "cutting",
+    "grasping",
+    "releasing",
+    "picking",
+    "picking up",
+    "bringing",
+    "placing",
+    "opening",
+    "closing",
+    "wiping",
+    "peeling",
+    "pouring",
+    "holding",
+    "cutting",
 )
 
 _FILLERS = {"<s>", "</s>", "<sil>", "[NOISE]", "NULL"}

@@ -29,6 +29,7 @@ class ScriptedRecognizer:
     def transcribe(
         self, samples: np.ndarray, sample_rate: int, *, hints: Sequence[str] = ()
     ) -> Transcript:
+        """The next scripted text, timed as the whole clip."""
         if self.calls >= len(self.texts):
             raise ItesError(
                 f"scripted recognizer: asked for utterance {self.calls + 1} but only "

@@ -8,9 +8,9 @@ How one utterance is decoded, and why:
 3. With domain biasing the decoder gets the short teaching prompt (vocabulary.whisper_prompt),
    and the leak guard checks the words against the audio; when it drops any, an unprompted pass
    of the same clip fills their time span. Without biasing one unprompted pass is made.
-Decoding is a beam search at temperature 0 only (deterministic, and temperature fallback only lengthened
-hallucinations on these short clips), with a token budget proportional to the clip's length.
-The model is loaded once per process and folder (`WhisperRecognizer.shared`).
+Decoding is a beam search at temperature 0 only (deterministic, and temperature fallback only
+lengthened hallucinations on these short clips), with a token budget proportional to the clip's
+length. The model is loaded once per process and folder (`WhisperRecognizer.shared`).
 """
 
 from __future__ import annotations
@@ -125,7 +125,7 @@ class WhisperRecognizer:
         self.last: WhisperDetails | None = None
 
     @classmethod
-    def shared(cls, settings: "Settings | None" = None, **overrides) -> "WhisperRecognizer":
+    def shared(cls, settings: Settings | None = None, **overrides) -> WhisperRecognizer:
         """A recognizer configured from the settings; the model itself is shared per process."""
         from ites_agent.config import get_settings
 
@@ -178,6 +178,7 @@ class WhisperRecognizer:
     def transcribe(
         self, samples: np.ndarray, sample_rate: int, *, hints: Sequence[str] = ()
     ) -> Transcript:
+        """VAD, crop, prompted pass, guard (and an unprompted pass when it dropped words)."""
         from ites_agent.speech import vad
         from ites_agent.speech.vocabulary import (
             command_prompt,
@@ -216,9 +217,9 @@ class WhisperRecognizer:
         self.last = WhisperDetails(
             prompt=prompt,
             prompted_text=words_text(first.words) if prompt else None,
-            unprompted_text=words_text(plain.words) if plain else (
-                None if prompt else words_text(first.words)
-            ),
+            unprompted_text=words_text(plain.words)
+            if plain
+            else (None if prompt else words_text(first.words)),
             dropped=dropped,
             passes=passes,
         )

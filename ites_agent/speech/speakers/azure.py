@@ -26,7 +26,7 @@ class AzureSpeaker(SpeakerBase):
     name = "azure"
     sample_rate = 16000
 
-    def __init__(self, settings: "Settings") -> None:
+    def __init__(self, settings: Settings) -> None:
         from ites_agent.speech.recognizers.azure import import_sdk, speech_config
 
         self._sdk = import_sdk()
@@ -40,14 +40,19 @@ class AzureSpeaker(SpeakerBase):
         self.timeout_s = float(settings.azure.timeout_s)
 
     def synthesize(self, text: str) -> tuple[np.ndarray, int]:
+        """16 kHz samples from Azure; `EngineUnavailable` when canceled or late."""
         from ites_agent.config import redact
         from ites_agent.speech.recognizers.azure import cancellation_reason, run_with_timeout
 
         sdk = self._sdk
         synth = sdk.SpeechSynthesizer(speech_config=self._config, audio_config=None)
-        result = run_with_timeout(lambda: synth.speak_text_async(text).get(), self.timeout_s, "synthesis")
+        result = run_with_timeout(
+            lambda: synth.speak_text_async(text).get(), self.timeout_s, "synthesis"
+        )
         if result.reason == sdk.ResultReason.Canceled:
             details = sdk.SpeechSynthesisCancellationDetails(result)
-            raise EngineUnavailable(redact(f"Azure Speech: synthesis canceled ({cancellation_reason(details)})"))
+            raise EngineUnavailable(
+                redact(f"Azure Speech: synthesis canceled ({cancellation_reason(details)})")
+            )
         pcm = np.frombuffer(result.audio_data, dtype="<i2").astype(np.float32) / 32768.0
         return pcm, self.sample_rate

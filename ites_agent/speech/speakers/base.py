@@ -64,14 +64,17 @@ def has_output_device(device: str | int | None = None) -> bool:
 def find_output(device: str | int) -> int:
     """Index of the output device named (in part) or numbered `device`."""
     sd = _sounddevice()
-    outputs = [] if sd is None else [
-        (i, d) for i, d in enumerate(sd.query_devices()) if d["max_output_channels"] > 0
-    ]
+    outputs = (
+        []
+        if sd is None
+        else [(i, d) for i, d in enumerate(sd.query_devices()) if d["max_output_channels"] > 0]
+    )
     for i, d in outputs:
         if str(device) == str(i) or str(device).lower() in d["name"].lower():
             return i
     raise DeviceNotFound(
-        f"no output device matches {device!r} (found: {', '.join(d['name'] for _, d in outputs) or 'none'})"
+        f"no output device matches {device!r} "
+        f"(found: {', '.join(d['name'] for _, d in outputs) or 'none'})"
     )
 
 
@@ -82,7 +85,9 @@ def play(samples: np.ndarray, sample_rate: int, device: str | int | None = None)
     sd = _sounddevice()
     index = None if device is None else find_output(device)
     try:
-        sd.play(np.asarray(samples, dtype=np.float32), int(sample_rate), device=index, blocking=True)
+        sd.play(
+            np.asarray(samples, dtype=np.float32), int(sample_rate), device=index, blocking=True
+        )
     except sd.PortAudioError as exc:
         log.warning("could not play sound (%s)", exc)
         return False
@@ -96,9 +101,11 @@ class SpeakerBase:
     output_device: str | int | None = None
 
     def synthesize(self, text: str) -> tuple[np.ndarray, int]:  # pragma: no cover - abstract
+        """Mono float32 samples and their rate."""
         raise NotImplementedError
 
     def speak(self, text: str) -> None:
+        """Synthesize, then play, or log when nothing can play."""
         samples, rate = self.synthesize(text)
         if not play(samples, rate, self.output_device):
             log.info("(no output device) %s would say: %s", self.name, text)
@@ -115,17 +122,20 @@ class FallbackSpeaker(SpeakerBase):
 
     @property
     def name(self) -> str:  # type: ignore[override]
+        """The voice that speaks now."""
         if self.fallback_reason is None:
             return self.primary.name
         return f"{self.fallback.name} (fallback from {self.primary.name})"
 
     @property
     def fallback(self) -> Speaker:
+        """The offline voice, built on first need."""
         if self._fallback is None:
             self._fallback = self._fallback_factory()
         return self._fallback
 
     def synthesize(self, text: str) -> tuple[np.ndarray, int]:
+        """The primary's audio, or the fallback's once the primary has failed."""
         if self.fallback_reason is None:
             try:
                 return self.primary.synthesize(text)
@@ -133,21 +143,26 @@ class FallbackSpeaker(SpeakerBase):
                 from ites_agent.config import redact
 
                 self.fallback_reason = redact(str(exc))
-                log.warning("%s failed (%s); speaking with %s instead",
-                            self.primary.name, self.fallback_reason, self.fallback.name)
+                log.warning(
+                    "%s failed (%s); speaking with %s instead",
+                    self.primary.name,
+                    self.fallback_reason,
+                    self.fallback.name,
+                )
         return self.fallback.synthesize(text)
 
     def speak(self, text: str) -> None:
+        """Synthesize, then play, or log when nothing can play."""
         samples, rate = self.synthesize(text)
         device = getattr(self.primary, "output_device", None)
         if not play(samples, rate, device):
             log.info("(no output device) %s would say: %s", self.name, text)
 
 
-def _offline_speaker(settings: "Settings", first: str = "piper") -> Speaker:
+def _offline_speaker(settings: Settings, first: str = "piper") -> Speaker:
     """piper, else espeak-ng, else none: the first that can run here."""
     chain = ["piper", "espeak", "none"]
-    chain = chain[chain.index(first):]
+    chain = chain[chain.index(first) :]
     for engine in chain:
         try:
             return _build(engine, settings)
@@ -156,7 +171,7 @@ def _offline_speaker(settings: "Settings", first: str = "piper") -> Speaker:
     raise AssertionError("the none speaker always builds")  # pragma: no cover
 
 
-def _build(engine: str, settings: "Settings") -> Speaker:
+def _build(engine: str, settings: Settings) -> Speaker:
     tts = settings.tts
     if engine == "piper":
         from ites_agent.speech.speakers.piper import PiperSpeaker
@@ -175,7 +190,7 @@ def _build(engine: str, settings: "Settings") -> Speaker:
     return NoneSpeaker()
 
 
-def make_speaker(settings: "Settings | None" = None) -> Speaker:
+def make_speaker(settings: Settings | None = None) -> Speaker:
     """The voice the settings ask for; Azure falls back to piper, piper to espeak-ng, to none."""
     from ites_agent.config import get_settings
 

@@ -23,7 +23,11 @@ class EspeakSpeaker(SpeakerBase):
     name = "espeak"
 
     def __init__(
-        self, voice: str = "en-us", *, output_device: str | int | None = None, words_per_minute: int = 160
+        self,
+        voice: str = "en-us",
+        *,
+        output_device: str | int | None = None,
+        words_per_minute: int = 160,
     ) -> None:
         self.binary = shutil.which("espeak-ng") or shutil.which("espeak")
         if self.binary is None:
@@ -33,6 +37,7 @@ class EspeakSpeaker(SpeakerBase):
         self.output_device = output_device
 
     def synthesize(self, text: str) -> tuple[np.ndarray, int]:
+        """Run espeak-ng and read the WAV it writes to stdout."""
         try:
             done = subprocess.run(
                 [self.binary, "--stdout", "-v", self.voice, "-s", str(self.wpm), "--", text],

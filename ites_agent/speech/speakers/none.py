@@ -16,7 +16,9 @@ class NoneSpeaker:
     sample_rate = 16000
 
     def synthesize(self, text: str) -> tuple[np.ndarray, int]:
+        """No samples at all."""
         return np.zeros(0, dtype=np.float32), self.sample_rate
 
     def speak(self, text: str) -> None:
+        """Log the text instead of saying it."""
         log.info("agent says: %s", text)

@@ -38,7 +38,9 @@ def load_voice(model: Path):
             try:
                 from piper import PiperVoice
             except ImportError:
-                raise EngineUnavailable("piper-tts is not installed (pip install piper-tts==1.8.0)") from None
+                raise EngineUnavailable(
+                    "piper-tts is not installed (pip install piper-tts==1.8.0)"
+                ) from None
             if not model.is_file() or not Path(f"{model}.json").is_file():
                 raise ModelFileError(f"{model}: piper voice (or its .json) not found")
             try:
@@ -68,11 +70,14 @@ class PiperSpeaker(SpeakerBase):
         from piper import SynthesisConfig
 
         if deterministic:
-            self._syn = SynthesisConfig(noise_scale=0.0, noise_w_scale=0.0, length_scale=length_scale)
+            self._syn = SynthesisConfig(
+                noise_scale=0.0, noise_w_scale=0.0, length_scale=length_scale
+            )
         else:
             self._syn = SynthesisConfig(length_scale=length_scale)
 
     def synthesize(self, text: str) -> tuple[np.ndarray, int]:
+        """All sentences of `text`, joined, at the voice's rate (22.05 kHz)."""
         chunks = [c.audio_float_array for c in self.voice.synthesize(text, syn_config=self._syn)]
         samples = np.concatenate(chunks).astype(np.float32) if chunks else np.zeros(0, np.float32)
         return samples, self.sample_rate
