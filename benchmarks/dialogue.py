@@ -5,9 +5,10 @@ agent's answer starting.
 
 1. Typed (aim < 100 ms): the Textual app on a small session (80x24, headless Pilot); each
    round types a reply into the answer line and presses enter; the clock starts when the
-   line reaches the app and stops when the frame update holding the next question is ready for
-   the terminal (the reply parser, the manager, the session saved to disk, the redraw). Replies alternate "no" (keep segment 1: the next
-   question comes) and "undo" (the first question again).
+   line reaches the app and stops when the frame update holding the next question is ready
+   for the terminal (the reply parser, the manager, the session saved to disk, the redraw).
+   Replies alternate "no" (keep segment 1: the next question comes) and "undo" (the first
+   question again).
 2. Spoken (aim < 1.5 s offline): each reply is synthesized by piper with silence after it and
    streamed through the voice-activity listener; the latency is the end-of-turn wait (stream
    time from the end of speech to its detection) plus the wall time to recognize the reply,
@@ -44,6 +45,7 @@ from ites_agent.dialogue.voice import ArraySource, Recognizers, TurnListener  # 
 
 
 def summary(values: list[float]) -> str:
+    """Median, 90th percentile and maximum in milliseconds."""
     ms = sorted(v * 1000 for v in values)
     p90 = ms[min(len(ms) - 1, int(0.9 * len(ms)))]
     return (f"median {statistics.median(ms):7.1f} ms   p90 {p90:7.1f} ms   max {ms[-1]:7.1f} ms"
@@ -51,6 +53,7 @@ def summary(values: list[float]) -> str:
 
 
 async def typed_latency(rounds: int) -> list[float]:
+    """Seconds from each typed reply reaching the app to the next question's frame."""
     from textual.widgets import Input, Static
 
     from ites_agent.dialogue.jobs import warm_up
@@ -118,6 +121,7 @@ REPLIES = ["yes", "no", "ignore segment two", "undo", "merge five and six",
 
 
 def spoken_latency(speaker, settings, rounds: int) -> list[tuple[str, float, float, str]]:
+    """(reply, end-of-turn wait, processing until the answer can play, text heard) per reply."""
     from scipy.signal import resample_poly
 
     recognizers = Recognizers(settings)
@@ -154,6 +158,7 @@ def spoken_latency(speaker, settings, rounds: int) -> list[tuple[str, float, flo
 
 
 def main() -> None:
+    """Print both latencies."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=20, help="typed rounds (spoken: /10)")
     args = parser.parse_args()

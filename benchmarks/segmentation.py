@@ -1,6 +1,7 @@
 """Segmentation figures: stop-detection errors per demonstration and motion-signal throughput.
 
-Run: `.venv/bin/python benchmarks/segmentation.py` (about 2-4 minutes on 2 cores).
+Run: `.venv/bin/python benchmarks/segmentation.py` (about 3-6 minutes on 2 cores; `--asr` adds
+the noisereduce measurement with whisper-base, a few minutes more).
 
 Errors (issue 3): a stop outside every annotated pause, an annotated instruction pause with no
 stop, or a second stop in the same pause (which would split a step in two, so the segment count
@@ -261,6 +262,10 @@ def latencies(result, truth: dict) -> tuple[list[float], list[float]]:
     return stop_lat, move_lat
 
 
+def _seconds(x: float) -> str:
+    return "miss" if x == float("inf") else f"{x:.2f}s"
+
+
 # ----------------------------------------------------------------------------- recognizer
 
 
@@ -405,8 +410,8 @@ def main() -> int:
         f"{'stop lat':>8} {'move lat':>8} | {'paper errors':22} {'segs':>4}"
     )
     totals = {"ites": 0, "paper": 0}
-    worst_stop: list[float] = []
-    worst_move: list[float] = []
+    all_stop: list[float] = []
+    all_move: list[float] = []
     plain_stop: list[float] = []
     plain_move: list[float] = []
     last_720p: Path | None = None
@@ -436,15 +441,15 @@ def main() -> int:
                 paper_err, paper_res = row["paper"]
                 speech_bad = speech_inside_pauses(ites_res, truth)
                 stop_lat, move_lat = latencies(ites_res, truth)
-                worst_stop.append(max(stop_lat))
-                worst_move.append(max(move_lat))
+                all_stop.extend(stop_lat)
+                all_move.extend(move_lat)
                 if kind in ("original", "720p"):
-                    plain_stop.append(max(stop_lat))
-                    plain_move.append(max(move_lat))
+                    plain_stop.extend(stop_lat)
+                    plain_move.extend(move_lat)
                 print(
                     f"{video['name']:7} {kind:9} {len(truth['steps']):>5} | {str(ites_err):14} "
                     f"{len(ites_res.segments):>4} {speech_bad:>6} "
-                    f"{max(stop_lat):7.2f}s {max(move_lat):7.2f}s"
+                    f"{_seconds(max(stop_lat)):>8} {_seconds(max(move_lat)):>8}"
                     f" | {str(paper_err):22} {len(paper_res.segments):>4}",
                     flush=True,
                 )
@@ -457,8 +462,15 @@ def main() -> int:
         if plain_stop:
             print(
                 f"live latency, originals and 720p: hand stopped <= {max(plain_stop):.2f} s, "
-                f"moving again <= {max(plain_move):.2f} s; all copies: <= {max(worst_stop):.2f} s, "
-                f"<= {max(worst_move):.2f} s"
+                f"moving again <= {max(plain_move):.2f} s"
+            )
+        if all_stop:
+            in_stop = sum(x <= 0.5 for x in all_stop)
+            in_move = sum(x <= 0.3 for x in all_move)
+            print(
+                f"live latency, every row: hand stopped within 0.5 s for {in_stop}/{len(all_stop)} "
+                f"pauses, moving again within 0.3 s for {in_move}/{len(all_move)} "
+                "(\"miss\": no live event near the annotation; the final decision still right)"
             )
 
         if not args.no_throughput:

@@ -6,7 +6,8 @@ Run: `.venv/bin/python benchmarks/skills.py` (about 3-6 minutes on 2 shared core
 
 Geometry (known truth, Monte Carlo, seeded): hand paths sampled every frame (the daemons'
 `fit_step`=1 for fitted paths) or every 5th frame of a 2-3 s hinge / 1.5-2.5 s slide motion
-at 30 fps, with ease-in-out timing (the hand rests at both ends), isotropic Gaussian noise of 3 / 5 / 10 mm plus 5 % outliers displaced by
+at 30 fps, with ease-in-out timing (the hand rests at both ends), isotropic Gaussian noise of
+3 / 5 / 10 mm plus 5 % outliers displaced by
 5 cm (a hand mistaken for the other, a depth sample on the background), cleaned and fitted
 exactly as the daemons do (`clean_trajectory`, then `fit_circle_3d` / `fit_line`).
 - Hinge: random axis orientation, radius 0.25-0.60 m, swept angle 50-100 degrees. Targets:
@@ -65,6 +66,7 @@ def _noisy(rng, pts: np.ndarray, sigma: float, outliers: float = 0.05) -> np.nda
 
 
 def hinge_trial(rng, sigma: float, step: int) -> tuple[float, float, float, float]:
+    """Errors (axis deg, centre cm, radius %, angle deg) of one random hinge."""
     axis = _random_unit(rng)
     e1 = G.unit(np.cross(axis, _random_unit(rng)))
     e2 = np.cross(axis, e1)
@@ -83,6 +85,7 @@ def hinge_trial(rng, sigma: float, step: int) -> tuple[float, float, float, floa
 
 
 def slide_trial(rng, sigma: float, step: int) -> tuple[float, float]:
+    """Errors (direction deg, distance cm) of one random slide."""
     d = _random_unit(rng)
     dist = rng.uniform(0.15, 0.45)
     n = int(rng.integers(45, 76)) // step  # 1.5-2.5 s at 30 fps
@@ -94,7 +97,16 @@ def slide_trial(rng, sigma: float, step: int) -> tuple[float, float]:
     return err, abs(fit.distance_m - dist) * 100
 
 
+def _stat(label: str, values: np.ndarray, unit_: str, target: float | None) -> None:
+    line = (f"  {label} median {np.median(values):5.2f} {unit_:3s} "
+            f"p95 {np.percentile(values, 95):5.2f}")
+    if target is not None:
+        line += f"  within {target} {unit_}: {np.mean(values <= target) * 100:5.1f} %"
+    print(line)
+
+
 def run_geometry(trials: int) -> dict:
+    """Print the synthetic geometry figures; returns them."""
     print("== geometry on synthetic paths (known truth) ==")
     rng = np.random.default_rng(6)
     results = {}
@@ -102,28 +114,23 @@ def run_geometry(trials: int) -> dict:
         sigma = sigma_mm / 1000
         h = np.array([hinge_trial(rng, sigma, step) for _ in range(trials)])
         sl = np.array([slide_trial(rng, sigma, step) for _ in range(trials)])
-        ok_axis = np.mean(h[:, 0] <= 5) * 100
-        ok_c = np.mean(h[:, 1] <= 2) * 100
-        ok_r = np.mean(h[:, 2] <= 5) * 100
         ok_all = np.mean((h[:, 0] <= 5) & (h[:, 1] <= 2) & (h[:, 2] <= 5)) * 100
         ok_s = np.mean(sl[:, 0] <= 5) * 100
         print(f"every {'frame' if step == 1 else f'{step}th frame'} (fit_step={step}), noise "
               f"{sigma_mm:2d} mm + 5% outliers, {trials} trials each:")
-        print(f"  hinge axis   median {np.median(h[:, 0]):5.2f} deg  p95 {np.percentile(h[:, 0], 95):5.2f}"
-              f"  within 5 deg: {ok_axis:5.1f} %")
-        print(f"  hinge centre median {np.median(h[:, 1]):5.2f} cm   p95 {np.percentile(h[:, 1], 95):5.2f}"
-              f"  within 2 cm:  {ok_c:5.1f} %")
-        print(f"  hinge radius median {np.median(h[:, 2]):5.2f} %    p95 {np.percentile(h[:, 2], 95):5.2f}"
-              f"  within 5 %:   {ok_r:5.1f} %")
-        print(f"  hinge angle  median {np.median(h[:, 3]):5.2f} deg  p95 {np.percentile(h[:, 3], 95):5.2f}")
+        rows = (("hinge axis  ", 0, "deg", 5), ("hinge centre", 1, "cm", 2),
+                ("hinge radius", 2, "%", 5), ("hinge angle ", 3, "deg", None))
+        for label, col, unit_, target in rows:
+            _stat(label, h[:, col], unit_, target)
         print(f"  hinge all three targets met: {ok_all:5.1f} %")
-        print(f"  slide direction median {np.median(sl[:, 0]):5.2f} deg  p95 "
-              f"{np.percentile(sl[:, 0], 95):5.2f}  within 5 deg: {ok_s:5.1f} %;"
-              f" distance median error {np.median(sl[:, 1]):.2f} cm")
-        results[(step, sigma_mm)] = {"axis_deg_median": float(np.median(h[:, 0])),
-                             "centre_cm_median": float(np.median(h[:, 1])),
-                             "radius_pct_median": float(np.median(h[:, 2])),
-                             "hinge_ok_pct": float(ok_all), "slide_ok_pct": float(ok_s)}
+        _stat("slide dir.  ", sl[:, 0], "deg", 5)
+        _stat("slide dist. ", sl[:, 1], "cm", None)
+        results[(step, sigma_mm)] = {
+            "axis_deg_median": float(np.median(h[:, 0])),
+            "centre_cm_median": float(np.median(h[:, 1])),
+            "radius_pct_median": float(np.median(h[:, 2])),
+            "hinge_ok_pct": float(ok_all), "slide_ok_pct": float(ok_s),
+        }
     return results
 
 
@@ -149,6 +156,7 @@ def _object_of(text: str) -> str | None:
 
 
 def run_demos(demos_dir: Path, only: str | None, position_modes: list[str]) -> None:
+    """Print the figures on the real demonstrations."""
     from ites_agent.config import get_settings
     from ites_agent.perception import daemons
     from ites_agent.perception.geometry import Intrinsics
@@ -179,8 +187,9 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str]) -> N
         else:
             origin_cam = -world.rotation.T @ world.translation
             z_cam = world.rotation.T @ np.array([0, 0, 1.0])
-            print(f"world frame: marker {world.marker_id} seen in {len(world.frames)} of the frames "
-                  f"tried ({list(world.frames)}), reprojection {world.reprojection_px:.2f} px, "
+            print(f"world frame: marker {world.marker_id} seen in {len(world.frames)} of the "
+                  f"frames tried ({list(world.frames)}), "
+                  f"reprojection {world.reprojection_px:.2f} px, "
                   f"scatter {world.spread_m * 1000:.1f} mm, {np.linalg.norm(origin_cam):.2f} m "
                   f"from the camera, its z (table normal) in camera axes "
                   f"{np.round(z_cam, 2).tolist()} ({tw:.2f} s)")
@@ -190,7 +199,8 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str]) -> N
         tl = time.perf_counter() - t
         verdict = ""
         if name in expected:
-            verdict = "CORRECT" if lat.value == expected[name] else f"WRONG (expected {expected[name]})"
+            want = expected[name]
+            verdict = "CORRECT" if lat.value == want else f"WRONG (expected {want})"
         print(f"laterality of the operation: {lat.value} {verdict} {lat.extra or ''} "
               f"{lat.reason or ''} ({tl:.2f} s)")
         for mode in position_modes:
@@ -243,15 +253,20 @@ def _run_segments(path, segs, size, world, laterality, mode, daemons, Intrinsics
         extra = ""
         if label == "GRASP":
             g = params["grasp_type"]
-            extra = f" grasp {g.value} {(g.extra or {}).get('family')} {(g.extra or {}).get('confidence')}"
+            ge = g.extra or {}
+            extra = f" grasp {g.value} {ge.get('family')} {ge.get('confidence')}"
         traj = params.get("hand_trajectory")
         npts = len(traj.value) if traj is not None and traj.value else 0
+        def mark(key: str, letter: str) -> str:
+            return letter if params[key].value is not None else "-"
+
         print(f"  {label:7s} {start:4d}-{end:4d} hands {hits:2d}/{len(needed):2d}  laban "
-              f"{'S' if params['start_laban'].value else '-'}{'E' if params['end_laban'].value else '-'}"
-              f"  pos {'S' if params['start_position'].value else '-'}"
-              f"{'E' if params['end_position'].value else '-'} traj {npts:2d} pts"
+              f"{mark('start_laban', 'S')}{mark('end_laban', 'E')}"
+              f"  pos {mark('start_position', 'S')}{mark('end_position', 'E')}"
+              f" traj {npts:2d} pts"
               f"  [{params['start_position'].coordinate_system}]{extra}  {dt:.2f} s")
-    print(f"  hands found in the frames that need them: {found}/{need} ({100 * found / max(need, 1):.0f} %)")
+    share = 100 * found / max(need, 1)
+    print(f"  hands found in the frames that need them: {found}/{need} ({share:.0f} %)")
     print(f"  Labanotation present at segment ends: {laban_present}/{laban_total}; arm segments "
           f"given: {arms_present}/{arms_total}")
     print(f"  start/end positions: {pos_ok}/{pos_total}; trajectories: {traj_ok}/{traj_total}")
@@ -262,6 +277,7 @@ def _run_segments(path, segs, size, world, laterality, mode, daemons, Intrinsics
 
 
 def main() -> None:
+    """Command line: which parts to run."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", choices=["geometry", "demos"])
     ap.add_argument("--demo", help="one demonstration (place, shelf, throw)")

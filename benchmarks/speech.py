@@ -157,9 +157,10 @@ def section_instructions(steps, whisper_cls, model_dir) -> None:
     tasks = task_recognizer()
     configs = [
         ("plain (no biasing)", dict(biasing=False, guard=False), False),
-        ("verbs prompt + guard", dict(biasing=True, guard=True), False),
-        ("verbs+object prompt, no guard", dict(biasing=True, guard=False), True),
-        ("verbs+object prompt + guard (default)", dict(biasing=True, guard=True), True),
+        ("verb-list prompt + object + guard", dict(prompt_fn=list_prompt), True),
+        ("teaching prompt, no object + guard", dict(), False),
+        ("teaching prompt + object, no guard", dict(guard=False), True),
+        ("teaching prompt + object + guard (default)", dict(), True),
     ]
     header = (
         f"{'configuration':40} {'WER':>6} {'task ok':>8} {'verb ok':>8} {'leaks':>6} "
@@ -195,7 +196,7 @@ def section_instructions(steps, whisper_cls, model_dir) -> None:
         )
         details[name] = rows
     print("\n  per step, default configuration (reference | transcript | task | guard dropped):")
-    for st, text, task, dropped in details["verbs+object prompt + guard (default)"]:
+    for st, text, task, dropped in details["teaching prompt + object + guard (default)"]:
         mark = "ok " if task == st["label"] else "BAD"
         print(
             f"  {mark} {st['video']:5} {st['index']} {st['label']:7} {st['ref']:22} | "
@@ -207,25 +208,46 @@ def section_instructions(steps, whisper_cls, model_dir) -> None:
         print(f"  {mark} {st['video']:5} {st['index']} {st['ref']:22} | {text:28} | {task}")
 
 
-def section_guard(steps, whisper_cls, model_dir) -> None:
-    """Section 2: the leak guard against a prompt that leaks."""
-    from ites_agent.speech import vad
-    from ites_agent.speech.vocabulary import guard_words, words_text
+def list_prompt(hints) -> str:
+    """The comma-separated form tried first: "Move your hand here; grasp, pick up, ... the X."."""
+    from ites_agent.speech.vocabulary import CORE_VERBS, _clean_hints
 
-    print("\n== 2. leak guard under a longer list prompt (speech +-0.5 s, no VAD cropping)")
+    objects = _clean_hints(hints)[:3] or ["object"]
+    return f"Move your hand here; {', '.join(CORE_VERBS)} the {' or the '.join(objects)}."
+
+
+def section_guard(steps, whisper_cls, model_dir) -> None:
+    """Section 2: the leak guard on prompts that leak and hallucinate."""
+    from ites_agent.speech.vocabulary import whisper_prompt
+
+    print("\n== 2. leak guard: annotated speech +-0.5 s decoded with a prompt, raw vs guarded")
     rec = whisper_cls(model_dir)
-    raw_err = g_err = words = raw_leak = g_leak = 0
+    forms = [
+        (
+            "reordered verb list",
+            lambda o: f"Grasp, pick up, move, bring, place, release the {o}; move your hand here.",
+        ),
+        ("teaching prompt", lambda o: whisper_prompt([o])),
+    ]
+    for name, make in forms:
+        guard_stress(steps, rec, name, make)
+
+
+def guard_stress(steps, rec, name, make) -> None:
+    """Raw prompted passes vs the guard with one prompt form."""
+    from ites_agent.speech import vad
+    from ites_agent.speech.vocabulary import guard_words, needs_fill, words_text
+
+    raw_err = g_err = words = raw_leak = g_leak = raw_extra = g_extra = 0
     examples = []
     for st in steps:
         clip = cut(st["audio"], st["speech"][0] - 0.5, st["speech"][1] + 0.5)
-        prompt = (
-            f"Grasp, pick up, move, bring, place, release the {st['object']}; move your hand here."
-        )
+        prompt = make(st["object"])
         prompted = rec.decode(clip, prompt)
         raw = words_text(prompted.words)
         speech = vad.speech_intervals(clip, RATE)
         result = guard_words(prompted.words, speech)
-        if result.dropped:
+        if needs_fill(result, len(prompted.words)):
             result = guard_words(prompted.words, speech, rec.decode(clip, None).words)
         ref = tokens(st["ref"])
         raw_err += edit_distance(ref, tokens(raw))
@@ -233,14 +255,17 @@ def section_guard(steps, whisper_cls, model_dir) -> None:
         words += len(ref)
         raw_leak += leaked(st["ref"], raw, prompt)
         g_leak += leaked(st["ref"], result.text, prompt)
+        raw_extra += max(0, len(tokens(raw)) - len(ref))
+        g_extra += max(0, len(tokens(result.text)) - len(ref))
         if result.dropped:
-            examples.append(
-                (st["ref"], raw, result.text, [(w.text.strip(), why) for w, why in result.dropped])
-            )
-    print(f"  raw prompted:  WER {raw_err / words:.3f}, leaked prompt words {raw_leak}")
-    print(f"  guarded:       WER {g_err / words:.3f}, leaked prompt words {g_leak}")
-    for ref, raw, guarded, dropped in examples:
-        print(f"    {ref!r}: {raw!r} -> {guarded!r}  dropped {dropped}")
+            examples.append((st["ref"], raw, result.text))
+    print(
+        f"  {name}: raw WER {raw_err / words:.3f}, leaked prompt words {raw_leak}, "
+        f"extra words {raw_extra} | guarded WER {g_err / words:.3f}, leaked {g_leak}, "
+        f"extra {g_extra}; {len(examples)} utterances had words dropped"
+    )
+    for ref, raw, guarded in examples[:4]:
+        print(f"    {ref!r}: {raw!r} -> {guarded!r}")
 
 
 COMMANDS_IN = [

@@ -7,7 +7,9 @@ known transcripts makes every answer predictable.
 
 from __future__ import annotations
 
+import json
 import shutil
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -97,3 +99,63 @@ class RealRecognitionExecutor:
             self.session.save()
             return JobDone("stage2", path=Path(out))
         raise AssertionError(f"unexpected job {action!r}")
+
+
+# -- the real demonstrations: stage 1 and `encode --yes` once per test session ------------------
+
+
+@dataclass
+class Demo:
+    """A demonstration's stage-1 session folder, its `encode --yes` model, the skill cache."""
+
+    stage1: Path
+    encoded: Path
+    skills: dict
+
+
+class Demos:
+    """Stage 1 and `encode --yes` of each demonstration, made on first use."""
+
+    def __init__(self, demos_dir: Path, root: Path) -> None:
+        from ites_agent.config import load_settings
+
+        self.demos_dir, self.root = demos_dir, root
+        self.settings = load_settings()
+        self._made: dict[str, Demo] = {}
+
+    def get(self, name: str) -> Demo:
+        """Stage 1 of `name` and its task model as `ites encode --yes` writes it."""
+        from ites_agent import editing, pipeline
+
+        if name not in self._made:
+            stage1 = self.root / f"{name}-stage1"
+            session = pipeline.open_or_create_session(
+                self.demos_dir / f"{name}.webm", session_dir=stage1, settings=self.settings)
+            pipeline.run_stage1(session, self.settings)
+            encoded_dir = self.root / f"{name}-encoded"
+            shutil.copytree(stage1, encoded_dir)
+            encoded = Session.open(encoded_dir)
+            editing.accept_proposals(encoded)
+            encoded.advance("reviewed")
+            path = pipeline.run_stage2(encoded, self.settings, self.root / f"{name}-yes.json")
+            self._made[name] = Demo(stage1, path, encoded.state.extra.get("skills", {}))
+        return self._made[name]
+
+    def copy(self, name: str, dest: Path) -> Session:
+        """A copy of the stage-1 session of `name` in `dest`, with the skill cache."""
+        demo = self.get(name)
+        shutil.copytree(demo.stage1, dest)
+        session = Session.open(dest)
+        session.state.extra["skills"] = json.loads(json.dumps(demo.skills))
+        session.save()
+        return session
+
+
+_DEMOS: dict[Path, Demos] = {}
+
+
+def shared_demos(demos_dir: Path, tmp_path_factory) -> Demos:
+    """One `Demos` per test session, shared by every test module that asks for it."""
+    if demos_dir not in _DEMOS:
+        _DEMOS[demos_dir] = Demos(demos_dir, tmp_path_factory.mktemp("dialogue-demos"))
+    return _DEMOS[demos_dir]

@@ -11,15 +11,14 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
-from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from dialogue_support import Demos, shared_demos
 
-from ites_agent import editing, media, pipeline, taskmodel
+from ites_agent import media, taskmodel
 from ites_agent.config import load_settings
 from ites_agent.dialogue.script import Reply, read_dialogue_log, run_script
 from ites_agent.session import Session
@@ -29,48 +28,9 @@ pytestmark = [pytest.mark.demos, pytest.mark.slow]
 REPO = Path(__file__).resolve().parent.parent
 
 
-@dataclass
-class Demo:
-    stage1: Path
-    encoded: Path
-    skills: dict
-
-
-class Demos:
-    """Stage 1 and `encode --yes` of each demonstration, made on first use."""
-
-    def __init__(self, demos_dir: Path, root: Path) -> None:
-        self.demos_dir, self.root = demos_dir, root
-        self.settings = load_settings()
-        self._made: dict[str, Demo] = {}
-
-    def get(self, name: str) -> Demo:
-        if name not in self._made:
-            stage1 = self.root / f"{name}-stage1"
-            session = pipeline.open_or_create_session(
-                self.demos_dir / f"{name}.webm", session_dir=stage1, settings=self.settings)
-            pipeline.run_stage1(session, self.settings)
-            encoded_dir = self.root / f"{name}-encoded"
-            shutil.copytree(stage1, encoded_dir)
-            encoded = Session.open(encoded_dir)
-            editing.accept_proposals(encoded)
-            encoded.advance("reviewed")
-            path = pipeline.run_stage2(encoded, self.settings, self.root / f"{name}-yes.json")
-            self._made[name] = Demo(stage1, path, encoded.state.extra.get("skills", {}))
-        return self._made[name]
-
-    def copy(self, name: str, dest: Path) -> Session:
-        demo = self.get(name)
-        shutil.copytree(demo.stage1, dest)
-        session = Session.open(dest)
-        session.state.extra["skills"] = json.loads(json.dumps(demo.skills))
-        session.save()
-        return session
-
-
 @pytest.fixture(scope="session")
 def demos(demos_dir, tmp_path_factory) -> Demos:
-    return Demos(demos_dir, tmp_path_factory.mktemp("dialogue-demos"))
+    return shared_demos(demos_dir, tmp_path_factory)
 
 
 def run(session: Session, replies: list[str], out: Path, settings):

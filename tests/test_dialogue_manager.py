@@ -29,8 +29,8 @@ from ites_agent.dialogue.manager import DialogueManager, sentence, task_from_wor
 from ites_agent.dialogue.script import (
     EXIT_NO_END,
     EXIT_REPLIES_RAN_OUT,
-    Reply,
     RepliesError,
+    Reply,
     load_replies,
     read_dialogue_log,
     run_script,
@@ -355,3 +355,18 @@ def test_prompts_file_is_checked(tmp_path):
     broken.write_text(text.replace("help = ", "hlep = "))
     with pytest.raises(ConfigError, match=r"\[say\] help is missing"):
         Prompts.load(broken)
+
+
+def test_talk_in_a_kept_segment_is_asked_about(tmp_path):
+    session = make_session(tmp_path / "s", [("Grasp the cup.", None),
+                                            ("Okay, is it recording?", None),
+                                            ("Release the cup.", None)])
+    h = Harness(session)
+    assert session.segment(2).task == "NONE"
+    assert h.question.kind == "task_none" and h.question.segment == 2
+    assert "sounds like talk" in h.question.text
+    h.say("no")
+    assert h.question.kind == "task_which"
+    h.say("holding")
+    assert session.segment(2).task == "STG6"
+    assert h.question.kind == "save" and "3 steps" in h.question.text

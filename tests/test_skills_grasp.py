@@ -41,7 +41,8 @@ def test_noisy_prototype_hands_are_recognised():
 def test_features_ignore_position_rotation_size_and_side():
     pts = G.synthesize_hand(G.PROTOTYPES["MediumWrap"])
     theta = np.radians(70)
-    rot = np.array([[np.cos(theta), 0, np.sin(theta)], [0, 1, 0], [-np.sin(theta), 0, np.cos(theta)]])
+    c, s = np.cos(theta), np.sin(theta)
+    rot = np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]])
     moved = 1.3 * pts @ rot.T + [0.2, -0.1, 0.5]
     mirrored = pts * [-1, 1, 1]  # a left hand
     np.testing.assert_allclose(G.hand_features(moved), G.hand_features(pts), atol=1e-6)
@@ -51,7 +52,8 @@ def test_features_ignore_position_rotation_size_and_side():
 def test_the_object_prior_settles_an_ambiguous_hand():
     a, b = G.PROTOTYPES["MediumWrap"], G.PROTOTYPES["Tripod"]
     mid = G.HandAngles(
-        fingers=tuple(tuple((x + y) / 2 for x, y in zip(fa, fb)) for fa, fb in zip(a.fingers, b.fingers)),
+        fingers=tuple(tuple((x + y) / 2 for x, y in zip(fa, fb))
+                      for fa, fb in zip(a.fingers, b.fingers)),
         spread=0.0, thumb_yaw=(a.thumb_yaw + b.thumb_yaw) / 2,
         thumb_pitch=(a.thumb_pitch + b.thumb_pitch) / 2, thumb_mcp=(a.thumb_mcp + b.thumb_mcp) / 2,
         thumb_ip=(a.thumb_ip + b.thumb_ip) / 2)

@@ -5,7 +5,9 @@ from __future__ import annotations
 from ites_agent.speech.recognizers.base import Word
 from ites_agent.speech.vocabulary import (
     CORE_VERBS,
+    GuardResult,
     guard_words,
+    needs_fill,
     normalize,
     phrase_list,
     suspicious_words,
@@ -17,15 +19,13 @@ def W(text: str, start: float, end: float, p: float = 0.5) -> Word:
     return Word(text, start, end, p)
 
 
-def test_prompt_is_short_and_names_the_objects() -> None:
+def test_prompt_is_instructions_with_the_objects() -> None:
     prompt = whisper_prompt(["Juice", "the tray", "juice", "cup", "bowl"])
-    assert prompt.startswith("Move your hand here; grasp, pick up")
-    assert (
-        "the juice or the the tray" not in prompt and "the juice or the tray or the cup." in prompt
-    )
-    assert "bowl" not in prompt  # at most three objects
-    assert len(prompt.split()) < 25
-    assert all(v in prompt for v in CORE_VERBS)
+    assert prompt.startswith("Move your hand here. Grasp the juice. Pick up the tray.")
+    assert "the the" not in prompt and "bowl" not in prompt  # articles cleaned, 3 objects at most
+    assert len(prompt.split()) < 30
+    assert all(v.capitalize() in prompt for v in CORE_VERBS)
+    assert whisper_prompt().endswith("Release the object.")
 
 
 def test_phrase_list_has_the_catalogue_and_hints() -> None:
@@ -107,3 +107,21 @@ def test_a_phrase_looped_three_times_goes_entirely() -> None:
 def test_a_word_said_twice_is_kept() -> None:
     prompted = [W(" No,", 0.3, 0.6), W(" no.", 0.6, 0.9)]
     assert guard_words(prompted, SPEECH).dropped == []
+
+
+def test_hallucinated_sentence_goes_whole_including_its_stretched_first_word() -> None:
+    tail = [W(w, 1.46, 1.46) for w in [" see", " you", " in", " the", " next", " video."]]
+    prompted = [W(" Grasp", 0.0, 0.64), W(" the", 0.64, 0.78), W(" spam.", 0.78, 1.02)]
+    prompted += [W(" I'll", 1.02, 1.46)] + tail
+    result = guard_words(prompted, [(0.3, 1.19)])
+    assert result.text == "Grasp the spam."
+    assert (prompted[3], "in a hallucinated sentence") in result.dropped
+    assert not needs_fill(result, len(prompted))  # nothing was said there: no second pass
+
+
+def test_second_pass_only_for_words_inside_the_utterance() -> None:
+    kept = [W(" Grasp", 0.3, 0.8), W(" juice.", 0.98, 1.3)]
+    inner = GuardResult(kept, dropped=[(W(" pick", 0.98, 0.98), "zero-length alignment")])
+    assert needs_fill(inner, 3)
+    last = GuardResult(kept[:1], dropped=[(W(" juice", 0.9, 0.9), "zero-length alignment")])
+    assert needs_fill(last, 2)

@@ -253,3 +253,45 @@ def test_snapshot_modals(snap_compare, tmp_path, video, size):
         await pilot.pause()
 
     assert snap_compare(make_app(tmp_path, video), terminal_size=size, run_before=ready)
+
+
+async def test_push_to_talk_without_a_microphone_says_so(tmp_path, video):
+    app = make_app(tmp_path, video)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot)
+        question = app.manager.question
+        await pilot.press("ctrl+g")
+        await settle(pilot)
+        assert app.manager.question == question  # nothing was heard, nothing changed
+        assert any("microphone" in n.message for n in app._notifications)
+        assert app.now_text() == question.text
+
+
+async def test_live_teaching_events_reach_the_teach_screen(tmp_path, video):
+    from ites_agent.dialogue.events import HandStopped, SegmentTranscribed
+    from ites_agent.tui.app import MotionSample
+    from ites_agent.tui.widgets.motion_meter import MotionMeter
+
+    heard: list[str] = []
+    session = make_session(tmp_path / "session", video=video)
+    app = ItesApp(session=session, start_view="teach", cursor_blink=False, warm=False,
+                  live=True, on_instruction=lambda text, conf: heard.append(text),
+                  executor=RealRecognitionExecutor(session))
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot)
+        assert isinstance(app.screen, TeachScreen)
+        assert "Tell me the first step" in app.now_text()
+        await pilot.press(*"grasp the spam", "enter")
+        assert heard == ["grasp the spam"]
+        for value in (3.0, 2.5, 0.2):
+            app.post_message(MotionSample(value))
+        await pilot.pause()
+        assert app.screen.query_one("#meter-label").content == "motion: still"
+        app.dispatch(HandStopped(t_s=3.0))
+        assert app.manager.question.kind == "instruction"
+        app.dispatch(SegmentTranscribed(2, "Grasp the spam."))
+        await pilot.pause()
+        assert 'Step 2: "Grasp the spam."' in [t.text for t in app.manager.turns]
+        await pilot.press(*"that's all", "enter")
+        await settle(pilot)
+        assert isinstance(app.screen, ReviewScreen)

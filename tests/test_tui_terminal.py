@@ -74,7 +74,7 @@ def test_review_in_a_real_terminal(tmp_path):
         assert "7 segments" in screen
         assert "(no speech)" in screen and "Grasp the spam." in screen
         assert "y yes" in screen and "u undo" in screen  # every command key is on screen
-        assert "\u2580" in screen  # the frame preview, in half blocks
+        term.wait_for("\u2580")  # the frame preview, in half blocks, once decoded
         term.send("y")
         screen = term.wait_for("Segments 3 and 4 sound like one step")
         assert "ignored" in screen

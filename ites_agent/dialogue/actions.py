@@ -32,7 +32,7 @@ class Say(Action):
 
 @dataclass(frozen=True)
 class Show(Action):
-    """Bring `view` forward; `segment` is the one the dialogue is talking about (a row to select)."""
+    """Bring `view` forward; `segment` is the one the dialogue talks about (a row to select)."""
 
     view: View
     segment: int | None = None

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -399,6 +399,11 @@ class DialogueManager:
                     return Question("task_unknown", "q_task_unknown",
                                     p.say("q_task_unknown", n=s.index, text=_end(text)), s.index,
                                     token="unknown:" + token)
+            elif s.task == "NONE":
+                if "none:" + token not in self._acks:
+                    return Question("task_none", "q_task_none",
+                                    p.say("q_task_none", n=s.index, text=_mid(text)), s.index,
+                                    token="none:" + token)
             elif (s.task_confidence is not None and s.task_confidence < self.confirm_below
                   and "unsure:" + token not in self._acks):
                 return Question("task_unsure", "q_task_unsure", p.say(
@@ -411,11 +416,14 @@ class DialogueManager:
         if self._what_change:
             return Question("what_change", "q_what_change", p.say("q_what_change"))
         k = len([s for s in session.kept_segments() if s.task in TASKS])
-        return Question("save", "q_save", p.say("q_save", k=k, steps=self._steps_text()))
+        return Question("save", "q_save", p.say("q_save", k=k,
+                                                steps=self._steps_text(only_steps=True)))
 
-    def _steps_text(self) -> str:
+    def _steps_text(self, only_steps: bool = False) -> str:
         items = []
         for s in self.session.kept_segments():
+            if only_steps and s.task not in TASKS:
+                continue
             name = self.prompts.task_name(s.task)
             if s.transcript and s.transcript.strip():
                 items.append(self.prompts.say("step_item", n=s.index,
@@ -480,7 +488,8 @@ class DialogueManager:
         if self.phase == "live" and self.question is not None:
             say = Say(self.question.text, self.question.key)
             self.turns.append(Turn("agent", say.text, key=say.key))
-            return [say, Listen("instruction", say.text, self.question.key, hints=self.object_hints())]
+            return [say, Listen("instruction", say.text, self.question.key,
+                                hints=self.object_hints())]
         return self._next()
 
     def _command(self, cmd: Command) -> list[Action]:
@@ -529,8 +538,8 @@ class DialogueManager:
             if yes:
                 return self._dismiss(n)
             return [self._say("redo_recorded", n=n), *self._reask()]
-        if q.kind in ("task_unknown", "task_unsure", "warning"):
-            self._mark(f"your answer about {('segment %d' % n) if n else 'the warning'}")
+        if q.kind in ("task_unknown", "task_unsure", "task_none", "warning"):
+            self._mark(f"your answer about {f'segment {n}' if n else 'the warning'}")
             if yes:
                 self._acks.add(q.token)
                 return [self._say("done_ack"), *self._next()]
@@ -548,7 +557,7 @@ class DialogueManager:
             seg = self.session.segment(n) if n else None
             if seg is not None:
                 token = f"{seg.index}:{seg.task}:{seg.transcript}"
-                self._acks.update({"unknown:" + token, "unsure:" + token})
+                self._acks.update({"unknown:" + token, "unsure:" + token, "none:" + token})
             return [self._say("done_ack"), *self._next()]
         if q.kind in ("save", "what_change"):
             if yes:
@@ -676,7 +685,8 @@ class DialogueManager:
                     self._history.pop()
             say = self._say("redo_live")
             self.question = Question("instruction", "redo_live", say.text)
-            return [say, Save("redo"), Listen("instruction", say.text, "redo_live", hints=self.object_hints())]
+            return [say, Save("redo"), Listen("instruction", say.text, "redo_live",
+                                              hints=self.object_hints())]
         n = self._target(cmd)
         if n is None:
             return [self._say("need_segment", example="redo segment 2"), *self._reask()]
@@ -689,7 +699,8 @@ class DialogueManager:
             return []
         say = self._say("prompt_step")
         self.question = Question("instruction", "prompt_step", say.text)
-        return [Show("teach"), say, Listen("instruction", say.text, "prompt_step", hints=self.object_hints())]
+        return [Show("teach"), say, Listen("instruction", say.text, "prompt_step",
+                                           hints=self.object_hints())]
 
     def _live_instruction(self, event: UtteranceHeard) -> list[Action]:
         self._live_step += 1

@@ -37,6 +37,7 @@ FIELDS: dict[str, frozenset[str]] = {
         "q_task_unknown": "n text",
         "q_task_unsure": "n text task confidence",
         "q_task_which": "n",
+        "q_task_none": "n text",
         "q_warning": "warning",
         "q_save": "k steps",
         "q_what_change": "",
@@ -94,7 +95,7 @@ class Prompts:
     _turn: dict[str, int] = field(default_factory=dict, repr=False)
 
     @classmethod
-    def load(cls, path: str | Path | None = None) -> "Prompts":
+    def load(cls, path: str | Path | None = None) -> Prompts:
         """Read and check a prompts file; a problem is a one-line ConfigError naming it."""
         path = Path(path) if path is not None else default_file()
         try:

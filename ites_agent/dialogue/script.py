@@ -106,7 +106,7 @@ class DialogueLog:
         new = turns[self._written:]
         if not new:
             return
-        stamp = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
+        stamp = _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds")
         with open(self.path, "a", encoding="utf-8") as f:
             for turn in new:
                 line = json.dumps({"at": stamp, **turn.to_json()}, ensure_ascii=False)
@@ -197,6 +197,7 @@ class ScriptedAnswers:
         self.recognizers = recognizers or Recognizers(self.settings)
 
     def __call__(self, listen: Listen) -> UtteranceHeard | None:
+        """Answer one `Listen` with the next reply (None when they have run out)."""
         if self._repeat is not None:
             reply = self._repeat
         elif self._next < len(self.replies):

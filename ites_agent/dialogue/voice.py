@@ -5,9 +5,9 @@ Pieces, each small and replaceable:
   activity detector (speech must start within `start_timeout_s`; the turn ends after
   `stop_s` of silence). The app's push-to-talk key uses it too.
 - `MicrophoneSource` reads 16 kHz chunks from the speech package's microphone; `drain()`
-  drops what was captured while the agent was speaking. That is the gate that keeps the agent's own voice
-  from being heard as the user: speaking and listening take turns, and the audio captured
-  during speech is thrown away before listening starts.
+  drops what was captured while the agent was speaking. That is the gate that keeps the
+  agent's own voice from being heard as the user: speaking and listening take turns, and the
+  audio captured during speech is thrown away before listening starts.
 - `VoiceDriver` runs the manager with `script.drive`: a `Say` is spoken by the configured
   speaker, a `Listen` is answered by the listener and the configured recognizer for its
   purpose (`command` for replies, `instruction` for steps), jobs run inline.

@@ -44,7 +44,14 @@ import numpy as np
 
 from ites_agent.perception import geometry as G
 from ites_agent.perception.geometry import Intrinsics, WorldFrame, find_world_frame
-from ites_agent.perception.hands import PALM, Hand, HandDetector, default_hand_detector
+from ites_agent.perception.hands import (
+    NOMINAL_BONES_M,
+    PALM,
+    Hand,
+    HandDetector,
+    bone_total,
+    default_hand_detector,
+)
 from ites_agent.perception.laterality import determine_laterality
 
 __all__ = [
@@ -121,6 +128,8 @@ class Position:
 
 @dataclass
 class Trajectory:
+    """The hand's cleaned path: kept frames and points, and what was looked at or dropped."""
+
     frames: list[int]
     points: np.ndarray
     coordinate_system: str
@@ -166,11 +175,13 @@ class SegmentPerception:
         self._missing |= set(want) - set(got)
 
     def rgb(self, i: int) -> np.ndarray | None:
+        """Frame i in RGB (MediaPipe's order), or None past the end of the video."""
         self.load([i])
         f = self.frames.get(i)
         return None if f is None else np.ascontiguousarray(f[:, :, ::-1])
 
     def hands(self, i: int) -> list[Hand]:
+        """Hands the detector finds in the whole of frame i."""
         if i not in self._hands:
             rgb = self.rgb(i)
             self._hands[i] = self.detector.detect(rgb) if rgb is not None else []
@@ -242,6 +253,7 @@ class SegmentPerception:
 
     @property
     def coordinate_system(self) -> str:
+        """The frame positions are given in for this segment (see the module docstring)."""
         if self.ctx.depth is not None or self.settings.positions_without_depth == "hand_model":
             return "world" if self.ctx.world is not None else "camera"
         return "body"
@@ -274,8 +286,17 @@ class SegmentPerception:
                 return Position(i, None, f"no valid depth at the hand in frame {i}", hand)
             xyz = self.intr.back_project(hand.palm[None], z)[0]
         elif self.settings.positions_without_depth == "hand_model":
-            t = G.hand_translation_from_model(hand.world, hand.image, self.intr)
-            xyz = t + hand.world[list(PALM)].mean(axis=0)
+            model = hand.world - hand.world.mean(axis=0)
+            size = bone_total(model)
+            if size < 0.5 * NOMINAL_BONES_M:
+                return Position(i, None, f"frame {i}: MediaPipe's 3D hand model is flattened "
+                                         f"({size:.2f} m of bones, typically "
+                                         f"{NOMINAL_BONES_M:.2f})", hand)
+            # every hand at the model's typical size: MediaPipe's own scale varies from frame
+            # to frame, and the distance from the camera scales with it
+            model = model * (NOMINAL_BONES_M / size)
+            t = G.hand_translation_from_model(model, hand.image, self.intr)
+            xyz = t + model[list(PALM)].mean(axis=0)
         else:
             return self._body_position(i, hand)
         if self.ctx.world is not None:
@@ -309,6 +330,7 @@ class SegmentPerception:
         return [f for f in (e - k for k in offs) if f >= s]
 
     def boundary_position(self, at: str) -> Position:
+        """The hand's position at the segment's start (or end), or why there is none."""
         first: Position | None = None
         for f in self.boundary_frames(at):
             p = self.position(f)
@@ -361,7 +383,12 @@ class SegmentPerception:
 
     def decide_side(self) -> ParamValue:
         """The manipulating hand when the operation's laterality was not given."""
-        from ites_agent.perception.laterality import decide, holder_at_grasp, travel_by_side, vote_side
+        from ites_agent.perception.laterality import (
+            decide,
+            holder_at_grasp,
+            travel_by_side,
+            vote_side,
+        )
 
         if self.side is not None:
             return ParamValue(self.side)
@@ -369,21 +396,18 @@ class SegmentPerception:
         self.load(frames)
         seen = [self.hands(f) for f in frames]
         votes = []
-        if self.ctx.task == "GRASP":
-            end = self.ctx.end_frame
-            holder, _ = holder_at_grasp(self.hands(end), self.frames.get(end), None, None, None) \
-                if end in self.frames else (None, "")
+        end = self.ctx.end_frame
+        if self.ctx.task == "GRASP" and end in self.frames:
+            holder, _ = holder_at_grasp(self.hands(end), self.frames[end], None, None, None)
             if holder is not None:
-                votes.append(vote_side(holder, [self.hands(f) for f in self.boundary_frames("end")[1:]]))
-        else:
-            # the hand in view most often and most surely
-            v = {"left": 0.0, "right": 0.0}
-            for hs in seen:
-                for h in hs:
-                    v[h.side] += h.score
-            if len(seen) and any(len(hs) == 2 for hs in seen):
-                v = {"left": 0.0, "right": 0.0}  # two hands in view: let motion decide
-            votes.append(v)
+                still = [self.hands(f) for f in self.boundary_frames("end")[1:]]
+                votes.append(vote_side(holder, still))
+        # a lone hand in view is the manipulating one (as in `determine_laterality`)
+        lone = {"left": 0.0, "right": 0.0}
+        for hs in seen:
+            if len(hs) == 1:
+                lone[hs[0].side] += hs[0].score
+        votes.append(lone)
         d = decide(votes, travel_by_side(seen, self.size[0]))
         if d.side is None:
             return ParamValue(None, reason=f"no hand found in {_frames_text(frames)}")
@@ -475,7 +499,7 @@ def _down(cs: str) -> np.ndarray:
 
 def _grasp_params(sp: SegmentPerception, traj: Trajectory, out: dict[str, ParamValue]) -> None:
     from ites_agent.perception.grasp import classify_grasp
-    from ites_agent.perception.objects import locate_object, object_position, support_normal
+    from ites_agent.perception.objects import locate_object, object_position
 
     cs = traj.coordinate_system
     out["approach_direction"] = _direction_param(sp, traj, "end")
@@ -511,8 +535,10 @@ def _grasp_params(sp: SegmentPerception, traj: Trajectory, out: dict[str, ParamV
     depth = sp._depth_frame(frame)
     if depth is None:
         cx, cy = loc.centre
-        out["target_object_position"] = ParamValue(None, coordinate_system=cs, extra=extra, reason=(
-            f"no depth: 3D object position needs depth (object seen at pixel ({cx:.0f}, {cy:.0f}))"))
+        out["target_object_position"] = ParamValue(
+            None, coordinate_system=cs, extra=extra,
+            reason=f"no depth: 3D object position needs depth (object seen at pixel "
+                   f"({cx:.0f}, {cy:.0f}))")
     else:
         pos = object_position(loc, depth, sp.intr)
         if pos is None:
@@ -527,6 +553,12 @@ def _grasp_params(sp: SegmentPerception, traj: Trajectory, out: dict[str, ParamV
     out["object_upright_direction"] = _upright(sp, loc, depth, frame, cs)
 
 
+def _after_grasp_frames(sp: SegmentPerception, frame: int, step: int = 15,
+                        horizon_s: float = 8.0) -> list[int]:
+    """Frames after the grasp to look for the object's place left empty."""
+    return list(range(frame + step, frame + int(horizon_s * sp.ctx.fps) + 1, step))
+
+
 def _frame_after_object_left(sp: SegmentPerception, hand: Hand, frame: int,
                              step: int = 15, horizon_s: float = 8.0):
     """The first frame after the grasp in which no hand is near the object's place."""
@@ -535,7 +567,7 @@ def _frame_after_object_left(sp: SegmentPerception, hand: Hand, frame: int,
     x0, y0, x1, y1 = contact_region(hand)
     m = 1.0 * hand.size_px
     box = (x0 - m, y0 - m, x1 + m, y1 + m)
-    candidates = list(range(frame + step, frame + int(horizon_s * sp.ctx.fps) + 1, step))
+    candidates = _after_grasp_frames(sp, frame, step, horizon_s)
     sp.load(candidates)
     for f in candidates:
         if f not in sp.frames:
@@ -612,7 +644,7 @@ def _hinge_params(traj: Trajectory, out: dict[str, ParamValue]) -> None:
 
 
 def _surface_normal(sp: SegmentPerception, traj: Trajectory) -> ParamValue:
-    """Wiping: the plane the strokes lie in, or the depth surface under them when they are a line."""
+    """Wiping: the plane the strokes lie in, or the depth surface under them if they are a line."""
     cs = traj.coordinate_system
     if len(traj.points) < 3:
         return _no_trajectory(traj, cs, "the wiped surface")
@@ -672,7 +704,7 @@ def _depth_surface(sp: SegmentPerception, traj: Trajectory) -> np.ndarray | None
 
 
 def hand_rotation(hand: Hand) -> np.ndarray:
-    """The hand's orientation (3x3, rows: wrist->middle knuckle, across the knuckles, palm normal)."""
+    """The hand's orientation (3x3; rows: wrist to middle knuckle, across the knuckles, normal)."""
     w = hand.world
     a = G.unit(w[9] - w[0])
     b = w[5] - w[17]
@@ -737,6 +769,8 @@ def extract_with(sp: SegmentPerception) -> dict[str, ParamValue]:
     wanted = set(sp.boundary_frames("start")) | set(sp.boundary_frames("end"))
     if task in _TRAJECTORY_TASKS or sp.side is None:
         wanted |= set(sp.trajectory_frames())
+    if task == "GRASP":
+        wanted |= set(_after_grasp_frames(sp, ctx.end_frame))
     sp.load(wanted)
 
     out["hand_laterality"] = sp.decide_side()

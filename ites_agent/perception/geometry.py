@@ -403,7 +403,7 @@ def _circle_2d(q: np.ndarray) -> tuple[np.ndarray, float]:
     c = np.array([-d / 2, -e / 2])
     r = float(np.sqrt(max(c @ c - f, 1e-12)))
 
-    def res(x: np.ndarray) -> np.ndarray:
+    def res(x: np.ndarray) -> np.ndarray:  # noqa: D103 (a residual)
         return np.hypot(q[:, 0] - x[0], q[:, 1] - x[1]) - x[2]
 
     sol = least_squares(res, np.array([c[0], c[1], r]), method="lm")

@@ -36,6 +36,20 @@ PINKY = (17, 18, 19, 20)
 FINGERS = (INDEX, MIDDLE, RING, PINKY)
 TIPS = (4, 8, 12, 16, 20)
 PALM = (0, 5, 9, 13, 17)
+#: The hand's 21 bones (landmark pairs), the palm's edges included.
+BONES = ((0, 1), (1, 2), (2, 3), (3, 4), (0, 5), (5, 6), (6, 7), (7, 8), (5, 9), (9, 10),
+         (10, 11), (11, 12), (9, 13), (13, 14), (14, 15), (15, 16), (13, 17), (0, 17), (17, 18),
+         (18, 19), (19, 20))
+#: Total bone length of MediaPipe's metric hand model: the median over the hands found in the
+#: real demonstrations (112 detections; 10th-90th percentile 0.40-0.63 m). A model much smaller
+#: than this is one MediaPipe flattened (a palm seen edge-on).
+NOMINAL_BONES_M = 0.57
+
+
+def bone_total(landmarks: np.ndarray) -> float:
+    """Sum of the 21 bone lengths of a 21 x 3 (or x 2) landmark set."""
+    p = np.asarray(landmarks, dtype=float)
+    return float(sum(np.linalg.norm(p[a] - p[b]) for a, b in BONES))
 
 
 @dataclass(frozen=True, eq=False)

@@ -42,6 +42,7 @@ class LateralityDecision:
     reason: str | None = None
 
     def extra(self) -> dict:
+        """What rides along with the parameter: confidence and the cues' answers."""
         out: dict = {"confidence": round(self.confidence, 3)}
         cues = {k: v for k, v in (("object", self.object_side), ("motion", self.motion_side))
                 if v is not None}
@@ -169,7 +170,8 @@ def determine_laterality(
 
     det = detector or default_hand_detector()
     info = probe_video(video)
-    start, end = (max(0, int(operation_frames[0])), min(info.n_frames - 1, int(operation_frames[1])))
+    start = max(0, int(operation_frames[0]))
+    end = min(info.n_frames - 1, int(operation_frames[1]))
     grasps = [int(g) for g in grasp_end_frames if 0 <= int(g) < info.n_frames]
     hint = _hint_centre(object_hint)
     motion = sorted({int(round(f)) for f in np.linspace(start, end, motion_samples)})

@@ -39,6 +39,7 @@ class ObjectLocation:
 
     @property
     def centre(self) -> np.ndarray:
+        """Centre of the box."""
         x0, y0, x1, y1 = self.bbox
         return np.array([(x0 + x1) / 2.0, (y0 + y1) / 2.0])
 

@@ -63,6 +63,7 @@ class Pose:
     """True when found by tracking from a seed frame rather than by the detector."""
 
     def wrist_px(self, side: str) -> np.ndarray:
+        """Pixel of the wrist of the person's `side` hand."""
         return self.image[R_WRIST if side == "right" else L_WRIST]
 
     def palm_world(self, side: str) -> np.ndarray:
@@ -184,6 +185,7 @@ class SeedBank:
 
     @staticmethod
     def key(video: str | Path) -> str:
+        """A video's identity: its path, size and modification time (a re-recording differs)."""
         p = Path(video)
         try:
             st = p.stat()
@@ -192,12 +194,14 @@ class SeedBank:
             return str(p)
 
     def seeds(self, video: str | Path | None) -> dict[int, tuple[np.ndarray, bool]]:
+        """Frame index -> (RGB frame, good) of the video's seeds."""
         if video is None:
             return {}
         with self._lock:
             return dict(self._videos.get(self.key(video), {}))
 
     def tried(self, video: str | Path | None) -> set[int]:
+        """Frames of the video the detector has already been run on."""
         if video is None:
             return set()
         with self._lock:

@@ -93,6 +93,7 @@ MAX_PROMPT_OBJECTS = 3
 
 _WORD_RE = re.compile(r"[a-z0-9']+")
 _ARTICLES = {"the", "a", "an"}
+_SENTENCE_END = re.compile(r"[.?!]\s*$")
 
 
 def normalize(text: str) -> list[str]:
@@ -113,14 +114,20 @@ def _clean_hints(hints: Iterable[str]) -> list[str]:
 
 
 def whisper_prompt(hints: Sequence[str] = ()) -> str:
-    """The short prompt: the hand phrase, the core verbs, and up to three object names.
+    """The teaching prompt: the hand phrase, then one short instruction per core verb.
 
-    Written as one instruction-like sentence ("...; grasp, pick up, ... the juice.") because
-    whisper's prompt is a previous-text context: it biases toward the words and the style.
+    Written as the instructions themselves ("Move your hand here. Grasp the juice. Pick up the
+    juice. ...") because whisper's prompt is previous-text context: it biases toward the words
+    and the style that follow it. On the real demonstrations this form got every verb right
+    where a comma-separated verb list missed four of 21 (`benchmarks/speech.py`), at the price
+    of hallucinated tails ("I'll see you in the next video.") that the guard removes. The
+    verbs cycle through up to three object names; with none known, "the object".
     """
-    objects = _clean_hints(hints)[:MAX_PROMPT_OBJECTS]
-    target = " or ".join(f"the {o}" for o in objects) if objects else "the object"
-    return f"Move your hand here; {', '.join(CORE_VERBS)} {target}."
+    objects = _clean_hints(hints)[:MAX_PROMPT_OBJECTS] or ["object"]
+    sentences = [HAND_PHRASE.capitalize() + "."]
+    for i, verb in enumerate(CORE_VERBS):
+        sentences.append(f"{verb.capitalize()} the {objects[i % len(objects)]}.")
+    return " ".join(sentences)
 
 
 def command_prompt(hints: Sequence[str] = ()) -> str:
@@ -231,7 +238,38 @@ def suspicious_words(
             out.append((i, "outside the speech"))
         elif i in loops:
             out.append((i, "repeats the words before it"))
-    return out
+    # A sentence most of whose words have no audio behind them is hallucinated as a whole:
+    # the alignment squeezes it into the last frames and stretches its first word over the
+    # end of the real speech ("spam. I'll[0.4 s] see[0] you[0] in[0] the[0] next[0] video.[0]").
+    flagged = dict(out)
+    start = 0
+    for end in range(len(words)):
+        if _SENTENCE_END.search(words[end].text) or end == len(words) - 1:
+            span = [k for k in range(start, end + 1) if normalize(words[k].text)]
+            bad = [k for k in span if k in flagged]
+            if len(span) >= 2 and 2 * len(bad) > len(span):
+                for k in span:
+                    flagged.setdefault(k, "in a hallucinated sentence")
+            start = end + 1
+    return sorted(flagged.items())
+
+
+def needs_fill(result: GuardResult, n_words: int) -> bool:
+    """Whether an unprompted pass could restore something the guard dropped.
+
+    Yes when a dropped run has kept words after it (a word inside the utterance was replaced,
+    as "pick" for "the"), or when a single last word was dropped (a leaked object name). A tail
+    of several dropped words after the last kept one is a hallucinated continuation ("I'm
+    sorry, I'm sorry"): nothing was said there, so the second pass would be wasted time.
+    """
+    if not result.dropped:
+        return False
+    if not result.words:
+        return True
+    last_kept = result.words[-1].end_s
+    interior = [w for w, _ in result.dropped if w.end_s <= last_kept]
+    trailing = len(result.dropped) - len(interior)
+    return bool(interior) or trailing == 1
 
 
 def guard_words(

@@ -25,7 +25,17 @@ from textual.css.query import NoMatches
 from textual.message import Message
 
 from ites_agent.config import Settings, get_settings
-from ites_agent.dialogue.actions import Action, Emit, Finish, Listen, Run, Save, Say, Show
+from ites_agent.dialogue.actions import (
+    Action,
+    Emit,
+    Finish,
+    Listen,
+    NoteInstruction,
+    Run,
+    Save,
+    Say,
+    Show,
+)
 from ites_agent.dialogue.events import (
     CommandGiven,
     Event,
@@ -127,6 +137,9 @@ class ItesApp(App):
         cursor_blink: bool = True,
         load_frames: bool = True,
         warm: bool = True,
+        session_dir: Path | None = None,
+        live: bool = False,
+        on_instruction: Callable[[str, float | None], None] | None = None,
     ) -> None:
         super().__init__()
         self.session = session
@@ -140,6 +153,11 @@ class ItesApp(App):
         self.cursor_blink = cursor_blink
         self.load_frames = load_frames
         self.warm = warm
+        self.session_dir = Path(session_dir) if session_dir else None
+        self.live = live
+        self.on_instruction = on_instruction
+        """Live teaching: called with each instruction heard (the live driver keeps it with the
+        segment it cuts at the next stop)."""
         self.manager: DialogueManager | None = None
         self.prompts = Prompts.load(Path(self.settings.paths.prompts_dir) / "dialogue.toml")
         self.progress: tuple[str, int, int] | None = None
@@ -156,6 +174,7 @@ class ItesApp(App):
     # -- start -----------------------------------------------------------------------------
 
     async def on_mount(self) -> None:
+        """Fill in the widgets once they are mounted."""
         await self.switch_mode(self.start_view)
         if self.session is not None:
             self._begin()
@@ -171,13 +190,15 @@ class ItesApp(App):
         from ites_agent.pipeline import open_or_create_session
 
         try:
-            session = open_or_create_session(video=video, settings=self.settings)
+            session = open_or_create_session(video=video, session_dir=self.session_dir,
+                                             settings=self.settings)
         except ItesError as exc:
             self.post_message(SessionOpened(None, str(exc)))
             return
         self.post_message(SessionOpened(session))
 
     def on_session_opened(self, message: SessionOpened) -> None:
+        """Handle the session opened message."""
         if message.error:
             self.status = message.error
             self.notify(message.error, severity="error", timeout=30)
@@ -191,13 +212,13 @@ class ItesApp(App):
 
         assert self.session is not None
         self.manager = DialogueManager(self.session, prompts=self.prompts, output=self.output,
-                                       parse=self.parse)
+                                       parse=self.parse, live=self.live)
         self._log = DialogueLog(self.session.path("dialogue.jsonl"), append=True)
         if self.load_frames:
             self.load_thumbnails()
         if self.warm:
             self.warm_up()
-        self.dispatch(Started())
+        self.dispatch(Started(live=self.live))
 
     @work(thread=True, exclusive=True, group="warm")
     def warm_up(self) -> None:
@@ -239,6 +260,9 @@ class ItesApp(App):
                 else:
                     self.notify("; ".join(action.messages) or "failed", severity="error",
                                 timeout=15)
+            elif isinstance(action, NoteInstruction):
+                if self.on_instruction is not None:
+                    self.on_instruction(action.text, action.confidence)
             elif isinstance(action, Save):
                 pass  # the session is saved already; the redraw below shows it
         if self._log is not None and self.manager is not None:
@@ -280,6 +304,7 @@ class ItesApp(App):
         self.post_message(JobFinished(event))
 
     def on_job_finished(self, message: JobFinished) -> None:
+        """Handle the job finished message."""
         self.progress = None
         self._model_cache = None
         if message.event.job == "stage1":
@@ -287,6 +312,7 @@ class ItesApp(App):
         self.dispatch(message.event)
 
     def on_progress_update(self, message: ProgressUpdate) -> None:
+        """Handle the progress update message."""
         self.progress = (message.stage, message.done, message.total)
         self.sync_screen()
 
@@ -312,6 +338,7 @@ class ItesApp(App):
         self.post_message(FramesLoaded())
 
     def on_frames_loaded(self, message: FramesLoaded) -> None:
+        """Handle the frames loaded message."""
         if isinstance(self.screen, ReviewScreen):
             self.screen.update_preview()
 
@@ -358,6 +385,7 @@ class ItesApp(App):
         self.post_message(Heard(event))
 
     def on_heard(self, message: Heard) -> None:
+        """Handle the heard message."""
         self.status = ""
         if message.error:
             self.notify(message.error, severity="warning")
@@ -367,6 +395,7 @@ class ItesApp(App):
         self.dispatch(message.event)
 
     def on_motion_sample(self, message: MotionSample) -> None:
+        """Handle the motion sample message."""
         from ites_agent.tui.widgets.motion_meter import MotionMeter
 
         if isinstance(self.screen, TeachScreen):

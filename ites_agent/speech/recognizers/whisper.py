@@ -6,8 +6,9 @@ How one utterance is decoded, and why:
 2. Only the speech plus `asr.utterance_pad_s` either side is decoded: a pause of three seconds
    with one second of speech otherwise invites hallucinated tails ("Thank you.").
 3. With domain biasing the decoder gets the short teaching prompt (vocabulary.whisper_prompt),
-   and the leak guard checks the words against the audio; when it drops any, an unprompted pass
-   of the same clip fills their time span. Without biasing one unprompted pass is made.
+   and the leak guard checks the words against the audio; when it drops a word inside the
+   utterance, an unprompted pass of the same clip fills its time span (a hallucinated tail after
+   the speech needs no filling). Without biasing one unprompted pass is made.
 Decoding is a beam search at temperature 0 only (deterministic, and temperature fallback only
 lengthened hallucinations on these short clips), with a token budget proportional to the clip's
 length. The model is loaded once per process and folder (`WhisperRecognizer.shared`).
@@ -19,7 +20,7 @@ import logging
 import math
 import os
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -109,6 +110,7 @@ class WhisperRecognizer:
         pad_s: float = 0.3,
         cache_dir: Path | None = None,
         purpose: str = "instruction",
+        prompt_fn: Callable[[Sequence[str]], str] | None = None,
     ) -> None:
         if model_dir is None:
             from ites_agent.speech.weights import whisper_base_dir
@@ -122,6 +124,8 @@ class WhisperRecognizer:
         self.guard = guard
         self.pad_s = pad_s
         self.purpose = purpose
+        self.prompt_fn = prompt_fn
+        """Builds the prompt from the hints; None: the teaching (or command) prompt."""
         self.last: WhisperDetails | None = None
 
     @classmethod
@@ -159,7 +163,7 @@ class WhisperRecognizer:
             condition_on_previous_text=False,
             word_timestamps=True,
             vad_filter=False,
-            max_new_tokens=int(16 + 8 * duration),
+            max_new_tokens=int(10 + 6 * duration),  # ~4 words/s is fast speech
         )
         words: list[Word] = []
         logprobs: list[float] = []
@@ -183,6 +187,7 @@ class WhisperRecognizer:
         from ites_agent.speech.vocabulary import (
             command_prompt,
             guard_words,
+            needs_fill,
             whisper_prompt,
             words_text,
         )
@@ -198,7 +203,9 @@ class WhisperRecognizer:
         clip = x[int(lo * ASR_RATE) : int(hi * ASR_RATE)]
         clip_speech = [(s - lo, e - lo) for s, e in speech]
 
-        make_prompt = command_prompt if self.purpose == "command" else whisper_prompt
+        make_prompt = self.prompt_fn or (
+            command_prompt if self.purpose == "command" else whisper_prompt
+        )
         prompt = make_prompt(hints) if self.biasing else None
         first = self.decode(clip, prompt)
         words, dropped = first.words, []
@@ -206,7 +213,7 @@ class WhisperRecognizer:
         passes = 1
         if self.guard:
             result = guard_words(first.words, clip_speech)
-            if result.dropped and prompt is not None:
+            if prompt is not None and needs_fill(result, len(first.words)):
                 plain = self.decode(clip, None)
                 passes = 2
                 result = guard_words(first.words, clip_speech, plain.words)

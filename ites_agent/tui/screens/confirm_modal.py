@@ -25,6 +25,7 @@ class ConfirmModal(ModalScreen[bool]):
         self.question = question
 
     def compose(self) -> ComposeResult:
+        """The widgets, top to bottom."""
         with Vertical(id="confirm-box"):
             yield Label(self.question, id="confirm-question")
             yield Label("y yes   n no", id="confirm-keys")

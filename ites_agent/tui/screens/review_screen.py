@@ -42,6 +42,7 @@ class ReviewScreen(Screen):
     ]
 
     def compose(self) -> ComposeResult:
+        """The widgets, top to bottom."""
         yield Static("", id="title")
         yield Static("", id="question")
         yield SegmentTable(id="segments")
@@ -53,6 +54,7 @@ class ReviewScreen(Screen):
         yield KeyBar()
 
     def on_mount(self) -> None:
+        """Fill in the widgets once they are mounted."""
         for box in self.query(Input):
             box.cursor_blink = self.app.cursor_blink
         self.query_one("#edit-row").display = False
@@ -60,6 +62,7 @@ class ReviewScreen(Screen):
         self.query_one(SegmentTable).focus()
 
     def on_screen_resume(self) -> None:
+        """Redraw when this screen comes to the front again."""
         self.sync()
 
     def on_resize(self) -> None:
@@ -89,6 +92,7 @@ class ReviewScreen(Screen):
             self.table.select_segment(segment)
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
+        """Handle the data table row highlighted message."""
         self.update_preview()
 
     def update_preview(self) -> None:

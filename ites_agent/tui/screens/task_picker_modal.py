@@ -24,6 +24,7 @@ class TaskPickerModal(ModalScreen[str | None]):
         self.current = current
 
     def compose(self) -> ComposeResult:
+        """The widgets, top to bottom."""
         options = [Option(f"{spec.name}  ({label})", id=label) for label, spec in TASKS.items()]
         options.append(Option("no step, only talk  (NONE)", id="NONE"))
         with Vertical(id="picker-box"):
@@ -32,6 +33,7 @@ class TaskPickerModal(ModalScreen[str | None]):
         yield KeyBar()
 
     def on_mount(self) -> None:
+        """Fill in the widgets once they are mounted."""
         picker = self.query_one(OptionList)
         labels = [*TASKS, "NONE"]
         if self.current in labels:

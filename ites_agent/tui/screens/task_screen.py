@@ -39,6 +39,7 @@ class TaskScreen(Screen):
     ]
 
     def compose(self) -> ComposeResult:
+        """The widgets, top to bottom."""
         yield Static("", id="title")
         yield Static("", id="task-status")
         yield DataTable(id="tasks", cursor_type="row")
@@ -47,6 +48,7 @@ class TaskScreen(Screen):
         yield KeyBar()
 
     def on_mount(self) -> None:
+        """Fill in the widgets once they are mounted."""
         tasks = self.query_one("#tasks", DataTable)
         for label, width in (("#", 3), ("task", 22), ("object", 10), ("instruction", None)):
             tasks.add_column(label, width=width, key=label)
@@ -57,6 +59,7 @@ class TaskScreen(Screen):
         tasks.focus()
 
     def on_screen_resume(self) -> None:
+        """Redraw when this screen comes to the front again."""
         self.sync()
 
     def sync(self) -> None:
@@ -87,6 +90,7 @@ class TaskScreen(Screen):
         self._show_params()
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
+        """Handle the data table row highlighted message."""
         if event.data_table.id == "tasks":
             self._show_params()
 

@@ -20,6 +20,7 @@ class TeachScreen(Screen):
     """Stop-and-go teaching, and stage 1 working on a recorded demonstration."""
 
     def compose(self) -> ComposeResult:
+        """The widgets, top to bottom."""
         yield Static("", id="title")
         yield Static("Starting...", id="now")
         with Horizontal(id="progress-row"):
@@ -36,6 +37,7 @@ class TeachScreen(Screen):
         yield KeyBar()
 
     def on_mount(self) -> None:
+        """Fill in the widgets once they are mounted."""
         steps = self.query_one("#steps", DataTable)
         steps.add_column("#", width=3, key="n")
         steps.add_column("instruction", key="text")
@@ -45,6 +47,7 @@ class TeachScreen(Screen):
         self.sync()
 
     def on_screen_resume(self) -> None:
+        """Redraw when this screen comes to the front again."""
         self.sync()
         self.query_one("#reply", Input).focus()
 

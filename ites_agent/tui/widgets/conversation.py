@@ -40,6 +40,7 @@ class ConversationLog(VerticalScroll):
         self.shown = 0
 
     def compose(self) -> ComposeResult:
+        """The widgets, top to bottom."""
         yield Static("", id="conversation-text")
 
     def sync(self, turns: list[Turn]) -> None:

@@ -83,6 +83,7 @@ class FramePreview(Widget):
         self.refresh()
 
     def render(self):
+        """Draw the widget for its current size."""
         width, height = self.size.width, self.size.height
         if not self._images or width < 8 or height < 2:
             return Text(self._message, style="dim")

@@ -25,6 +25,7 @@ class KeyBar(Widget):
     """
 
     def on_mount(self) -> None:
+        """Fill in the widgets once they are mounted."""
         self.screen.bindings_updated_signal.subscribe(self, self._changed)
 
     def _changed(self, _screen) -> None:
@@ -54,7 +55,9 @@ class KeyBar(Widget):
         return lines
 
     def get_content_height(self, container, viewport, width: int) -> int:
+        """As many lines as the wrapped keys need."""
         return len(self._lines(max(10, width)))
 
     def render(self) -> Text:
+        """Draw the widget for its current size."""
         return Text("\n").join(self._lines(max(10, self.content_size.width)))

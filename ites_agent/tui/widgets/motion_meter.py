@@ -31,6 +31,7 @@ class MotionMeter(Widget):
         self.still_below = still_below
 
     def compose(self) -> ComposeResult:
+        """The widgets, top to bottom."""
         yield Label("motion: -", id="meter-label")
         line = Sparkline([], id="meter-line")
         line.display = False

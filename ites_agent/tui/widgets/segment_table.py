@@ -25,6 +25,7 @@ class SegmentTable(DataTable):
         super().__init__(id=id, cursor_type="row", zebra_stripes=False)
 
     def on_mount(self) -> None:
+        """Fill in the widgets once they are mounted."""
         for label, width in self.COLUMNS:
             self.add_column(label, width=width, key=label)
 
