@@ -46,8 +46,10 @@ class AsrSettings(BaseModel):
     """Beam width of whisper's decoder."""
     domain_biasing: bool = True
     """Tell the recognizer the teaching vocabulary (whisper prompt, Azure phrase list)."""
-    command_engine: Literal["same", "pocketsphinx"] = "same"
-    """Recognizer for short command replies (yes/no/merge...)."""
+    command_engine: Literal["same", "pocketsphinx"] = "pocketsphinx"
+    """Recognizer for short command replies (yes/no/merge...). pocketsphinx's grammar measured
+    faster and more accurate on them than whisper (benchmarks/speech.py), but it can only answer
+    with a phrase of its grammar: transcribe free corrections with purpose="instruction"."""
     whisper_compute_type: str = "int8"
     """CTranslate2 compute type of whisper on the CPU (int8 is fastest at the same accuracy)."""
     whisper_threads: int = 2

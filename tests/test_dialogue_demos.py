@@ -111,8 +111,8 @@ def test_recorded_speech_gives_the_same_result_as_typing(demos, tmp_path):
     settings = load_settings()
     settings.asr.command_engine = "pocketsphinx"
     speaker = make_speaker(settings)
-    script = ["ignore segment 1", "segment 3 says bring the spam to the tray", "merge 5 and 6",
-              "undo", "yes"]
+    script = ["ignore segment 1", "segment 2 says grasp the spam", "merge 5 and 6", "undo",
+              "yes"]
     wavs = []
     for i, text in enumerate(script):
         samples, rate = speaker.synthesize(text)
@@ -128,7 +128,8 @@ def test_recorded_speech_gives_the_same_result_as_typing(demos, tmp_path):
     assert result.code == 0, result.messages
     assert (tmp_path / "spoken.json").read_text() == (tmp_path / "typed.json").read_text()
     assert spoken.segment(1).state == "ignored"
-    assert spoken.segment(3).transcript == "Bring the spam to the tray."
+    assert spoken.segment(2).transcript == "Grasp the spam."
+    assert spoken.segment(2).task == "GRASP"
 
 
 def test_cli_headless_replies_run_out(demos, tmp_path):

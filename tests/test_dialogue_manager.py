@@ -25,7 +25,12 @@ from ites_agent.dialogue.events import (
     StepEncoded,
     UtteranceHeard,
 )
-from ites_agent.dialogue.manager import DialogueManager, sentence, task_from_words
+from ites_agent.dialogue.manager import (
+    DialogueManager,
+    sentence,
+    task_from_words,
+    without_short_tail,
+)
 from ites_agent.dialogue.script import (
     EXIT_NO_END,
     EXIT_REPLIES_RAN_OUT,
@@ -341,6 +346,8 @@ def test_text_helpers():
     assert task_from_words("rotating a hinge to open") == "PTG51"
     assert task_from_words("GRASP") == "GRASP"
     assert task_from_words("purple") is None
+    assert without_short_tail("bring the spam. Thank you.") == "bring the spam."
+    assert without_short_tail("grasp it. Then lift it up.") == "grasp it. Then lift it up."
 
 
 def test_prompts_file_is_checked(tmp_path):

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -147,6 +147,15 @@ def sentence(text: str) -> str:
         return text
     text = text[0].upper() + text[1:]
     return text if text[-1] in ".!?" else text + "."
+
+
+def without_short_tail(text: str) -> str:
+    """A spoken correction without the one- or two-word sentences a recognizer may add after
+    the speech ends ("Bring the spam. Thank you." -> "Bring the spam."): a correction is one
+    instruction, and no instruction is that short after a full one."""
+    sentences = re.split(r"(?<=[.!?])\s+", text.strip())
+    kept = [sentences[0]] + [x for x in sentences[1:] if len(x.split()) >= 3]
+    return " ".join(kept)
 
 
 def _norm(text: str) -> str:
@@ -449,6 +458,8 @@ class DialogueManager:
             getattr(intent, "segment2", None), getattr(intent, "new_text", None),
             getattr(intent, "task", None), getattr(intent, "direction", None), text=text,
         )
+        if event.via == "speech" and cmd.new_text:
+            cmd = replace(cmd, new_text=without_short_tail(cmd.new_text))
         if self.phase == "live" and self.question and self.question.kind == "instruction":
             if cmd.intent in ("UNDO", "REDO", "HELP"):
                 return self._command(cmd)
