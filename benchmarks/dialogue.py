@@ -10,9 +10,10 @@ agent's answer starting.
    Replies alternate "no" (keep segment 1: the next question comes) and "undo" (the first
    question again).
 2. Spoken (aim < 1.5 s offline): each reply is synthesized by piper with silence after it and
-   streamed through the voice-activity listener; the latency is the end-of-turn wait (stream
-   time from the end of speech to its detection) plus the wall time to recognize the reply,
-   run the manager and synthesize the agent's first sentence (when playback can start).
+   streamed through the live turn listener (`speech.listening`, `asr.end_of_turn_s`); the
+   latency is the end-of-turn wait (stream time from the end of speech to its detection) plus
+   the wall time to recognize the reply, run the manager and synthesize the agent's first
+   sentence (when playback can start).
    Measured for the command grammar with the whisper fallback (`asr.command_engine =
    pocketsphinx`) and for whisper alone (the default `same`).
 
@@ -41,7 +42,8 @@ from ites_agent.config import load_settings  # noqa: E402
 from ites_agent.dialogue.actions import Say  # noqa: E402
 from ites_agent.dialogue.events import Started  # noqa: E402
 from ites_agent.dialogue.manager import DialogueManager  # noqa: E402
-from ites_agent.dialogue.voice import ArraySource, Recognizers, TurnListener  # noqa: E402
+from ites_agent.dialogue.voice import Recognizers  # noqa: E402
+from ites_agent.speech.listening import chunked, listen  # noqa: E402
 
 
 def summary(values: list[float]) -> str:
@@ -132,8 +134,13 @@ def spoken_latency(speaker, settings, rounds: int) -> list[tuple[str, float, flo
         samples, rate = speaker.synthesize(text)
         x = resample_poly(samples, 16000, rate).astype(np.float32)
         clips[text] = np.concatenate([np.zeros(4000, np.float32), x, np.zeros(16000, np.float32)])
+    asr = settings.asr
+
+    def turn_of(clip):
+        return listen(chunked(clip), timeout_s=None, end_of_turn_s=asr.end_of_turn_s)
+
     # load the engines once (first-use costs are not per-reply latency)
-    warm = TurnListener(ArraySource(clips["yes"])).listen()
+    warm = turn_of(clips["yes"])
     from ites_agent.dialogue.actions import Listen
 
     for purpose in ("command", "instruction"):
@@ -144,11 +151,11 @@ def spoken_latency(speaker, settings, rounds: int) -> list[tuple[str, float, flo
             manager = DialogueManager(session)
             manager.handle(Started())
             q = manager.question
-            listen = Listen("command", q.text, q.key, manager.object_hints())
-            heard = TurnListener(ArraySource(clips[text]), stop_s=0.6).listen()
-            wait = heard.detected_s - heard.speech_end_s
+            asked = Listen("command", q.text, q.key, manager.object_hints())
+            heard = turn_of(clips[text])
+            wait = heard.detected_s - heard.end_s
             start = time.perf_counter()
-            event = recognizers.hear(heard.samples, listen)
+            event = recognizers.hear(heard.samples, asked)
             actions = manager.handle(event)
             first = next(a for a in actions if isinstance(a, Say))
             speaker.synthesize(first.text.split(". ")[0])

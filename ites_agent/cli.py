@@ -168,9 +168,6 @@ def segment(
     plot: Annotated[Optional[Path], typer.Option(help="Write a picture of the signal (PNG).")] = None,
 ) -> None:
     """Find the hand's stops and cut the demonstration into segments."""
-    import os
-
-    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # FFmpeg's own chatter off stderr
     from ites_agent.config import get_settings
     from ites_agent.perception.segmentation import segment_video
 
@@ -318,8 +315,23 @@ def teach(
     from ites_agent.session import SESSION_FILE, Session
 
     settings = get_settings()
-    if source in ("webcam", "kinect"):
-        raise NotBuiltYet(f"ites teach --source {source}: live capture is not built yet")
+    if source.split(":")[0] in ("webcam", "kinect"):
+        import datetime as _dt
+
+        from ites_agent.capture import open_source_or_fail
+        from ites_agent.tui.app import ItesApp
+
+        if headless or replies is not None:
+            raise ItesError("--headless --replies runs on a recorded FILE or session, not live")
+        camera = open_source_or_fail(source, settings)  # no device: one line, within seconds
+        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+        session = Session.create(settings.paths.sessions_dir / f"{source.replace(':', '')}-{stamp}")
+        try:
+            ItesApp(session=session, output=output, settings=settings, live_source=camera,
+                    speak=settings.tts.engine != "none").run()
+        finally:
+            camera.close()
+        return
     src = Path(source)
     if src.is_dir() and not (src / SESSION_FILE).is_file():
         raise ItesError(f"{src}: a folder that is not a session (give a video or a session)")
@@ -398,7 +410,7 @@ def _quiet_native_logs() -> None:
     os.environ.setdefault("GLOG_minloglevel", "2")
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
-    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # FFmpeg's own chatter off stderr
 
 
 def main() -> None:

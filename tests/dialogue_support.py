@@ -159,3 +159,38 @@ def shared_demos(demos_dir: Path, tmp_path_factory) -> Demos:
     if demos_dir not in _DEMOS:
         _DEMOS[demos_dir] = Demos(demos_dir, tmp_path_factory.mktemp("dialogue-demos"))
     return _DEMOS[demos_dir]
+
+
+def trim_recording(src: Path, dest: Path, seconds: float) -> Path:
+    """The first `seconds` of a recording (video and its audio), re-encoded as webm: a real
+    demonstration short enough for stage 1 to run inside a test in a few seconds."""
+    import av
+
+    with av.open(str(src)) as inp, av.open(str(dest), "w") as out:
+        vin = inp.streams.video[0]
+        ain = inp.streams.audio[0]
+        vout = out.add_stream("libvpx", rate=round(float(vin.average_rate or 30)))
+        vout.width, vout.height, vout.pix_fmt = vin.width, vin.height, "yuv420p"
+        vout.bit_rate = 1_500_000
+        vout.options = {"deadline": "realtime", "cpu-used": "8"}
+        aout = out.add_stream("libopus", rate=48000)
+        aout.layout = "mono"
+        resampler = av.AudioResampler(format="s16", layout="mono", rate=48000)
+        for frame in inp.decode(vin):
+            if frame.time is not None and frame.time >= seconds:
+                break
+            for packet in vout.encode(frame.reformat(format="yuv420p")):
+                out.mux(packet)
+        for packet in vout.encode(None):
+            out.mux(packet)
+        inp.seek(0)
+        for frame in inp.decode(ain):
+            if frame.time is not None and frame.time >= seconds:
+                break
+            for chunk in resampler.resample(frame):
+                chunk.pts = None
+                for packet in aout.encode(chunk):
+                    out.mux(packet)
+        for packet in aout.encode(None):
+            out.mux(packet)
+    return dest

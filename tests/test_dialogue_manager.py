@@ -293,9 +293,15 @@ def test_live_stop_and_go_protocol(session):
     out = m.handle(HandStopped(t_s=4.0))
     assert isinstance(out[-1], Listen) and out[-1].purpose == "instruction"
     out = m.handle(SegmentTranscribed(2, "Grasp the spam."))
-    assert out[0].text == 'Step 2: "Grasp the spam."'
+    assert not [a for a in out if isinstance(a, Say)]  # said back already ("Got it: ...")
+    out = m.handle(SegmentTranscribed(3, "Pick up the spam."))
+    assert out[0].text == 'Step 3: "Pick up the spam."'
     out = m.handle(StepEncoded(2, "GRASP", 0.99))
     assert out[0].text == "Step 2 is grasping."
+    out = m.handle(UtteranceHeard("Grasp the shoes."))  # no question open: still a step
+    assert isinstance(out[0], NoteInstruction)
+    out = m.handle(UtteranceHeard("undo"))
+    assert not any(isinstance(a, NoteInstruction) for a in out)
     out = m.handle(UtteranceHeard("that's all"))
     assert m.phase == "review" and m.question.kind == "ignore"
 
@@ -377,3 +383,12 @@ def test_talk_in_a_kept_segment_is_asked_about(tmp_path):
     h.say("holding")
     assert session.segment(2).task == "STG6"
     assert h.question.kind == "save" and "3 steps" in h.question.text
+
+
+def test_a_reopened_session_does_not_ask_answered_questions_again(session):
+    h = Harness(session, confirm_below=1.01)
+    for _ in range(4):
+        h.say("yes")  # three proposals, then "yes, segment 2 is grasping"
+    assert h.question.kind == "task_unsure" and h.question.segment == 3
+    again = Harness(type(session).open(session.root), confirm_below=1.01)
+    assert again.question.kind == "task_unsure" and again.question.segment == 3

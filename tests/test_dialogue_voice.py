@@ -17,7 +17,9 @@ from ites_agent import media
 from ites_agent.config import load_settings
 from ites_agent.dialogue.manager import DialogueManager
 from ites_agent.dialogue.script import Reply, read_dialogue_log, run_script
-from ites_agent.dialogue.voice import ArraySource, Recognizers, TurnListener, VoiceDriver
+from ites_agent.dialogue.voice import Recognizers, RecordedMicrophone, VoiceDriver, cut_reply
+from ites_agent.speech.listening import HalfDuplex
+from ites_agent.speech.speakers.none import NoneSpeaker
 
 pytestmark = pytest.mark.slow
 
@@ -99,39 +101,41 @@ def test_recorded_speech_gives_the_same_result_as_typing(tmp_path, wavs, setting
     assert heard[0]["source"].endswith("reply_0.wav")
 
 
-def test_turn_listener_cuts_one_reply_from_a_stream(speaker):
-    stream = np.concatenate([spoken(speaker, "yes"), np.zeros(16000, np.float32),
-                             spoken(speaker, "undo")])
-    listener = TurnListener(ArraySource(stream), stop_s=0.6)
-    first, second = listener.listen(), listener.listen()
-    assert first is not None and second is not None
-    assert 0.2 < len(first.samples) / 16000 < 1.6
-    assert second.speech_end_s > 1.0
-    assert listener.listen() is None  # the stream has ended
+def test_a_recorded_reply_is_cut_like_a_live_turn(speaker, settings):
+    reply = cut_reply(spoken(speaker, "undo"), settings)
+    assert 0.2 < len(reply) / 16000 < 1.5  # the half seconds of silence around it are gone
+    assert cut_reply(np.zeros(16000, np.float32), settings).size == 0
 
 
 def test_voice_driver_holds_a_whole_dialogue(tmp_path, speaker, settings, recognizers):
     session = make_session(tmp_path / "voice", [(None, "ignore"), ("Grasp the spam.", None),
                                                 ("Release the spam.", None)])
-    stream = np.concatenate([spoken(speaker, t) for t in ["undo", "yes", "yes"]])
-    spoken_lines: list[str] = []
+    gap = np.zeros(8000, np.float32)
+    mic = RecordedMicrophone(np.concatenate([spoken(speaker, "undo"), gap,
+                                             spoken(speaker, "yes"), gap,
+                                             spoken(speaker, "yes")]))
+    lines: list[str] = []
     driver = VoiceDriver(
-        DialogueManager(session, output=tmp_path / "voice.json"), speaker,
-        TurnListener(ArraySource(stream)), recognizers, RealRecognitionExecutor(session),
-        on_turn=lambda who, text: spoken_lines.append(f"{who}: {text}"))
+        DialogueManager(session, output=tmp_path / "voice.json"),
+        HalfDuplex(mic, speaker, settings=settings), recognizers,
+        RealRecognitionExecutor(session), on_turn=lambda who, text: lines.append(f"{who}: {text}"))
     result = driver.run()
     assert result.code == 0 and (tmp_path / "voice.json").is_file()
     assert [s.state for s in session.state.segments] == ["ignored", "kept", "kept"]
-    assert "user: undo" in spoken_lines and "agent: There is nothing to undo." in spoken_lines
-    assert len(driver.latencies) == 3 and all(t >= 0 for t in driver.latencies)
+    assert "user: undo" in lines and "agent: There is nothing to undo." in lines
+    assert mic.gate is not None  # the duplex gated this microphone while the agent spoke
+    assert len(driver.latencies) == 3
+    assert all(settings.asr.end_of_turn_s <= t for t in driver.latencies)
 
 
 def test_silence_is_not_heard_as_a_reply(speaker, recognizers, settings, tmp_path):
     session = make_session(tmp_path / "quiet")
-    driver = VoiceDriver(DialogueManager(session), None,
-                         TurnListener(ArraySource(np.zeros(16000 * 3, np.float32)),
-                                      start_timeout_s=1.0),
+    quiet = settings.model_copy(deep=True)
+    quiet.asr.listen_timeout_s = 1.0
+    mic = RecordedMicrophone(np.zeros(16000 * 3, np.float32))
+    driver = VoiceDriver(DialogueManager(session), HalfDuplex(mic, NoneSpeaker(), settings=quiet),
                          recognizers, RealRecognitionExecutor(session), max_silences=2)
     result = driver.run()
     assert result.code == 3 and result.unanswered.startswith("Segment 1")
     assert session.segment(1).state == "kept"
+

@@ -25,7 +25,7 @@ def test_prompt_is_instructions_with_the_objects() -> None:
     assert "the the" not in prompt and "bowl" not in prompt  # articles cleaned, 3 objects at most
     assert len(prompt.split()) < 30
     assert all(v.capitalize() in prompt for v in CORE_VERBS)
-    assert whisper_prompt().endswith("Release the object.")
+    assert whisper_prompt() == "Move your hand here. Grasp. Pick up. Bring. Move. Place. Release."
 
 
 def test_phrase_list_has_the_catalogue_and_hints() -> None:
@@ -125,3 +125,20 @@ def test_second_pass_only_for_words_inside_the_utterance() -> None:
     assert needs_fill(inner, 3)
     last = GuardResult(kept[:1], dropped=[(W(" juice", 0.9, 0.9), "zero-length alignment")])
     assert needs_fill(last, 2)
+
+
+def test_short_filler_after_the_sentence_is_dropped() -> None:
+    prompted = [
+        W(" Put", 0.5, 0.8),
+        W(" down", 0.8, 1.0),
+        W(" the", 1.0, 1.1),
+        W(" spam.", 1.1, 1.4),
+    ]
+    result = guard_words([*prompted, W(" Yeah.", 1.4, 1.46)], [(0.4, 1.6)])
+    assert result.text == "Put down the spam."
+    kept = guard_words([*prompted, W(" No.", 1.5, 1.9)], [(0.4, 2.0)])
+    assert kept.text == "Put down the spam. No."  # said: it lasts
+    stock = guard_words([*prompted, W(" Thank", 1.5, 1.7), W(" you.", 1.7, 1.9)], [(0.4, 2.0)])
+    assert stock.text == "Put down the spam."
+    alone = guard_words([W(" Thank", 0.5, 0.7), W(" you.", 0.7, 0.9)], [(0.4, 1.0)])
+    assert alone.text == "Thank you."  # nothing before it: it is what was said

@@ -270,7 +270,6 @@ async def test_push_to_talk_without_a_microphone_says_so(tmp_path, video):
 async def test_live_teaching_events_reach_the_teach_screen(tmp_path, video):
     from ites_agent.dialogue.events import HandStopped, SegmentTranscribed
     from ites_agent.tui.app import MotionSample
-    from ites_agent.tui.widgets.motion_meter import MotionMeter
 
     heard: list[str] = []
     session = make_session(tmp_path / "session", video=video)
@@ -289,9 +288,9 @@ async def test_live_teaching_events_reach_the_teach_screen(tmp_path, video):
         assert app.screen.query_one("#meter-label").content == "motion: still"
         app.dispatch(HandStopped(t_s=3.0))
         assert app.manager.question.kind == "instruction"
-        app.dispatch(SegmentTranscribed(2, "Grasp the spam."))
+        app.dispatch(SegmentTranscribed(2, "Pick up the spam."))
         await pilot.pause()
-        assert 'Step 2: "Grasp the spam."' in [t.text for t in app.manager.turns]
+        assert 'Step 2: "Pick up the spam."' in [t.text for t in app.manager.turns]
         await pilot.press(*"that's all", "enter")
         await settle(pilot)
         assert isinstance(app.screen, ReviewScreen)

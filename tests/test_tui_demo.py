@@ -4,7 +4,7 @@ review with the real frames, and stage 2 with the real daemons behind the save k
 from __future__ import annotations
 
 import pytest
-from dialogue_support import shared_demos
+from dialogue_support import shared_demos, trim_recording
 from textual.widgets import DataTable
 
 from ites_agent import taskmodel
@@ -24,21 +24,21 @@ def demos(demos_dir, tmp_path_factory):
 
 
 async def test_teach_screen_runs_stage_1_then_opens_the_review(demos_dir, tmp_path):
-    app = ItesApp(video=demos_dir / "throw.webm", session_dir=tmp_path / "session",
-                  cursor_blink=False)
+    clip = trim_recording(demos_dir / "throw.webm", tmp_path / "throw-10s.webm", 10.0)
+    app = ItesApp(video=clip, session_dir=tmp_path / "session", cursor_blink=False)
     async with app.run_test(size=(80, 24)) as pilot:
         await pilot.pause(0.5)
         assert isinstance(app.screen, TeachScreen)
-        for _ in range(600):  # stage 1 of a 30 s recording: well under a minute
+        for _ in range(600):  # stage 1 of a 10 s recording: seconds
             if isinstance(app.screen, ReviewScreen):
                 break
             await pilot.pause(0.2)
         assert isinstance(app.screen, ReviewScreen), app.now_text()
+        await app.workers.wait_for_complete()
+        await pilot.pause()
         assert app.session.reached("transcribed")
         assert app.screen.query_one("#segments", DataTable).row_count == len(
             app.session.state.segments)
-        await app.workers.wait_for_complete()
-        await pilot.pause()
         preview = app.screen.query_one(FramePreview)
         assert all(image is not None for _, image in preview._images)
         await pilot.press("ctrl+o")
@@ -68,3 +68,28 @@ async def test_review_and_save_with_the_real_pipeline(demos, tmp_path):
         assert [r[0] for r in rows] == list(model.tasks[0].parameters)
         filled = [r for r in rows if str(r[1]) != "empty"]
         assert filled, "some parameter of the first task is filled"
+
+
+async def test_live_teaching_from_a_recording_played_as_the_camera(demos_dir, tmp_path):
+    from ites_agent.capture import make_source
+    from ites_agent.session import Session
+
+    clip = trim_recording(demos_dir / "throw.webm", tmp_path / "throw-10s.webm", 10.0)
+    session = Session.create(tmp_path / "live")
+    app = ItesApp(session=session, live_source=make_source(str(clip)), cursor_blink=False,
+                  output=tmp_path / "live.json")
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.pause(0.5)
+        assert isinstance(app.screen, TeachScreen)
+        for _ in range(600):
+            if isinstance(app.screen, ReviewScreen) and app._teaching is None:
+                break
+            await pilot.pause(0.2)
+        assert isinstance(app.screen, ReviewScreen), app.now_text()
+        await app.workers.wait_for_complete()
+        await pilot.pause()
+        assert len(app.session.state.segments) >= 2
+        said = [t.text for t in app.manager.turns if t.speaker == "agent"]
+        assert any("Pause your hand" in t for t in said)  # the live protocol was explained
+        assert any(t.startswith("Got it") for t in said)  # each instruction said back
+        assert app.manager.question is not None  # the review asks its first question

@@ -75,6 +75,9 @@ _NOT_OBJECTS = frozenset({"hand", "previous", "next", "same", "other", "left", "
 
 _KEEP = re.compile(r"\b(keep|bring back|restore|put back|include)\b")
 
+#: Where the acknowledged questions live in the session (`SessionState.extra`).
+ACKS_KEY = "dialogue_acknowledged"
+
 #: Tasks recognized with less confidence than this are read back as a question.
 CONFIRM_BELOW = 0.7
 
@@ -219,11 +222,15 @@ class DialogueManager:
         self.warnings: list[str] = list(session.state.extra.get("sequence_warnings", []))
         self._stale = True
         self._told_tasks = False
-        self._acks: set[str] = set()
+        self._acks: set[str] = set(session.state.extra.get(ACKS_KEY, []))
+        """Questions answered "leave it as it is"; kept in the session, so a reopened session
+        does not ask them again."""
         self._which: int | None = None
         self._what_change = False
         self._history: list[_Mark] = []
         self._live_step = 0
+        self._acknowledged: set[str] = set()
+        """Live instructions already said back ("Got it: ..."), not to be read back twice."""
 
     # -- the one entry point ---------------------------------------------------------------
 
@@ -460,7 +467,9 @@ class DialogueManager:
         )
         if event.via == "speech" and cmd.new_text:
             cmd = replace(cmd, new_text=without_short_tail(cmd.new_text))
-        if self.phase == "live" and self.question and self.question.kind == "instruction":
+        if self.phase == "live":
+            # while teaching live, what is said is the next step's instruction, unless it is
+            # one of the few commands that make sense mid-demonstration
             if cmd.intent in ("UNDO", "REDO", "HELP"):
                 return self._command(cmd)
             return self._live_instruction(event)
@@ -553,6 +562,7 @@ class DialogueManager:
             self._mark(f"your answer about {f'segment {n}' if n else 'the warning'}")
             if yes:
                 self._acks.add(q.token)
+                self._save_acks()
                 return [self._say("done_ack"), *self._next()]
             if q.kind == "warning":
                 self._what_change = True
@@ -569,6 +579,7 @@ class DialogueManager:
             if seg is not None:
                 token = f"{seg.index}:{seg.task}:{seg.transcript}"
                 self._acks.update({"unknown:" + token, "unsure:" + token, "none:" + token})
+                self._save_acks()
             return [self._say("done_ack"), *self._next()]
         if q.kind in ("save", "what_change"):
             if yes:
@@ -577,6 +588,10 @@ class DialogueManager:
             self._what_change = True
             return self._next()
         return self._reask()
+
+    def _save_acks(self) -> None:
+        self.session.state.extra[ACKS_KEY] = sorted(self._acks)
+        self.session.save()
 
     def _dismiss(self, n: int | None) -> list[Action]:
         assert n is not None
@@ -669,6 +684,7 @@ class DialogueManager:
             while len(self.session.state.decisions) > mark.decisions:
                 self.session.undo()
             self._acks = set(mark.acks)
+            self._save_acks()
             self._which, self._what_change = mark.which, mark.what_change
             what = mark.what
         else:
@@ -715,16 +731,20 @@ class DialogueManager:
 
     def _live_instruction(self, event: UtteranceHeard) -> list[Action]:
         self._live_step += 1
+        self._acknowledged.add(_norm(event.text))
         say = self._say("got_instruction", text=_end(event.text))
         self.question = None
         return [NoteInstruction(event.text.strip(), event.confidence), say]
 
     def _segment_transcribed(self, event: SegmentTranscribed) -> list[Action]:
-        if event.text and event.text.strip():
-            say = self._say("readback_step", n=event.index, text=_end(event.text))
-        else:
-            say = self._say("readback_step_silent", n=event.index)
-        return [say, Save("segment"), Show("teach", event.index)]
+        """A segment was cut: read its instruction back, unless it was just acknowledged
+        (said back as "Got it") or is not known yet (the live driver sends the segment again
+        when its recognizer answers; a segment that stays silent is asked about in review)."""
+        out: list[Action] = [Save("segment"), Show("teach", event.index)]
+        text = (event.text or "").strip()
+        if text and _norm(text) not in self._acknowledged:
+            out.insert(0, self._say("readback_step", n=event.index, text=_end(text)))
+        return out
 
     def _step_encoded(self, event: StepEncoded) -> list[Action]:
         self._stale = True

@@ -66,7 +66,6 @@ FIELDS: dict[str, frozenset[str]] = {
         "prompt_step": "",
         "got_instruction": "text",
         "readback_step": "n text",
-        "readback_step_silent": "n",
         "readback_task": "n task",
         "redo_live": "",
         "live_finished": "",

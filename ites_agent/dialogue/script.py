@@ -219,7 +219,7 @@ class ScriptedAnswers:
         from ites_agent import media
         from ites_agent.dialogue.voice import cut_reply
 
-        speech = cut_reply(media.read_audio(wav, 16000))
+        speech = cut_reply(media.read_audio(wav, 16000), self.settings)
         if not speech.size:
             return UtteranceHeard("", confidence=0.0, via="speech", source=str(wav))
         return replace(self.recognizers.hear(speech, listen), source=str(wav))

@@ -1,16 +1,16 @@
 """The hands-free voice driver: the agent speaks each question and hears each answer.
 
-Pieces, each small and replaceable:
-- `TurnListener` cuts one reply out of a stream of microphone chunks with the streaming voice
-  activity detector (speech must start within `start_timeout_s`; the turn ends after
-  `stop_s` of silence). The app's push-to-talk key uses it too.
-- `MicrophoneSource` reads 16 kHz chunks from the speech package's microphone; `drain()`
-  drops what was captured while the agent was speaking. That is the gate that keeps the
-  agent's own voice from being heard as the user: speaking and listening take turns, and the
-  audio captured during speech is thrown away before listening starts.
-- `VoiceDriver` runs the manager with `script.drive`: a `Say` is spoken by the configured
-  speaker, a `Listen` is answered by the listener and the configured recognizer for its
-  purpose (`command` for replies, `instruction` for steps), jobs run inline.
+The turn-taking itself is the speech package's (`ites_agent.speech.listening`): `HalfDuplex`
+speaks with the microphone gated (closed while the agent's voice plays and for
+`asr.echo_tail_s` after it, so the agent never hears itself as the user) and then listens for
+one turn, which voice activity ends after `asr.end_of_turn_s` of silence. This module adds what
+the dialogue decides:
+- `Recognizers`: which recognizer hears a reply (the question's purpose; a command grammar
+  with a fallback to the instruction recognizer for free-text corrections);
+- `VoiceDriver`: the manager run with `script.drive`, every `Say` spoken, every `Listen`
+  answered by voice, jobs inline; it records how long each answer took to start;
+- `RecordedMicrophone`: a recording played as the microphone (tests, benchmarks, replaying a
+  session's replies), and `cut_reply` for the scripted runner's WAV replies.
 
 Typed answers work beside it in the app; this driver is for teaching with the hands busy.
 """
@@ -18,9 +18,8 @@ Typed answers work beside it in the app; this driver is for teaching with the ha
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Any, Protocol
+from collections.abc import Callable, Iterator
+from typing import Any
 
 import numpy as np
 
@@ -32,142 +31,51 @@ from ites_agent.dialogue.script import RunResult, drive
 
 RATE = 16000
 
-
-class ChunkSource(Protocol):
-    """Something that yields audio chunks (a microphone, or a recording played back)."""
-
-    sample_rate: int
-
-    def read(self) -> np.ndarray | None:
-        """The next chunk (mono float32); None when the stream has ended."""
-
-    def drain(self) -> None:
-        """Drop everything captured so far (called after the agent has spoken)."""
+#: Reply intents a command grammar can say in full: no free text follows them.
+_CLOSED_INTENTS = frozenset({"CONFIRM", "REJECT", "IGNORE", "MERGE", "UNDO", "HELP", "REDO"})
 
 
-@dataclass
-class ArraySource:
-    """A recording played as a stream of chunks, optionally in real time (tests, benchmarks)."""
+class RecordedMicrophone:
+    """A recording played as a microphone: `chunks()` goes on where the last turn stopped.
 
-    samples: np.ndarray
-    sample_rate: int = RATE
-    chunk_s: float = 0.032
-    realtime: bool = False
-    position: int = 0
+    Like `speech.microphone.Microphone` it has a `gate` (set by `HalfDuplex`), `drain()` and
+    16 kHz `chunks()`; while the gate is closed the recording does not advance, as a live
+    microphone's audio is dropped while the agent speaks.
+    """
 
-    def read(self) -> np.ndarray | None:
-        """The next chunk, or None at the end."""
-        if self.position >= len(self.samples):
-            return None
-        n = int(self.chunk_s * self.sample_rate)
-        chunk = self.samples[self.position:self.position + n]
-        self.position += n
-        if self.realtime:
-            time.sleep(len(chunk) / self.sample_rate)
-        return np.asarray(chunk, dtype=np.float32)
+    def __init__(self, samples: np.ndarray, sample_rate: int = RATE, chunk_s: float = 0.032,
+                 realtime: bool = False) -> None:
+        from ites_agent.speech.vad import to_vad_rate
+
+        self.samples = to_vad_rate(np.asarray(samples, dtype=np.float32), sample_rate)
+        self.rate = RATE
+        self.chunk = max(1, int(chunk_s * RATE))
+        self.realtime = realtime
+        self.position = 0
+        self.gate = None
+
+    def chunks(self, timeout_s: float = 1.0) -> Iterator[np.ndarray]:
+        """The rest of the recording, chunk by chunk (ends with the recording)."""
+        while self.position < len(self.samples):
+            chunk = self.samples[self.position:self.position + self.chunk]
+            self.position += len(chunk)
+            if self.realtime:
+                time.sleep(len(chunk) / RATE)
+            yield chunk
 
     def drain(self) -> None:
         """A recording holds no echo of the agent: nothing to drop."""
 
 
-class MicrophoneSource:
-    """The configured microphone (`ites_agent.speech.microphone`) as a chunk source at 16 kHz.
+def cut_reply(samples: np.ndarray, settings: Settings | None = None) -> np.ndarray:
+    """The spoken part of a recorded reply, cut as live listening cuts a turn (so a recording
+    with silence around it is heard as the microphone would hear it)."""
+    from ites_agent.speech.listening import chunked, listen
 
-    Opening it raises a one-line `DeviceNotFound` / `EngineUnavailable` when there is none.
-    """
-
-    sample_rate = RATE
-
-    def __init__(self, settings: Settings | None = None) -> None:
-        from ites_agent.speech.microphone import Microphone
-
-        self._mic = Microphone.from_settings(settings or get_settings())
-        self._mic.__enter__()
-        self._chunks = self._mic.chunks()
-
-    def read(self) -> np.ndarray | None:
-        """The next 16 kHz chunk (blocks until it arrives)."""
-        return next(self._chunks, None)
-
-    def drain(self) -> None:
-        """Drop what was captured while the agent spoke."""
-        self._mic.drain()
-
-    def close(self) -> None:
-        """Stop the input stream."""
-        self._mic.__exit__(None, None, None)
-
-
-@dataclass
-class Heard:
-    """One reply cut from the stream: 16 kHz samples and when speech stopped (stream time)."""
-
-    samples: np.ndarray
-    speech_end_s: float
-    detected_s: float = 0.0
-    """Stream time when the end of the turn was detected (speech end + the stop duration)."""
-    detected_at: float = field(default_factory=time.perf_counter)
-    """perf_counter() when the end of the turn was detected."""
-
-
-class TurnListener:
-    """Cut one utterance from a chunk stream: from speech start to `stop_s` of silence."""
-
-    def __init__(self, source: ChunkSource, stop_s: float = 0.6, start_timeout_s: float = 10.0,
-                 max_s: float = 20.0, preroll_s: float = 0.3, vad: Any = None) -> None:
-        self.source = source
-        self.stop_s = stop_s
-        self.start_timeout_s = start_timeout_s
-        self.max_s = max_s
-        self.preroll_s = preroll_s
-        self._vad = vad
-
-    def _make_vad(self):
-        from ites_agent.speech.vad import StreamingVad
-
-        if self._vad is None:
-            self._vad = StreamingVad(RATE, stop_s=self.stop_s)
-        self._vad.reset()
-        return self._vad
-
-    def listen(self) -> Heard | None:
-        """The next reply, or None when nobody spoke in time (or the stream ended)."""
-        from ites_agent.speech.vad import SpeechStarted, SpeechStopped, to_vad_rate
-
-        vad = self._make_vad()
-        audio: list[np.ndarray] = []
-        total = 0
-        start: float | None = None
-        while True:
-            chunk = self.source.read()
-            if chunk is None:
-                break
-            x = to_vad_rate(chunk, self.source.sample_rate)
-            audio.append(x)
-            total += len(x)
-            for event in vad.push(x):
-                if isinstance(event, SpeechStarted) and start is None:
-                    start = event.t
-                elif isinstance(event, SpeechStopped) and start is not None:
-                    return Heard(self._cut(audio, start, event.t), event.t, total / RATE)
-            now = total / RATE
-            if start is None and now > self.start_timeout_s:
-                return None
-            if start is not None and now - start > self.max_s:
-                return Heard(self._cut(audio, start, now), now, now)
-        if start is not None:
-            return Heard(self._cut(audio, start, total / RATE), total / RATE, total / RATE)
-        return None
-
-    def _cut(self, audio: list[np.ndarray], start: float, end: float) -> np.ndarray:
-        x = np.concatenate(audio)
-        a = max(0, int((start - self.preroll_s) * RATE))
-        b = min(len(x), int((end + 0.15) * RATE))
-        return x[a:b]
-
-
-#: Reply intents a command grammar can say in full: no free text follows them.
-_CLOSED_INTENTS = frozenset({"CONFIRM", "REJECT", "IGNORE", "MERGE", "UNDO", "HELP", "REDO"})
+    asr = (settings or get_settings()).asr
+    turn = listen(chunked(np.asarray(samples, dtype=np.float32)), timeout_s=None,
+                  end_of_turn_s=asr.end_of_turn_s, max_turn_s=asr.max_turn_s)
+    return turn.samples if turn is not None else np.zeros(0, np.float32)
 
 
 class Recognizers:
@@ -212,60 +120,55 @@ class Recognizers:
                               via="speech", engine=result.engine)
 
 
-def cut_reply(samples: np.ndarray, sample_rate: int = RATE) -> np.ndarray:
-    """The spoken part of a recorded reply, cut by the same voice activity detector as live
-    listening (a recording with silence around it is heard as the microphone would hear it)."""
-    source = ArraySource(np.asarray(samples, dtype=np.float32), sample_rate)
-    heard = TurnListener(source, start_timeout_s=1e9).listen()
-    return heard.samples if heard is not None else np.zeros(0, np.float32)
-
-
 class VoiceDriver:
-    """Speak every `Say`, answer every `Listen` from the microphone, run jobs inline."""
+    """Speak every `Say`, answer every `Listen` by voice, run jobs inline.
+
+    `duplex` is a `speech.listening.HalfDuplex` (or anything with `say(text)` and `hear()`
+    returning an utterance with `samples`, `end_s` and `detected_s`).
+    """
 
     def __init__(
         self,
         manager: DialogueManager,
-        speaker: Any,
-        listener: TurnListener,
+        duplex: Any,
         recognizers: Recognizers,
         execute: Callable[[Action], Event],
         max_silences: int = 3,
         on_turn: Callable[[str, str], None] | None = None,
     ) -> None:
         self.manager = manager
-        self.speaker = speaker
-        self.listener = listener
+        self.duplex = duplex
         self.recognizers = recognizers
         self.execute = execute
         self.max_silences = max_silences
         self.on_turn = on_turn
         self.latencies: list[float] = []
-        """Seconds from detecting the end of each reply to the agent starting to answer."""
-        self._heard_at: float | None = None
+        """Seconds from the end of each reply's speech to the agent starting its answer: the
+        end-of-turn wait (stream time) plus the time to recognize and decide, up to the
+        moment the answer is handed to the speaker (benchmarks/dialogue.py adds synthesis)."""
+        self._pending: tuple[float, float] | None = None
         self._silences = 0
 
     def _say(self, say: Say) -> None:
-        if self._heard_at is not None:
-            self.latencies.append(time.perf_counter() - self._heard_at)
-            self._heard_at = None
         if self.on_turn:
             self.on_turn("agent", say.text)
-        if self.speaker is not None:
-            self.speaker.speak(say.text)
-        # the gate: what the microphone caught while the agent spoke is not the user
-        self.listener.source.drain()
+        if self._pending is not None:
+            wait, heard_at = self._pending
+            self._pending = None
+            self.latencies.append(wait + (time.perf_counter() - heard_at))
+        self.duplex.say(say.text)
 
     def _answer(self, listen: Listen) -> UtteranceHeard | None:
-        heard = self.listener.listen()
-        if heard is None:
+        turn = self.duplex.hear()
+        if turn is None or not len(turn.samples):
             self._silences += 1
             if self._silences >= self.max_silences:
                 return None
             return UtteranceHeard("", via="speech")
         self._silences = 0
-        event = self.recognizers.hear(heard.samples, listen)
-        self._heard_at = heard.detected_at
+        heard_at = time.perf_counter()
+        event = self.recognizers.hear(turn.samples, listen)
+        self._pending = (max(0.0, turn.detected_s - turn.end_s), heard_at)
         if self.on_turn:
             self.on_turn("user", event.text)
         return event

@@ -121,12 +121,15 @@ def whisper_prompt(hints: Sequence[str] = ()) -> str:
     and the style that follow it. On the real demonstrations this form got every verb right
     where a comma-separated verb list missed four of 21 (`benchmarks/speech.py`), at the price
     of hallucinated tails ("I'll see you in the next video.") that the guard removes. The
-    verbs cycle through up to three object names; with none known, "the object".
+    verbs cycle through up to three object names; with none known the verbs stand alone
+    ("Grasp. Pick up. ..."): a placeholder such as "the object" was copied into 13 of 21
+    transcripts in place of the real object's name.
     """
-    objects = _clean_hints(hints)[:MAX_PROMPT_OBJECTS] or ["object"]
+    objects = _clean_hints(hints)[:MAX_PROMPT_OBJECTS]
     sentences = [HAND_PHRASE.capitalize() + "."]
     for i, verb in enumerate(CORE_VERBS):
-        sentences.append(f"{verb.capitalize()} the {objects[i % len(objects)]}.")
+        target = f" the {objects[i % len(objects)]}" if objects else ""
+        sentences.append(f"{verb.capitalize()}{target}.")
     return " ".join(sentences)
 
 
@@ -157,6 +160,26 @@ SPEECH_PAD_S = 0.15
 #: At least this share of a word's span, or this many seconds of it, must lie inside speech.
 MIN_INSIDE = 0.5
 MIN_INSIDE_S = 0.08
+#: A single word after a finished sentence that is shorter than this is a hallucinated filler.
+MAX_TAIL_WORD_S = 0.15
+#: Whisper's stock endings, hallucinated after the speech; dropped when they follow a sentence.
+TRAILING_FILLERS = frozenset(
+    {
+        "you",
+        "yeah",
+        "okay",
+        "ok",
+        "so",
+        "bye",
+        "thank you",
+        "thanks",
+        "thank you very much",
+        "thank you for watching",
+        "i'm sorry",
+        "sorry",
+        "i'll see you in the next video",
+    }
+)
 
 
 @dataclass
@@ -251,6 +274,18 @@ def suspicious_words(
                 for k in span:
                     flagged.setdefault(k, "in a hallucinated sentence")
             start = end + 1
+    # After a finished sentence, a lone short word ("... spam. Yeah." with a 60 ms "Yeah": a
+    # word really said lasts longer) or one of whisper's stock endings ("You", "Thank you.")
+    # is its trailing filler; the instruction before it is complete anyway.
+    real = [k for k in range(len(words)) if normalize(words[k].text) and k not in flagged]
+    ends = [i for i, k in enumerate(real[:-1]) if _SENTENCE_END.search(words[k].text)]
+    if ends:
+        tail = real[ends[-1] + 1 :]
+        text = " ".join(t for k in tail for t in normalize(words[k].text))
+        short = len(tail) == 1 and words[tail[0]].end_s - words[tail[0]].start_s < MAX_TAIL_WORD_S
+        if short or text in TRAILING_FILLERS:
+            for k in tail:
+                flagged[k] = "filler after the sentence"
     return sorted(flagged.items())
 
 

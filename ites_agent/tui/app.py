@@ -12,6 +12,7 @@ letters on the review and task screens, ctrl+letter keys everywhere (never ctrl+
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -48,6 +49,7 @@ from ites_agent.dialogue.manager import DialogueManager, Turn
 from ites_agent.dialogue.prompts import Prompts
 from ites_agent.errors import ItesError
 from ites_agent.session import Session
+from ites_agent.speech.listening import Gate
 from ites_agent.tui.formatting import short_path
 from ites_agent.tui.screens.review_screen import ReviewScreen
 from ites_agent.tui.screens.task_screen import TaskScreen
@@ -109,6 +111,23 @@ def _default_executor(action: Action, session: Session, settings: Settings,
     return run_job(action, session, settings, progress=progress)
 
 
+class _SerialManager:
+    """The dialogue manager behind a lock: the live driver's thread and the screen both send
+    it events, one at a time."""
+
+    def __init__(self, manager: DialogueManager, lock: threading.RLock) -> None:
+        self._manager = manager
+        self._lock = lock
+
+    def handle(self, event: Event) -> list[Action]:
+        """`DialogueManager.handle`, serialized."""
+        with self._lock:
+            return self._manager.handle(event)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._manager, name)
+
+
 class ItesApp(App):
     """Teach, review and encode a demonstration."""
 
@@ -121,6 +140,7 @@ class ItesApp(App):
         Binding("ctrl+r", "show_view('review')", "review"),
         Binding("ctrl+t", "show_view('tasks')", "tasks"),
         Binding("ctrl+g", "talk", "talk"),
+        Binding("ctrl+f", "finish", "finish"),
         Binding("ctrl+q", "quit", "quit"),
     ]
 
@@ -140,6 +160,7 @@ class ItesApp(App):
         session_dir: Path | None = None,
         live: bool = False,
         on_instruction: Callable[[str, float | None], None] | None = None,
+        live_source: Any = None,
     ) -> None:
         super().__init__()
         self.session = session
@@ -154,7 +175,12 @@ class ItesApp(App):
         self.load_frames = load_frames
         self.warm = warm
         self.session_dir = Path(session_dir) if session_dir else None
-        self.live = live
+        self.live = live or live_source is not None
+        self.live_source = live_source
+        """An opened `capture` source (camera, Kinect): `capture.live.LiveTeaching` then runs
+        the stop-and-go demonstration in a worker, and the review follows in this app."""
+        self._teaching: Any = None
+        self._manager_lock = threading.RLock()
         self.on_instruction = on_instruction
         """Live teaching: called with each instruction heard (the live driver keeps it with the
         segment it cuts at the next stop)."""
@@ -169,6 +195,10 @@ class ItesApp(App):
         self._thumbs: dict[int, np.ndarray] = {}
         self._model_cache: tuple[str, float, Any] | None = None
         self._speaker: Any = None
+        self._speaking = threading.Lock()
+        self._recognizers: Any = None
+        self.gate = Gate()
+        """Closed while the agent speaks: push-to-talk audio of that time is dropped."""
         self._log = None
 
     # -- start -----------------------------------------------------------------------------
@@ -218,7 +248,10 @@ class ItesApp(App):
             self.load_thumbnails()
         if self.warm:
             self.warm_up()
-        self.dispatch(Started(live=self.live))
+        if self.live_source is not None:
+            self.run_live()  # the live driver starts the dialogue from its own thread
+        else:
+            self.dispatch(Started(live=self.live))
 
     @work(thread=True, exclusive=True, group="warm")
     def warm_up(self) -> None:
@@ -236,7 +269,64 @@ class ItesApp(App):
         """Hand one event to the manager and carry out what it answers."""
         if self.manager is None:
             return
-        self.perform(self.manager.handle(event))
+        with self._manager_lock:  # the live driver's thread talks to the manager too
+            actions = self.manager.handle(event)
+        self.perform(actions)
+
+    # -- live teaching -----------------------------------------------------------------------
+
+    @work(thread=True, exclusive=True, group="live")
+    def run_live(self) -> None:
+        """The stop-and-go demonstration from the live source; the review follows here."""
+        from ites_agent.capture.live import LiveTeaching
+        from ites_agent.dialogue.voice import make_speaker_or_none
+
+        try:
+            speaker = make_speaker_or_none(self.settings) if self.speak_enabled else None
+            self._teaching = LiveTeaching(
+                self.live_source, self.session, manager=_SerialManager(self.manager,
+                                                                      self._manager_lock),
+                speaker=speaker, settings=self.settings,
+                on_action=lambda action: self.call_from_thread(self._live_action, action),
+                on_event=lambda event: self.call_from_thread(self._live_event, event))
+            result = self._teaching.run()
+        except ItesError as exc:
+            self.call_from_thread(self.notify, str(exc), severity="error", timeout=30)
+            return
+        finally:
+            self._teaching = None
+        self.call_from_thread(self.perform, list(result.pending))
+
+    def _live_action(self, action: Action) -> None:
+        """What the live driver carried out, shown here (it speaks and listens itself)."""
+        if isinstance(action, Show) and action.view != self._view:
+            self._view = action.view
+            self.switch_mode(action.view)
+        if isinstance(action, Listen):
+            self.listening = action
+        if self._log is not None and self.manager is not None:
+            self._log.write_new(self.manager.turns)
+        self.sync_screen()
+
+    def _live_event(self, event: Any) -> None:
+        """The hand stopped or moves again: the meter says so."""
+        from ites_agent.tui.widgets.motion_meter import MotionMeter
+
+        kind = type(event).__name__
+        if kind in ("StopSeen", "MoveSeen") and isinstance(self.screen, TeachScreen):
+            self.screen.query_one(MotionMeter).set_state(
+                "still" if kind == "StopSeen" else "moving")
+
+    def check_action(self, action: str, parameters: tuple[object, ...]) -> bool | None:
+        """ctrl+f (end the demonstration) exists only while a live demonstration runs."""
+        if action == "finish":
+            return self._teaching is not None
+        return True
+
+    def action_finish(self) -> None:
+        """End the live demonstration (ctrl+f) and go on to the review."""
+        if self._teaching is not None:
+            self._teaching.finish()
 
     def perform(self, actions: list[Action]) -> None:
         """Carry out the manager's actions, then redraw."""
@@ -270,9 +360,16 @@ class ItesApp(App):
         self.sync_screen()
 
     def reply(self, text: str) -> None:
-        """A typed answer."""
-        if text.strip():
-            self.dispatch(UtteranceHeard(text, confidence=1.0, via="typed"))
+        """A typed answer (during live teaching "that's all" ends the demonstration)."""
+        if not text.strip():
+            return
+        if self._teaching is not None and self.manager is not None:
+            from ites_agent.dialogue.manager import _norm
+
+            if _norm(text) in {_norm(f) for f in self.manager.prompts.finish_phrases}:
+                self._teaching.finish()
+                return
+        self.dispatch(UtteranceHeard(text, confidence=1.0, via="typed"))
 
     def press_command(self, key: str, segment: int | None) -> None:
         """A command key on the review screen, acting on `segment`."""
@@ -351,7 +448,12 @@ class ItesApp(App):
             if self._speaker is None:
                 self._speaker = make_speaker_or_none(self.settings) or False
             if self._speaker:
-                self._speaker.speak(text)
+                with self._speaking:  # one utterance at a time, the microphone closed
+                    self.gate.close()
+                    try:
+                        self._speaker.speak(text)
+                    finally:
+                        self.gate.open(after_s=self.settings.asr.echo_tail_s)
         except ItesError as exc:
             self.speak_enabled = False
             self.call_from_thread(self.notify, f"voice off: {exc}", severity="warning")
@@ -366,19 +468,23 @@ class ItesApp(App):
 
     @work(thread=True, exclusive=True, group="talk")
     def listen_once(self, listen: Listen) -> None:
-        """One spoken reply: microphone, end of turn by voice activity, recognizer."""
-        from ites_agent.dialogue.voice import MicrophoneSource, Recognizers, TurnListener
+        """One spoken reply: the microphone (gated while the agent speaks), the end of the
+        turn by voice activity, the recognizer for the question's purpose."""
+        from ites_agent.dialogue.voice import Recognizers
+        from ites_agent.speech.listening import listen as listen_turn
+        from ites_agent.speech.microphone import Microphone
 
+        asr = self.settings.asr
         try:
-            mic = MicrophoneSource(self.settings)
-            try:
-                heard = TurnListener(mic).listen()
-            finally:
-                mic.close()
-            if heard is None:
+            with Microphone.from_settings(self.settings, gate=self.gate) as mic:
+                turn = listen_turn(mic.chunks(), timeout_s=asr.listen_timeout_s,
+                                   end_of_turn_s=asr.end_of_turn_s, max_turn_s=asr.max_turn_s)
+            if turn is None:
                 self.post_message(Heard(None, "I did not hear anything"))
                 return
-            event = Recognizers(self.settings).hear(heard.samples, listen)
+            if self._recognizers is None:
+                self._recognizers = Recognizers(self.settings)
+            event = self._recognizers.hear(turn.samples, listen)
         except ItesError as exc:
             self.post_message(Heard(None, str(exc)))
             return

@@ -151,7 +151,9 @@ class WhisperRecognizer:
 
     # -- decoding --------------------------------------------------------------------------
 
-    def decode(self, clip: np.ndarray, prompt: str | None) -> Decoding:
+    def decode(
+        self, clip: np.ndarray, prompt: str | None, speech_s: float | None = None
+    ) -> Decoding:
         """One pass at temperature 0 over a 16 kHz clip, with word timestamps."""
         duration = len(clip) / ASR_RATE
         segments, _info = self.model.transcribe(
@@ -163,7 +165,9 @@ class WhisperRecognizer:
             condition_on_previous_text=False,
             word_timestamps=True,
             vad_filter=False,
-            max_new_tokens=int(10 + 6 * duration),  # ~4 words/s is fast speech
+            # About 4 words (6 tokens) a second is fast speech; a tighter budget also cuts
+            # hallucinated continuations short, which were most of the decoding time.
+            max_new_tokens=int(6 + 7 * (duration if speech_s is None else speech_s)),
         )
         words: list[Word] = []
         logprobs: list[float] = []
@@ -207,14 +211,15 @@ class WhisperRecognizer:
             command_prompt if self.purpose == "command" else whisper_prompt
         )
         prompt = make_prompt(hints) if self.biasing else None
-        first = self.decode(clip, prompt)
+        speech_s = sum(e - s for s, e in speech)
+        first = self.decode(clip, prompt, speech_s)
         words, dropped = first.words, []
         plain: Decoding | None = None
         passes = 1
         if self.guard:
             result = guard_words(first.words, clip_speech)
             if prompt is not None and needs_fill(result, len(first.words)):
-                plain = self.decode(clip, None)
+                plain = self.decode(clip, None, speech_s)
                 passes = 2
                 result = guard_words(first.words, clip_speech, plain.words)
             words = result.words

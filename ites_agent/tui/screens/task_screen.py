@@ -10,7 +10,7 @@ from textual.binding import Binding
 from textual.screen import Screen
 from textual.widgets import DataTable, Static
 
-from ites_agent.taskmodel import TaskModel
+from ites_agent.taskmodel import TASKS, TaskModel
 from ites_agent.tui.formatting import short_path
 from ites_agent.tui.screens.confirm_modal import ConfirmModal
 from ites_agent.tui.widgets.key_bar import KeyBar
@@ -99,7 +99,18 @@ class TaskScreen(Screen):
         params.clear()
         model: TaskModel | None = getattr(self, "_model", None)
         tasks = self.query_one("#tasks", DataTable)
-        if model is None or not model.tasks or tasks.row_count == 0:
+        if tasks.row_count == 0:
+            return
+        if model is None or not model.tasks:  # before stage 2: what will be extracted
+            kept = self.app.session.kept_segments() if self.app.session else []
+            if not kept:
+                return
+            label = kept[min(tasks.cursor_row, len(kept) - 1)].task
+            if label in TASKS:
+                for name, template in TASKS[label].parameters.items():
+                    params.add_row(name, Text("-", style="dim"),
+                                   Text(f"not extracted yet ({template.description})",
+                                        style="dim"))
             return
         row = min(tasks.cursor_row, len(model.tasks) - 1)
         for name, param in model.tasks[row].parameters.items():

@@ -56,6 +56,10 @@ class MotionMeter(Widget):
         line.display = True
         self.query_one("#meter-label", Label).update(f"motion: {label}")
 
+    def set_state(self, state: str) -> None:
+        """Say "still" or "moving" when the stop detector decides (no values to draw)."""
+        self.query_one("#meter-label", Label).update(f"motion: {state}")
+
     def _redraw(self, value: float) -> None:
         state = "still" if value < self.still_below else "moving"
         self.query_one("#meter-label", Label).update(f"motion: {state}")
