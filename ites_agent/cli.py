@@ -416,6 +416,10 @@ def _quiet_native_logs() -> None:
 def main() -> None:
     """Entry point: run the app, turning user errors into one line on stderr."""
     _quiet_native_logs()
+    if len(sys.argv) > 1 and sys.argv[1] not in ("--help", "--version", "schema"):
+        from ites_agent.native_logs import filter_native_stderr
+
+        filter_native_stderr()
     try:
         app(standalone_mode=True)
     except ItesError as exc:
