@@ -279,6 +279,13 @@ class LanguageSettings(BaseModel):
     """The phrases listened for in the user's replies (confirm, merge, ignore...), as data."""
 
 
+class DialogueSettings(BaseModel):
+    """The conversation."""
+
+    confirm_below: float = 0.7
+    """Ask the user to confirm a recognized task whose confidence is below this."""
+
+
 class PathSettings(BaseModel):
     """Where files live."""
 
@@ -310,6 +317,7 @@ class Settings(BaseSettings):
     camera: CameraSettings = Field(default_factory=CameraSettings)
     capture: CaptureSettings = Field(default_factory=CaptureSettings)
     language: LanguageSettings = Field(default_factory=LanguageSettings)
+    dialogue: DialogueSettings = Field(default_factory=DialogueSettings)
     paths: PathSettings = Field(default_factory=PathSettings)
     log_level: str = "WARNING"
     """Level of the log on stderr."""

@@ -17,7 +17,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ites_agent import editing, media, pipeline, taskmodel
+from dialogue_support import shared_demos
+
+from ites_agent import media, pipeline, taskmodel
 from ites_agent.config import load_settings
 from ites_agent.errors import ItesError, MediaError
 from ites_agent.session import Session
@@ -31,24 +33,18 @@ def settings():
 
 
 @pytest.fixture(scope="session")
-def encoded(demos_dir, tmp_path_factory, settings):
-    """name -> (session, task model) for each real demonstration, encoded with --yes."""
-    out = {}
-    root = tmp_path_factory.mktemp("encoded")
-    for name in ("place", "shelf", "throw"):
-        session = pipeline.open_or_create_session(
-            demos_dir / f"{name}.webm", session_dir=root / name, settings=settings)
-        pipeline.run_stage1(session, settings)
-        editing.accept_proposals(session)
-        session.advance("reviewed")
-        path = pipeline.run_stage2(session, settings, root / f"{name}.json")
-        out[name] = (session, taskmodel.read(path))
-    return out
+def encoded(demos_dir, tmp_path_factory):
+    """name -> task model of each real demonstration as `ites encode --yes` writes it.
+
+    Shared with the dialogue tests (one stage 1 and one stage 2 per demonstration per run).
+    """
+    demos = shared_demos(demos_dir, tmp_path_factory)
+    return {name: taskmodel.read(demos.get(name).encoded) for name in ("place", "shelf", "throw")}
 
 
 @pytest.mark.parametrize("name", ["place", "shelf", "throw"])
 def test_task_sequence_equals_annotation(encoded, ground_truth, name):
-    session, model = encoded[name]
+    model = encoded[name]
     got = [t.task for t in model.tasks]
     want = [s["label"] for s in ground_truth[name]["steps"]]
     heard = [t.verbal_input for t in model.tasks]
@@ -59,7 +55,7 @@ def test_task_sequence_equals_annotation(encoded, ground_truth, name):
 def test_task_model_follows_schema_and_objects_carry(encoded, name):
     import jsonschema
 
-    session, model = encoded[name]
+    model = encoded[name]
     jsonschema.validate(model.to_json(), taskmodel.json_schema())
     objects = {t.parameters["target_object_name"].value for t in model.tasks
                if t.task in ("GRASP", "PTG11", "PTG13", "RELEASE")}

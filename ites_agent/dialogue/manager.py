@@ -78,10 +78,6 @@ _KEEP = re.compile(r"\b(keep|bring back|restore|put back|include)\b")
 #: Where the acknowledged questions live in the session (`SessionState.extra`).
 ACKS_KEY = "dialogue_acknowledged"
 
-#: Tasks recognized with less confidence than this are read back as a question.
-CONFIRM_BELOW = 0.7
-
-
 @dataclass(frozen=True)
 class Command:
     """One thing the user asked for, whether typed, spoken, keyed or built by a screen."""
@@ -203,13 +199,17 @@ class DialogueManager:
         session: Session,
         prompts: Prompts | None = None,
         output: Path | None = None,
-        confirm_below: float = CONFIRM_BELOW,
+        confirm_below: float | None = None,
         parse: Callable[[str], Any] | None = None,
         live: bool = False,
     ) -> None:
         self.session = session
         self.prompts = prompts or Prompts.load()
         self.output = Path(output) if output else None
+        if confirm_below is None:
+            from ites_agent.config import get_settings
+
+            confirm_below = get_settings().dialogue.confirm_below
         self.confirm_below = confirm_below
         self._parse = parse
         self.live = live
@@ -804,5 +804,5 @@ def _describe_decision(kind: str, args: dict[str, Any]) -> str:
     return kind
 
 
-__all__ = ["KEYMAP", "CONFIRM_BELOW", "Command", "DialogueManager", "Question", "Turn",
+__all__ = ["KEYMAP", "Command", "DialogueManager", "Question", "Turn",
            "sentence", "task_from_words", "NON_TASK_LABELS"]
