@@ -200,16 +200,25 @@ def segment_session(session: Session, settings: Settings) -> None:
 
 
 def transcribe_session(session: Session, settings: Settings, progress: Progress) -> None:
-    """Transcribe each segment's clip that has no transcript yet, saving after each one."""
+    """Transcribe each segment's clip, in two passes, saving after each clip.
+
+    Pass 1 hears every clip with the teaching vocabulary alone. The scene's object is then the
+    one the transcripts name most often (a demonstrator names it in most steps, and a
+    recognizer gets it right in some); pass 2 hears again, with that name as a hint, the clips
+    whose transcript does not contain it. The recognizer's leak guard keeps a hint out of a
+    transcript whose audio does not hold it.
+    """
     from ites_agent.speech.recognizers import make_recognizer
 
-    todo = [s for s in session.state.segments if s.transcript is None and s.audio_file]
-    if not todo:
+    extra = session.state.extra
+    clips = [s for s in session.state.segments if s.audio_file]
+    todo = [s for s in clips if s.transcript is None]
+    if not todo and extra.get("transcription_pass", 0) >= 3:
         return
     recognizer = make_recognizer(settings, purpose="instruction")
-    hints: list[str] = sorted({s.object for s in session.state.segments if s.object})
-    for n, seg in enumerate(todo, start=1):
-        progress("transcribing", n - 1, len(todo))
+
+    def hear(seg: SegmentRecord, hints: list[str], n: int, total: int, stage: str) -> None:
+        progress(stage, n, total)
         samples = media.read_audio(session.path(seg.audio_file), AUDIO_RATE)
         transcript = recognizer.transcribe(samples, AUDIO_RATE, hints=hints)
         seg.transcript = transcript.text.strip()
@@ -217,8 +226,107 @@ def transcribe_session(session: Session, settings: Settings, progress: Progress)
         seg.transcript_confidence = round(float(transcript.confidence), 4)
         session.save()
         session.log("transcribed", segment=seg.index, text=seg.transcript,
-                    engine=transcript.engine)
+                    engine=transcript.engine, hints=hints)
+
+    hints = list(extra.get("object_hints", []))
+    for n, seg in enumerate(todo):
+        hear(seg, hints, n, len(todo), "transcribing")
     progress("transcribing", len(todo), len(todo))
+    if extra.get("transcription_pass", 0) < 1:
+        extra["transcription_pass"] = 1
+        session.save()
+    if not settings.asr.domain_biasing:
+        return
+    if not hints:
+        hints = scene_objects([s.transcript for s in clips])
+        extra["object_hints"] = hints
+        session.log("scene_objects", hints=hints)
+        session.save()
+    if hints and extra.get("transcription_pass", 0) < 2:
+        again = [s for s in clips if not _mentions(s.transcript, hints)]
+        for n, seg in enumerate(again):
+            hear(seg, hints, n, len(again), f"hearing again with '{', '.join(hints)}'")
+        progress(f"hearing again with '{', '.join(hints)}'", len(again), len(again))
+    extra["transcription_pass"] = 2
+    session.save()
+    if extra.get("transcription_pass", 0) < 3:
+        rehear_out_of_sequence(session, settings, recognizer, hints)
+        extra["transcription_pass"] = 3
+        session.save()
+
+
+#: Small changes to a clip that a person would not hear but that move whisper's beam search:
+#: silence before or after, a softer level. Hearing a clip in several of them is a cheap n-best.
+_VARIANTS: tuple[tuple[str, float, float], ...] = (
+    ("lead-in", 0.3, 1.0), ("tail", -0.3, 1.0), ("softer", 0.0, 0.7),
+)
+
+
+def _variant(samples: np.ndarray, pad_s: float, gain: float) -> np.ndarray:
+    pad = np.zeros(int(abs(pad_s) * AUDIO_RATE), np.float32)
+    x = samples * np.float32(gain)
+    return np.concatenate([pad, x]) if pad_s > 0 else np.concatenate([x, pad])
+
+
+def rehear_out_of_sequence(
+    session: Session, settings: Settings, recognizer: Any, hints: list[str]
+) -> None:
+    """Hear again, in a few variants, the clips whose step the task sequence does not allow.
+
+    Why: on accented speech whisper-base flips a verb on a hair's difference in the audio
+    ("Grasp the juice" heard as "Rest the juice", a bringing before any grasp). The
+    grasp-manipulation-release sequence knows such a step is unlikely; among the variants'
+    transcripts the one heard most often that the sequence accepts replaces the original.
+    A step that stays out of sequence is left as heard, for the review to ask about.
+    """
+    from collections import Counter
+
+    from ites_agent.language.sequence import recognize_sequence
+
+    segs = [s for s in session.state.segments if s.state == "kept"]
+    texts = [s.transcript or "" for s in segs]
+    task_recognizer = _task_recognizer(settings)
+    result = recognize_sequence(texts, recognizer=task_recognizer)
+    flagged = sorted({w.step_index for w in result.warnings})
+    for i in flagged:
+        seg = segs[i]
+        if not seg.audio_file or not _has_words(seg.transcript):
+            continue
+        samples = media.read_audio(session.path(seg.audio_file), AUDIO_RATE)
+        heard = Counter(
+            recognizer.transcribe(_variant(samples, pad, gain), AUDIO_RATE, hints=hints).text.strip()
+            for _, pad, gain in _VARIANTS
+        )
+        for text, _count in heard.most_common():
+            if not _has_words(text) or text == seg.transcript:
+                continue
+            trial = recognize_sequence(texts[:i] + [text] + texts[i + 1:], task_recognizer)
+            if not any(w.step_index == i for w in trial.warnings):
+                session.log("reheard", segment=seg.index, before=seg.transcript, after=text,
+                            variants=dict(heard))
+                seg.transcript = texts[i] = text
+                session.save()
+                break
+
+
+def scene_objects(texts: list[str | None]) -> list[str]:
+    """The object the transcripts name most often (empty when none names one)."""
+    from collections import Counter
+
+    from ites_agent.language.objects import extract_object
+
+    counts: Counter[str] = Counter()
+    for text in texts:
+        if _has_words(text):
+            name, _ = extract_object(text)
+            if name:
+                counts[name.lower()] += 1
+    return [counts.most_common(1)[0][0]] if counts else []
+
+
+def _mentions(text: str | None, words: list[str]) -> bool:
+    low = (text or "").lower()
+    return any(re.search(rf"\b{re.escape(w.lower())}\b", low) for w in words)
 
 
 _SENTENCE_END = re.compile(r"[.!?]\s*$")
