@@ -20,16 +20,18 @@ from pathlib import Path
 import numpy as np
 
 WIDTH, HEIGHT, FPS = 640, 360, 30
+SAMPLE_VERSION = 2
+"""Bump when the script or the rendering changes, so a cached older sample is not reused."""
 AUDIO_RATE = 48000
 
 #: (instruction spoken in the pause, hand target after the movement, cup follows the hand?)
 SCRIPT: tuple[tuple[str, tuple[int, int], bool], ...] = (
-    ("Move your hand here.", (250, 215), False),
+    ("Move your hand here.", (330, 185), False),
     ("Grasp the red cup.", (222, 222), False),
     ("Pick up the cup.", (222, 140), True),
     ("Bring the cup over the tray.", (470, 140), True),
     ("Place the cup on the tray.", (470, 222), True),
-    ("Release the cup.", (500, 200), False),
+    ("Release the cup.", (545, 165), False),
     ("Move your hand back.", (590, 300), False),
 )
 LABELS = ("PTG12", "GRASP", "PTG11", "PTG12", "PTG13", "RELEASE", "PTG12")
@@ -172,7 +174,7 @@ def render(
 
 def ensure_sample(cache_dir: Path) -> Path:
     """The sample video, rendered on first use into `cache_dir/sample/`."""
-    out = Path(cache_dir) / "sample" / "sample_place_cup.webm"
+    out = Path(cache_dir) / "sample" / f"sample_place_cup_v{SAMPLE_VERSION}.webm"
     if not out.exists():
         render(out)
     return out
