@@ -18,7 +18,6 @@ import logging
 import re
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +26,7 @@ import numpy as np
 from ites_agent import media
 from ites_agent.config import Settings, get_settings
 from ites_agent.errors import ItesError, MediaError
+from ites_agent.perception.geometry import Intrinsics
 from ites_agent.session import Inputs, SegmentRecord, Session
 from ites_agent.taskmodel import TASKS, SegmentRef, Task, TaskModel, new_task
 
@@ -46,23 +46,10 @@ def _no_progress(stage: str, done: int, total: int) -> None:
 # inputs and the session
 
 
-@dataclass(frozen=True)
-class Intrinsics:
-    """Pinhole intrinsics of the colour camera at `width` x `height`."""
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
-
-
 def load_intrinsics(path: Path | None, settings: Settings) -> Intrinsics:
     """Intrinsics from a JSON file (`fx, fy, cx, cy, width, height`), else the settings'."""
     if path is None:
-        c = settings.camera
-        return Intrinsics(c.fx, c.fy, c.cx, c.cy, c.width, c.height)
+        return Intrinsics.from_camera(settings.camera)
     try:
         raw = json.loads(Path(path).read_text(encoding="utf-8"))
         return Intrinsics(*(float(raw[k]) for k in ("fx", "fy", "cx", "cy")),
@@ -505,7 +492,7 @@ def _skill_parameters(
             fps=fps, frame_size=size, text=seg.transcript or "", object_name=seg.object,
             object_attribute=seg.attribute,
             laterality=lat.value if lat is not None else None,
-            depth=depth, intrinsics=_daemon_intrinsics(intr), world=world,
+            depth=depth, intrinsics=intr, world=world,
         )
         params = daemons.extract_skill_parameters(ctx)
         if lat is not None:
@@ -523,14 +510,6 @@ def _skill_parameters(
             done += 1
             progress("extracting skill parameters", done, len(todo))
     return {s.index: cache.get(key(s), {}) for s in steps}
-
-
-def _daemon_intrinsics(intr: Intrinsics):
-    """Our intrinsics in the perception package's own type."""
-    from ites_agent.perception import geometry
-
-    return geometry.Intrinsics(fx=intr.fx, fy=intr.fy, cx=intr.cx, cy=intr.cy,
-                               width=intr.width, height=intr.height)
 
 
 def _param_json(value: Any) -> dict[str, Any]:
