@@ -33,7 +33,8 @@ class VideoInfo:
         return self.n_frames / self.fps if self.fps else 0.0
 
 
-def _open_capture(path: Path):
+def open_capture(path: Path):
+    """An opened cv2.VideoCapture of `path`; MediaError when it is missing or no video."""
     import cv2
 
     if not path.exists():
@@ -51,7 +52,7 @@ def probe_video(path: str | Path) -> VideoInfo:
     path = Path(path)
     import cv2
 
-    cap = _open_capture(path)
+    cap = open_capture(path)
     try:
         fps = float(cap.get(cv2.CAP_PROP_FPS)) or 30.0
         width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
@@ -75,7 +76,7 @@ def iter_frames(
     in webm is inexact; indices therefore match a full decode.
     """
     path = Path(path)
-    cap = _open_capture(path)
+    cap = open_capture(path)
     try:
         index = 0
         yielded = False

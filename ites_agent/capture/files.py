@@ -321,16 +321,10 @@ class FileSource(RecordedSource):
     def _open_media(self) -> None:
         import cv2
 
-        from ites_agent.media import has_audio, read_audio
+        from ites_agent.media import has_audio, open_capture, read_audio
 
         path = self.video
-        if not path.exists():
-            raise MediaError(path, "file not found")
-        if path.is_dir():
-            raise MediaError(path, "is a folder, not a video")
-        cap = cv2.VideoCapture(str(path))
-        if not cap.isOpened():
-            raise MediaError(path, "not a video OpenCV can decode")
+        cap = open_capture(path)
         fps = float(cap.get(cv2.CAP_PROP_FPS))
         self._fps = fps if np.isfinite(fps) and 0.0 < fps < 1000.0 else 30.0
         self._size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
