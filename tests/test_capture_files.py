@@ -85,10 +85,14 @@ def test_realtime_source_drops_frames_a_slow_reader_misses(clip):
 
 
 def test_realtime_playback_starts_at_the_first_read(clip):
-    """Opening does not start the clock: models loaded after `open()` cost no frames."""
-    src = FileSource(clip["video"], realtime=True, buffer_frames=4, use_video_audio=False)
+    """Opening does not start the clock: models loaded after `open()` cost no frames.
+
+    The buffer (30 frames) absorbs a reader's scheduling jitter, so a lost frame can only come
+    from the 1.5 s wait (45 frames) after `open()`, which is what this test is about.
+    """
+    src = FileSource(clip["video"], realtime=True, buffer_frames=30, use_video_audio=False)
     with src:
-        time.sleep(0.5)
+        time.sleep(1.5)
         frames = [p for p in src if isinstance(p, FramePacket)]
     assert len(frames) == 60 and src.dropped == 0
 
