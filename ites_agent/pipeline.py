@@ -472,7 +472,8 @@ def _skill_parameters(
     )
     depth = (load_depth(Path(session.state.inputs.depth), session.state.n_frames)
              if session.state.inputs.depth else None)
-    world = daemons.find_world_frame(video, [s.start_frame for s in steps[:3]], settings.camera)
+    world = daemons.find_world_frame(video, [s.start_frame for s in steps[:3]], settings.camera,
+                                     intrinsics=intr)
 
     laterality: dict[int, Any] = {}
     for group in _operations(steps):

@@ -64,6 +64,10 @@ async def test_review_and_save_with_the_real_pipeline(demos, tmp_path):
         assert out.read_text() == demos.get("place").encoded.read_text()
         model = taskmodel.read(out)
         params = app.screen.query_one("#params", DataTable)
+        for _ in range(50):  # the task screen fills its tables after it is shown
+            if params.row_count:
+                break
+            await pilot.pause(0.1)
         rows = [params.get_row_at(i) for i in range(params.row_count)]
         assert [r[0] for r in rows] == list(model.tasks[0].parameters)
         filled = [r for r in rows if str(r[1]) != "empty"]
