@@ -244,6 +244,10 @@ class Source(ABC):
 
     def __init__(self) -> None:
         self._opened = False
+        # Every source knows these once opened; subclasses set them in __init__ / open().
+        self._fps: float = 30.0
+        self._size: tuple[int, int] = (0, 0)
+        self._intrinsics: Intrinsics | None = None
 
     @abstractmethod
     def open(self) -> None:
@@ -262,19 +266,21 @@ class Source(ABC):
         """Release everything; safe to call twice."""
 
     @property
-    @abstractmethod
     def fps(self) -> float:
         """Nominal frame rate."""
+        return self._fps
 
     @property
-    @abstractmethod
     def frame_size(self) -> tuple[int, int]:
         """(width, height) of the colour frames."""
+        return self._size
 
     @property
-    @abstractmethod
     def intrinsics(self) -> Intrinsics:
         """Colour camera intrinsics at `frame_size`."""
+        if self._intrinsics is None:
+            raise RuntimeError("intrinsics before open()")
+        return self._intrinsics
 
     @property
     @abstractmethod

@@ -249,20 +249,6 @@ class RecordedSource(Source):
     # properties -------------------------------------------------------------------------
 
     @property
-    def fps(self) -> float:
-        return self._fps
-
-    @property
-    def frame_size(self) -> tuple[int, int]:
-        return self._size
-
-    @property
-    def intrinsics(self) -> Intrinsics:
-        if self._intrinsics is None:
-            raise RuntimeError("intrinsics before open()")
-        return self._intrinsics
-
-    @property
     def has_audio(self) -> bool:
         return self._samples is not None and len(self._samples) > 0
 

@@ -139,20 +139,6 @@ class WebcamSource(Source):
         self._opened = False
 
     @property
-    def fps(self) -> float:
-        return self._fps
-
-    @property
-    def frame_size(self) -> tuple[int, int]:
-        return self._size
-
-    @property
-    def intrinsics(self) -> Intrinsics:
-        if self._intrinsics is None:
-            raise RuntimeError("intrinsics before open()")
-        return self._intrinsics
-
-    @property
     def has_audio(self) -> bool:
         return self._mic is not None
 
