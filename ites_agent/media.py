@@ -7,7 +7,10 @@ Every failure is a `MediaError` naming the file and what is wrong with it.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import functools
+import threading
+from collections import OrderedDict
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -48,8 +51,25 @@ def open_capture(path: Path):
 
 
 def probe_video(path: str | Path) -> VideoInfo:
-    """Frame rate, frame count and size; the count is decoded, not trusted from the header."""
+    """Frame rate, frame count and size; the count is decoded, not trusted from the header.
+
+    Counting decodes the whole video, so the answer is kept per file (path, size and
+    modification time): the pipeline, the laterality vote and the marker search all ask.
+    """
     path = Path(path)
+    try:
+        stat = path.stat()
+    except OSError:
+        return _probe(path)
+    return _probe_cached(path.resolve(), stat.st_size, stat.st_mtime_ns)
+
+
+@functools.lru_cache(maxsize=16)
+def _probe_cached(path: Path, _size: int, _mtime_ns: int) -> VideoInfo:
+    return _probe(path)
+
+
+def _probe(path: Path) -> VideoInfo:
     import cv2
 
     cap = open_capture(path)
@@ -97,17 +117,138 @@ def iter_frames(
         cap.release()
 
 
-def read_frames(path: str | Path, indices: list[int]) -> dict[int, np.ndarray]:
-    """The frames at `indices` (in one sequential pass); missing indices are left out."""
-    wanted = sorted(set(int(i) for i in indices if i >= 0))
-    if not wanted:
-        return {}
-    out: dict[int, np.ndarray] = {}
-    targets = set(wanted)
-    for index, frame in iter_frames(path, 0, wanted[-1] + 1):
-        if index in targets:
-            out[index] = frame
-    return out
+def read_frames(path: str | Path, indices: Iterable[int]) -> dict[int, np.ndarray]:
+    """The BGR frames at `indices`; indices past the end are left out.
+
+    They come from the file's `FrameStore`, so a frame decoded once is not decoded again.
+    The arrays are shared and read-only: copy one before drawing on it.
+    """
+    return frame_store(path).read(indices)
+
+
+FRAME_CACHE_BYTES = 768 * 2**20
+"""Decoded frames kept per process: a 30 s demonstration at 640x360, or 10 s at 1280x720."""
+
+
+class FrameStore:
+    """The decoded frames of one video, kept for the readers that come back for them.
+
+    Why: encoding a demonstration asks for frames of one video many times (each segment's
+    boundaries and hand path, the laterality vote, the marker search, pose seeds), often from
+    two threads, and webm seeks inexactly, so every request used to decode from the first
+    frame. The store decodes forward from where it last stopped, keeping every frame it
+    decodes until `max_bytes` are held (then the least recently used go), and goes back to the
+    start only for a frame it no longer holds behind its position.
+    """
+
+    def __init__(self, path: str | Path, max_bytes: int = FRAME_CACHE_BYTES) -> None:
+        self.path = Path(path)
+        self.max_bytes = int(max_bytes)
+        self._frames: OrderedDict[int, np.ndarray] = OrderedDict()
+        self._bytes = 0
+        self._frame_bytes = 0
+        self._cap = None
+        self._position = 0
+        self._end: int | None = None
+        """Frame count, once a pass reached the end of the file."""
+        self._lock = threading.Lock()
+        self.decoded = 0
+        """Frames decoded so far (benchmarks and tests read it)."""
+
+    def read(self, indices: Iterable[int]) -> dict[int, np.ndarray]:
+        """The frames at `indices` that exist, decoding what is not held."""
+        wanted = sorted({int(i) for i in indices if int(i) >= 0})
+        with self._lock:
+            if self._end is not None:
+                wanted = [i for i in wanted if i < self._end]
+            out = {}
+            for i in wanted:
+                frame = self._frames.get(i)
+                if frame is not None:
+                    self._frames.move_to_end(i)
+                    out[i] = frame
+            missing = [i for i in wanted if i not in out]
+            if missing:
+                out.update(self._decode_through(missing))
+            return out
+
+    def close(self) -> None:
+        """Drop the frames and the open decoder."""
+        with self._lock:
+            self._release()
+            self._frames.clear()
+            self._bytes = 0
+
+    def _release(self) -> None:
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+        self._position = 0
+
+    def _decode_through(self, missing: list[int]) -> dict[int, np.ndarray]:
+        """Decode up to the last of `missing`; returns those frames (kept or not)."""
+        if self._cap is None or missing[0] < self._position:
+            self._release()
+            self._cap = open_capture(self.path)
+        targets = set(missing)
+        got: dict[int, np.ndarray] = {}
+        while self._position <= missing[-1]:
+            index = self._position
+            # frames on the way are kept while there is room; when full, or already held, they
+            # are only grabbed (decoded without the conversion to BGR)
+            wanted = index in targets or (
+                index not in self._frames and self._bytes + self._frame_bytes <= self.max_bytes
+            )
+            if wanted:
+                ok, frame = self._cap.read()
+            else:
+                ok, frame = self._cap.grab(), None
+            if not ok:
+                if index == 0:
+                    raise MediaError(self.path, "has no video frames")
+                self._end = index
+                self._release()
+                break
+            self.decoded += 1
+            self._position += 1
+            if frame is None:
+                continue
+            frame.flags.writeable = False
+            self._frame_bytes = frame.nbytes
+            if index in targets:
+                got[index] = frame
+            self._keep(index, frame)
+        return got
+
+    def _keep(self, index: int, frame: np.ndarray) -> None:
+        while self._frames and self._bytes + frame.nbytes > self.max_bytes:
+            _old, dropped = self._frames.popitem(last=False)
+            self._bytes -= dropped.nbytes
+        self._frames[index] = frame
+        self._bytes += frame.nbytes
+
+
+_stores: OrderedDict[tuple[Path, int, int], FrameStore] = OrderedDict()
+_stores_lock = threading.Lock()
+_STORES_KEPT = 2
+
+
+def frame_store(path: str | Path) -> FrameStore:
+    """The process's store for `path` (the two most recently used videos are kept)."""
+    path = Path(path)
+    try:
+        stat = path.stat()
+    except OSError:
+        raise MediaError(path, "file not found") from None
+    key = (path.resolve(), stat.st_size, stat.st_mtime_ns)
+    with _stores_lock:
+        store = _stores.get(key)
+        if store is None:
+            store = _stores[key] = FrameStore(path)
+            while len(_stores) > _STORES_KEPT:
+                _stores.popitem(last=False)[1].close()
+        _stores.move_to_end(key)
+        return store
 
 
 def has_audio(path: str | Path) -> bool:

@@ -230,7 +230,7 @@ def transcribe_session(session: Session, settings: Settings, progress: Progress)
         session.log("scene_objects", hints=hints)
         session.save()
     if hints and extra.get("transcription_pass", 0) < 2:
-        again = [s for s in clips if not _mentions(s.transcript, hints)]
+        again = [s for s in clips if _worth_hearing_again(s.transcript, hints)]
         for n, seg in enumerate(again):
             hear(seg, hints, n, len(again), f"hearing again with '{', '.join(hints)}'")
         progress(f"hearing again with '{', '.join(hints)}'", len(again), len(again))
@@ -309,6 +309,20 @@ def scene_objects(texts: list[str | None]) -> list[str]:
             if name:
                 counts[name.lower()] += 1
     return [counts.most_common(1)[0][0]] if counts else []
+
+
+def _worth_hearing_again(text: str | None, hints: list[str]) -> bool:
+    """Whether a clip's pass-1 transcript might come out better with the object as a hint.
+
+    Not when it already names the object, nor when it moves the demonstrator's hand and names
+    nothing else ("move your hand here", the approach and the retreat): there is no object in
+    such a clip for the hint to restore, and hearing it again costs a whisper pass.
+    """
+    from ites_agent.language.objects import extract_object
+
+    if _mentions(text, hints):
+        return False
+    return not (_mentions(text, ["hand", "hands"]) and extract_object(text or "")[0] is None)
 
 
 def _mentions(text: str | None, words: list[str]) -> bool:
@@ -475,11 +489,13 @@ def _skill_parameters(
     world = daemons.find_world_frame(video, [s.start_frame for s in steps[:3]], settings.camera,
                                      intrinsics=intr)
 
+    findings = daemons.Findings()
     laterality: dict[int, Any] = {}
     for group in _operations(steps):
         grasp_ends = [steps[i].end_frame for i in group if steps[i].task == "GRASP"]
         span = (steps[group[0]].start_frame, steps[group[-1]].end_frame)
-        value = daemons.determine_laterality(video, grasp_ends, span)
+        value = daemons.determine_laterality(video, grasp_ends, span,
+                                             known_hands=findings.hands)
         for i in group:
             laterality[steps[i].index] = value
 
@@ -495,7 +511,7 @@ def _skill_parameters(
             laterality=lat.value if lat is not None else None,
             depth=depth, intrinsics=intr, world=world,
         )
-        params = daemons.extract_skill_parameters(ctx)
+        params = daemons.extract_skill_parameters(ctx, findings=findings)
         if lat is not None:
             params["hand_laterality"] = lat
         return seg, {name: _param_json(v) for name, v in params.items()}

@@ -84,3 +84,12 @@ def test_inputs_checked_before_anything_is_written(tmp_path):
     with pytest.raises(MediaError, match="notes.webm"):
         pipeline.open_or_create_session(not_video, session_dir=tmp_path / "s")
     assert not (tmp_path / "s").exists()
+
+
+def test_hearing_again_skips_clips_with_the_object_or_only_the_hand():
+    hints = ["juice"]
+    assert not pipeline._worth_hearing_again("Pick up the juice.", hints)
+    assert not pipeline._worth_hearing_again("Move your hand here.", hints)
+    assert pipeline._worth_hearing_again("Move the youth.", hints)
+    assert pipeline._worth_hearing_again("Place and shoot.", hints)
+    assert pipeline._worth_hearing_again("Move your hand to the shoes.", hints)

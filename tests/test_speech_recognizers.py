@@ -66,6 +66,23 @@ def test_whisper_hears_synthesized_instruction(whisper) -> None:
     assert [w.text for w in t.words][0].lower().startswith("pick")
 
 
+def test_whisper_encodes_a_short_utterance_once_per_pass(whisper, monkeypatch) -> None:
+    """No second window over the trailing pad (where whisper hallucinates "I'm sorry")."""
+    encode = whisper.model.encode
+    calls: list[int] = []
+
+    def counted(features):
+        calls.append(1)
+        return encode(features)
+
+    monkeypatch.setattr(whisper.model, "encode", counted)
+    for text in ("Move the juice.", "Release it."):
+        calls.clear()
+        t = whisper.transcribe(spoken(text).samples, RATE, hints=["juice"])
+        assert normalize(t.text) == normalize(text)
+        assert len(calls) == whisper.last.passes
+
+
 def test_whisper_accepts_other_rates_and_int16(whisper) -> None:
     from scipy.signal import resample_poly
 

@@ -55,7 +55,7 @@ from ites_agent.perception.hands import (
 from ites_agent.perception.laterality import determine_laterality
 
 __all__ = [
-    "ParamValue", "SegmentContext", "SegmentPerception", "extract_skill_parameters",
+    "Findings", "ParamValue", "SegmentContext", "SegmentPerception", "extract_skill_parameters",
     "extract_with", "determine_laterality", "find_world_frame", "task_parameter_names",
 ]
 
@@ -138,11 +138,29 @@ class Trajectory:
     first_problem: str | None = None
 
 
+@dataclass
+class Findings:
+    """What was found in frames of one video, by frame index, shared by its segments.
+
+    Why: consecutive segments meet at a frame (one's end is the next one's start), and the
+    boundary frames are where the hands and the pose are looked for, so a cache per segment
+    ran the hand and pose models twice on each of them.
+    """
+
+    hands: dict[int, list[Hand]] = field(default_factory=dict)
+    poses: dict[int, Any] = field(default_factory=dict)
+    pose_problems: dict[int, str] = field(default_factory=dict)
+
+
 class SegmentPerception:
-    """The per-segment cache: frames, hands and poses, each computed at most once."""
+    """The per-segment cache: frames, hands and poses, each computed at most once.
+
+    Hands and poses depend on the frame alone, so they go into `findings`, which the caller may
+    share between the segments of one video.
+    """
 
     def __init__(self, ctx: SegmentContext, detector: HandDetector | None = None,
-                 pose_estimator=None) -> None:
+                 pose_estimator=None, findings: Findings | None = None) -> None:
         from ites_agent.config import get_settings
 
         self.ctx = ctx
@@ -153,11 +171,13 @@ class SegmentPerception:
         self.size = (w, h)
         self.intr = (ctx.intrinsics or Intrinsics.from_camera()).scaled_to((w, h))
         self.frames: dict[int, np.ndarray] = {}
-        self._hands: dict[int, list[Hand]] = {}
+        found = findings if findings is not None else Findings()
+        self._hands = found.hands
         self._zoomed: dict[int, list[Hand]] = {}
-        self.pose_problems: dict[int, str] = {}
+        """Hands in enlarged crops; per segment, since the crops centre on this segment's hand."""
+        self.pose_problems = found.pose_problems
         """Why poses found in a frame were refused (the first reason), for the reasons given."""
-        self._poses: dict[int, Any] = {}
+        self._poses = found.poses
         self._missing: set[int] = set()
         self.side: str | None = ctx.laterality if ctx.laterality in ("left", "right") else None
 
@@ -753,9 +773,14 @@ _TRAJECTORY_TASKS = {"GRASP", "RELEASE", "PTG11", "PTG12", "PTG13", "PTG31", "PT
 
 
 def extract_skill_parameters(ctx: SegmentContext, detector: HandDetector | None = None,
-                             pose_estimator=None) -> dict[str, ParamValue]:
-    """Every skill parameter of `ctx.task` for the segment (see the module docstring)."""
-    return extract_with(SegmentPerception(ctx, detector, pose_estimator))
+                             pose_estimator=None,
+                             findings: Findings | None = None) -> dict[str, ParamValue]:
+    """Every skill parameter of `ctx.task` for the segment (see the module docstring).
+
+    `findings`: hands and poses already found in this video's frames (shared between the
+    segments of one demonstration; see `Findings`).
+    """
+    return extract_with(SegmentPerception(ctx, detector, pose_estimator, findings))
 
 
 def extract_with(sp: SegmentPerception) -> dict[str, ParamValue]:

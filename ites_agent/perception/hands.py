@@ -220,14 +220,30 @@ def detect_zoomed(
     return resolve_sides(kept[:2])
 
 
-_default: MediaPipeHands | None = None
+class PooledHands:
+    """MediaPipe Hands for concurrent callers: each detection borrows a graph from a pool."""
+
+    name = "mediapipe"
+
+    def __init__(self, size: int | None = None) -> None:
+        from ites_agent.perception.graphs import GraphPool
+
+        self.pool: GraphPool[MediaPipeHands] = GraphPool(MediaPipeHands, size)
+
+    def detect(self, rgb: np.ndarray) -> list[Hand]:
+        """Hands in an RGB frame (see `MediaPipeHands.detect`)."""
+        with self.pool.lend() as graph:
+            return graph.detect(rgb)
+
+
+_default: PooledHands | None = None
 _default_lock = threading.Lock()
 
 
-def default_hand_detector() -> MediaPipeHands:
-    """The process's MediaPipe Hands (loaded on first use, then shared)."""
+def default_hand_detector() -> PooledHands:
+    """The process's MediaPipe Hands (graphs loaded on first use, one per concurrent caller)."""
     global _default
     with _default_lock:
         if _default is None:
-            _default = MediaPipeHands()
+            _default = PooledHands()
         return _default

@@ -159,11 +159,13 @@ def determine_laterality(
     detector: HandDetector | None = None,
     motion_samples: int = 15,
     still_offsets: Sequence[int] = (-8, -4, 4, 8),
+    known_hands: dict[int, list] | None = None,
 ):
     """The manipulating hand of one GMR operation, as a `ParamValue` ("left" / "right" / null).
 
     `grasp_end_frames`: the last frame of each GRASP segment in the operation; `operation_frames`:
     its first and last frame; `object_hint`: the object's pixel or box at the grasp, if known.
+    `known_hands`: hands already found per frame of this video; it is used and added to.
     """
     from ites_agent.media import probe_video, read_frames
     from ites_agent.perception.daemons import ParamValue
@@ -178,7 +180,11 @@ def determine_laterality(
     still = {g: [g + o for o in still_offsets if 0 <= g + o < info.n_frames] for g in grasps}
     wanted = set(motion) | set(grasps) | {f for fs in still.values() for f in fs}
     frames = read_frames(video, sorted(wanted))
-    hands = {i: det.detect(_rgb(f)) for i, f in frames.items()}
+    known = known_hands if known_hands is not None else {}
+    for i, f in frames.items():
+        if i not in known:
+            known[i] = det.detect(_rgb(f))
+    hands = {i: known[i] for i in frames}
     holder_votes = []
     for g in grasps:
         if g not in frames:

@@ -155,18 +155,39 @@ class MediaPipePose:
         return _to_pose(result, w, h, tracked=True)
 
 
-_default: MediaPipePose | None = None
+class PooledPose:
+    """MediaPipe Pose for concurrent callers: each call borrows a graph pair from a pool."""
+
+    def __init__(self, model_complexity: int = 1, size: int | None = None) -> None:
+        from ites_agent.perception.graphs import GraphPool
+
+        self.pool: GraphPool[MediaPipePose] = GraphPool(
+            lambda: MediaPipePose(model_complexity), size
+        )
+
+    def detect(self, rgb: np.ndarray) -> Pose | None:
+        """See `MediaPipePose.detect`."""
+        with self.pool.lend() as graph:
+            return graph.detect(rgb)
+
+    def track(self, seed_rgb: np.ndarray, rgb: np.ndarray) -> Pose | None:
+        """See `MediaPipePose.track`."""
+        with self.pool.lend() as graph:
+            return graph.track(seed_rgb, rgb)
+
+
+_default: PooledPose | None = None
 _default_lock = threading.Lock()
 
 
-def default_pose_estimator() -> MediaPipePose:
-    """The process's MediaPipe Pose (loaded on first use, then shared)."""
+def default_pose_estimator() -> PooledPose:
+    """The process's MediaPipe Pose (graphs loaded on first use, one per concurrent caller)."""
     global _default
     with _default_lock:
         if _default is None:
             from ites_agent.config import get_settings
 
-            _default = MediaPipePose(get_settings().perception.pose_model_complexity)
+            _default = PooledPose(get_settings().perception.pose_model_complexity)
         return _default
 
 

@@ -42,6 +42,10 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 _models: dict[tuple[str, str, int], object] = {}
+
+_END_SLACK_S = 0.3
+"""How far before the end of voice activity whisper's last word may end and still count as the
+end of the speech (word ends come out early, and silero's end comes late, by about 0.1 s)."""
 _models_lock = threading.Lock()
 
 
@@ -152,9 +156,21 @@ class WhisperRecognizer:
     # -- decoding --------------------------------------------------------------------------
 
     def decode(
-        self, clip: np.ndarray, prompt: str | None, speech_s: float | None = None
+        self,
+        clip: np.ndarray,
+        prompt: str | None,
+        speech_s: float | None = None,
+        speech_end_s: float | None = None,
     ) -> Decoding:
-        """One pass at temperature 0 over a 16 kHz clip, with word timestamps."""
+        """One pass at temperature 0 over a 16 kHz clip, with word timestamps.
+
+        With `speech_end_s` (where voice activity ends, clip time) decoding stops once the
+        words reach it. Why: whisper ends a short utterance without a closing timestamp, and
+        faster-whisper then opens a second 30 s window at the last word's end, over the
+        trailing pad alone: a second encoder pass, and a beam search that hallucinates ("I'm
+        sorry, I'm sorry") until its token budget runs out. That window held nothing to hear
+        and cost more than the first one.
+        """
         duration = len(clip) / ASR_RATE
         segments, _info = self.model.transcribe(
             clip,
@@ -177,6 +193,8 @@ class WhisperRecognizer:
             no_speech.append(seg.no_speech_prob)
             for w in seg.words or []:
                 words.append(Word(w.word, float(w.start), float(w.end), float(w.probability)))
+            if speech_end_s is not None and seg.end >= speech_end_s - _END_SLACK_S:
+                break  # the speech is covered; the generator's next window is the pad alone
         return Decoding(
             words=words,
             avg_logprob=float(np.mean(logprobs)) if logprobs else -math.inf,
@@ -212,14 +230,15 @@ class WhisperRecognizer:
         )
         prompt = make_prompt(hints) if self.biasing else None
         speech_s = sum(e - s for s, e in speech)
-        first = self.decode(clip, prompt, speech_s)
+        speech_end = clip_speech[-1][1]
+        first = self.decode(clip, prompt, speech_s, speech_end)
         words, dropped = first.words, []
         plain: Decoding | None = None
         passes = 1
         if self.guard:
             result = guard_words(first.words, clip_speech)
             if prompt is not None and needs_fill(result, len(first.words)):
-                plain = self.decode(clip, None, speech_s)
+                plain = self.decode(clip, None, speech_s, speech_end)
                 passes = 2
                 result = guard_words(first.words, clip_speech, plain.words)
             words = result.words

@@ -1,0 +1,139 @@
+"""The frame store: each frame decoded once, forward decoding, a bounded cache, exact indices."""
+
+from __future__ import annotations
+
+import threading
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from ites_agent import media
+from ites_agent.errors import MediaError
+from ites_agent.perception.graphs import GraphPool
+
+N_FRAMES = 40
+SIZE = (64, 48)
+
+
+@pytest.fixture(scope="module")
+def numbered_video(tmp_path_factory) -> Path:
+    """A video whose frame k is a flat grey of level 5 k (MJPG keeps it within a few levels)."""
+    path = tmp_path_factory.mktemp("frames") / "numbered.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, SIZE)
+    for k in range(N_FRAMES):
+        writer.write(np.full((SIZE[1], SIZE[0], 3), 5 * k, np.uint8))
+    writer.release()
+    return path
+
+
+def level(frame: np.ndarray) -> int:
+    return int(round(float(frame.mean()) / 5))
+
+
+def test_frames_come_back_at_their_index(numbered_video):
+    store = media.FrameStore(numbered_video)
+    got = store.read([30, 3, 17])
+    assert sorted(got) == [3, 17, 30]
+    assert {i: level(f) for i, f in got.items()} == {3: 3, 17: 17, 30: 30}
+
+
+def test_a_frame_is_decoded_once_and_reading_goes_forward(numbered_video):
+    store = media.FrameStore(numbered_video)
+    store.read([10])
+    assert store.decoded == 11
+    store.read([5, 10])  # held: frames on the way were kept
+    assert store.decoded == 11
+    store.read([20])  # forward from where it stopped, not from the start
+    assert store.decoded == 21
+
+
+def test_a_full_store_keeps_the_frames_asked_for_and_restarts_for_dropped_ones(numbered_video):
+    one = media.FrameStore(numbered_video).read([0])[0].nbytes
+    store = media.FrameStore(numbered_video, max_bytes=3 * one)
+    got = store.read([2, 25, 30])
+    assert {i: level(f) for i, f in got.items()} == {2: 2, 25: 25, 30: 30}
+    assert store.decoded == 31
+    store.read([35])  # forward again (31-35); the least recently used frame, 2, makes room
+    assert store.decoded == 36
+    again = store.read([2])  # no longer held, and behind: decoded again from the start
+    assert level(again[2]) == 2
+    assert store.decoded == 39
+
+
+def test_frames_past_the_end_are_left_out(numbered_video):
+    store = media.FrameStore(numbered_video)
+    assert sorted(store.read([N_FRAMES - 1, N_FRAMES, N_FRAMES + 50])) == [N_FRAMES - 1]
+    decoded = store.decoded
+    assert store.read([N_FRAMES + 3]) == {}  # the end is known now: nothing decoded
+    assert store.decoded == decoded
+
+
+def test_shared_frames_are_read_only(numbered_video):
+    frame = media.read_frames(numbered_video, [4])[4]
+    with pytest.raises(ValueError):
+        frame[0, 0, 0] = 1
+
+
+def test_one_store_per_file_and_a_clear_error_for_a_missing_one(numbered_video, tmp_path):
+    assert media.frame_store(numbered_video) is media.frame_store(numbered_video)
+    with pytest.raises(MediaError, match="nothing.avi: file not found"):
+        media.read_frames(tmp_path / "nothing.avi", [0])
+
+
+def test_a_file_that_is_no_video_names_itself(tmp_path):
+    bad = tmp_path / "bad.webm"
+    bad.write_bytes(b"not a video at all")
+    with pytest.raises(MediaError, match="bad.webm"):
+        media.read_frames(bad, [0])
+
+
+def test_probe_is_remembered_until_the_file_changes(tmp_path):
+    path = tmp_path / "v.avi"
+    for n in (5, 9):
+        writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30, SIZE)
+        for _ in range(n):
+            writer.write(np.zeros((SIZE[1], SIZE[0], 3), np.uint8))
+        writer.release()
+        assert media.probe_video(path).n_frames == n
+
+
+def test_graph_pool_lends_each_concurrent_caller_its_own_instance():
+    made: list[object] = []
+    pool = GraphPool(lambda: made.append(object()) or made[-1], size=2)
+    inside = threading.Barrier(2, timeout=5)
+    held: list[object] = []
+
+    def borrow() -> None:
+        with pool.lend() as item:
+            held.append(item)
+            inside.wait()  # both are inside at once: two instances exist
+
+    threads = [threading.Thread(target=borrow) for _ in range(2)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(made) == 2 and set(map(id, held)) == set(map(id, made))
+    with pool.lend() as again:  # reused, not made anew
+        assert again in made
+    assert pool.made == 2
+
+
+def test_graph_pool_makes_no_more_than_its_size():
+    pool = GraphPool(object, size=1)
+    order: list[str] = []
+
+    def second() -> None:
+        with pool.lend():
+            order.append("second")
+
+    with pool.lend():
+        t = threading.Thread(target=second)
+        t.start()
+        time.sleep(0.1)
+        order.append("first done")
+    t.join(timeout=5)
+    assert order == ["first done", "second"] and pool.made == 1
