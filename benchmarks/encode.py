@@ -22,21 +22,37 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parent.parent
 
 
-def run_one(video: Path, out_dir: Path) -> tuple[dict, float, float, str]:
-    """Encode in a child process; returns (task model, wall s, peak RSS MB, stderr)."""
+def run_one(video: Path, out_dir: Path) -> tuple[dict, float, float, float, dict[str, float]]:
+    """Encode in a child process; returns (task model, wall s, CPU s, peak RSS MB, stages).
+
+    `stages`: seconds from the session's creation to each stage's end, from its log.
+    """
     out = out_dir / f"{video.stem}.json"
-    before = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    session = out_dir / f"{video.stem}-session"
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     proc = subprocess.run(
         [sys.executable, "-m", "ites_agent.cli", "encode", str(video), "--yes", "-o", str(out),
-         "--session", str(out_dir / f"{video.stem}-session")],
+         "--session", str(session)],
         capture_output=True, text=True, env={**os.environ, "HF_HUB_OFFLINE": "1"},
     )
     wall = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
     if proc.returncode != 0:
         raise SystemExit(f"encode failed on {video}:\n{proc.stderr}")
-    return json.loads(out.read_text()), wall, max(peak, before) / 1024, proc.stderr
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    peak = max(after.ru_maxrss, before.ru_maxrss) / 1024
+    return json.loads(out.read_text()), wall, cpu, peak, stage_times(session / "log.jsonl")
+
+
+def stage_times(log: Path) -> dict[str, float]:
+    """Seconds (whole, as logged) from the session's creation to the end of each stage."""
+    from datetime import datetime
+
+    events = [json.loads(line) for line in log.read_text().splitlines() if line.strip()]
+    start = datetime.fromisoformat(events[0]["at"])
+    return {e["stage"]: (datetime.fromisoformat(e["at"]) - start).total_seconds()
+            for e in events if e.get("event") == "stage"}
 
 
 def main() -> int:
@@ -51,7 +67,7 @@ def main() -> int:
         for video in gt["videos"]:
             if wanted and video["name"] not in wanted:
                 continue
-            model, wall, peak_mb, stderr = run_one(args.demos / video["file"], Path(tmp))
+            model, wall, cpu, peak_mb, stages = run_one(args.demos / video["file"], Path(tmp))
             tasks = [t for t in model["task_models"] if t["_task"] != "END"]
             got = [t["_task"] for t in tasks]
             want = [s["label"] for s in video["steps"]]
@@ -68,7 +84,11 @@ def main() -> int:
                       f"{task.get('_task', '-'):7} obj={obj!s:6} | annotated "
                       f"{step.get('sentence', step.get('text'))!r} {step.get('label', '-')}")
             print(f"  wall {wall:.1f} s for {duration:.1f} s of video "
-                  f"(x{duration / wall:.2f} real time), peak RSS {peak_mb:.0f} MB")
+                  f"(x{duration / wall:.2f} real time), CPU {cpu:.1f} s, "
+                  f"peak RSS {peak_mb:.0f} MB")
+            print("  stages end at (s after the session was made): " + ", ".join(
+                f"{k} {v:.0f}" for k, v in stages.items()))
+    print(f"load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} CPUs (timings rise with it)")
     print("ALL EXACT" if all_ok else "SOME SEQUENCES WRONG")
     return 0 if all_ok else 1
 

@@ -9,7 +9,10 @@ Prints, as issue 5 asks:
   abstention rate and the accuracy on the answers given;
 - every transcript of the real demonstrations (../shared/data/demos/ground_truth.json), alone
   and through the sequence rules;
-- latency per sentence after loading, load times, model size.
+- the load time of the encoder and of a first recognition in fresh processes, and the wall
+  time of `ites recognize` (aim: under 3 s);
+- how far the ONNX encoder's embeddings are from the torch ones the classifier was trained on;
+- latency per sentence after loading, model size.
 
 Run: .venv/bin/python benchmarks/language.py   (about a minute on a quiet 2-core machine)
 """
@@ -18,6 +21,7 @@ from __future__ import annotations
 
 import json
 import os
+import subprocess
 import sys
 import time
 from collections import Counter, defaultdict
@@ -52,6 +56,68 @@ def timed(fn, *args, **kwargs):
     return out, time.perf_counter() - start
 
 
+FRESH_PHASES = {
+    "imports": "imports (cli, settings, tasks)",
+    "encoder": "MiniLM encoder load",
+    "spacy": "spaCy parser load",
+    "recognition": "first recognize_many(1 text)",
+    "total": "first recognition, all included",
+}
+_FRESH = """
+import json, sys, time
+t0 = time.perf_counter()
+import ites_agent.cli
+from ites_agent.language.tasks import TaskRecognizer
+from ites_agent.language import embedding, objects
+recognizer = TaskRecognizer.load()
+t1 = time.perf_counter(); embedding.get_embedder()
+t2 = time.perf_counter(); objects.get_nlp()
+t3 = time.perf_counter(); recognizer.recognize_many(["grasp the cup"])
+t4 = time.perf_counter()
+print(json.dumps({"imports": t1 - t0, "encoder": t2 - t1, "spacy": t3 - t2,
+                  "recognition": t4 - t3, "total": t4 - t0,
+                  "torch": "torch" in sys.modules}))
+"""
+
+
+def fresh_process_load() -> dict:
+    """Load phases of a first recognition, timed inside a new interpreter."""
+    out = subprocess.run([sys.executable, "-c", _FRESH], capture_output=True, text=True,
+                         check=True, cwd=ROOT)
+    result = json.loads(out.stdout.strip().splitlines()[-1])
+    assert not result["torch"], "a first recognition imported torch"
+    return result
+
+
+def cli_wall() -> float:
+    """Wall time of `ites recognize "grasp the cup"` in a new process, start to exit."""
+    ites = Path(sys.executable).with_name("ites")
+    start = time.perf_counter()
+    subprocess.run([str(ites), "recognize", "grasp the cup"], capture_output=True, check=True)
+    return time.perf_counter() - start
+
+
+def encoder_difference(texts: list[str], emb: np.ndarray, recognizer, ttexts, temb) -> None:
+    """Compare the ONNX embeddings with torch's (the encoder the classifier was trained on)."""
+    from ites_agent.language.encoder_export import torch_embed
+
+    (old, t_old) = timed(torch_embed, texts)
+    diff = np.abs(old - emb)
+    decimals = T.EMBEDDING_DECIMALS
+    flips = int(np.sum(np.round(old, decimals) != np.round(emb, decimals)))
+    told = torch_embed(ttexts)
+    new_pred = [task for task, _, _ in recognizer.classify(ttexts, temb)]
+    old_pred = [task for task, _, _ in recognizer.classify(ttexts, told)]
+    changed = sum(a != b for a, b in zip(new_pred, old_pred, strict=True))
+    print(f"\n## ONNX encoder vs the torch one (corpus, {len(texts)} sentences; torch took "
+          f"{t_old:.1f} s)")
+    print(f"max abs difference per component   {diff.max():.1e} (mean {diff.mean():.1e})")
+    print(f"components whose {decimals}-decimal rounding differs (training input): {flips} of "
+          f"{diff.size}")
+    print(f"test-set answers that differ        {changed} of {len(ttexts)}; max abs difference "
+          f"{np.abs(told - temb).max():.1e}")
+
+
 def main() -> None:
     from sklearn.ensemble import RandomForestClassifier
     from sklearn.model_selection import StratifiedKFold
@@ -60,17 +126,27 @@ def main() -> None:
     print("language benchmark (timings are noisy while other jobs share the 2 cores)")
 
     # ------------------------------------------------------------------ loading
+    print("\n## loading, in fresh processes (median of 3; aim: a first recognition under 3 s)")
+    fresh = [fresh_process_load() for _ in range(3)]
+    for key, name in FRESH_PHASES.items():
+        print(f"{name:34} {np.median([f[key] for f in fresh]):5.2f} s "
+              f"(runs: {', '.join(f'{f[key]:.2f}' for f in fresh)})")
+    walls = [cli_wall() for _ in range(3)]
+    label = '`ites recognize "grasp the cup"`'
+    print(f"{label:34} {np.median(walls):5.2f} s wall "
+          f"(runs: {', '.join(f'{w:.2f}' for w in walls)}; load average {os.getloadavg()[0]:.2f})")
     model_path = Path(settings.language.model_file)
     recognizer, t_file = timed(T.TaskRecognizer.load, model_path)
     from ites_agent.language import embedding, objects
 
     _, t_embedder = timed(embedding.get_embedder)
     _, t_spacy = timed(objects.get_nlp)
-    print("\n## loading")
+    print("in this process:")
     print(f"model file          {model_path.name}: {model_path.stat().st_size / 1024:.0f} KiB, "
           f"{len(recognizer.vocabulary)} word features, loads in {t_file * 1000:.0f} ms")
-    print(f"MiniLM encoder      loads in {t_embedder:.2f} s "
-          "(torch + 90 MB weights, once per process)")
+    encoder_file = embedding.get_embedder().encoder_file
+    print(f"MiniLM encoder      loads in {t_embedder:.2f} s (ONNX Runtime, "
+          f"{encoder_file.stat().st_size / 2**20:.0f} MB {encoder_file})")
     print(f"spaCy parser        loads in {t_spacy:.2f} s")
     print(f"total first load    {t_file + t_embedder + t_spacy:.2f} s")
 
@@ -134,6 +210,7 @@ def main() -> None:
     for r, p, (_, conf, _) in zip(rows, best, results, strict=True):
         if p != r["task"]:
             print(f"  wrong: {r['task']:7} -> {p:7} ({conf:.2f}, {r['style']}) {r['text']}")
+    encoder_difference(list(texts), emb, recognizer, ttexts, temb)
 
     # ------------------------------------------------------------------ real demonstrations
     from ites_agent.language.sequence import recognize_sequence
@@ -171,7 +248,7 @@ def main() -> None:
 
     # ------------------------------------------------------------------ latency
     sample = ttexts[:60]
-    for text in sample:  # warm: torch caches kernels per input shape
+    for text in sample:  # warm: the first runs of each input shape are slower
         recognizer.recognize(text)
     start = time.perf_counter()
     for text in sample:

@@ -170,6 +170,8 @@ class PerceptionSettings(BaseModel):
     """Analyse every n-th frame for trajectories."""
     workers: int = 2
     """Parallel daemons (bounded by the machine's cores)."""
+    prefetch: bool = True
+    """Look for hands and poses at the segments' frames while the speech is transcribed."""
     fit_step: int = 1
     """Analyse every n-th frame for paths that are fitted (hinge circle, slide line, wiped
     plane): the fits' errors shrink with the number of points (benchmarks/skills.py)."""

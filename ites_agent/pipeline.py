@@ -12,10 +12,12 @@ Nothing here talks to a person: proposals are written into the session and appli
 
 from __future__ import annotations
 
+import atexit
 import datetime as _dt
 import json
 import logging
 import re
+import threading
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
@@ -263,7 +265,8 @@ def rehear_out_of_sequence(
     Why: on accented speech whisper-base flips a verb on a hair's difference in the audio
     ("Grasp the juice" heard as "Rest the juice", a bringing before any grasp). The
     grasp-manipulation-release sequence knows such a step is unlikely; among the variants'
-    transcripts the one heard most often that the sequence accepts replaces the original.
+    transcripts the one heard most often that the sequence accepts replaces the original
+    (hearing stops early once one such transcript has come twice: a third cannot outvote it).
     A step that stays out of sequence is left as heard, for the review to ask about.
     """
     from collections import Counter
@@ -280,20 +283,29 @@ def rehear_out_of_sequence(
         if not seg.audio_file or not _has_words(seg.transcript):
             continue
         samples = media.read_audio(session.path(seg.audio_file), AUDIO_RATE)
-        heard = Counter(
-            recognizer.transcribe(_variant(samples, pad, gain), AUDIO_RATE, hints=hints).text.strip()
-            for _, pad, gain in _VARIANTS
-        )
-        for text, _count in heard.most_common():
+
+        def accepted(text: str) -> bool:
             if not _has_words(text) or text == seg.transcript:
-                continue
+                return False
             trial = recognize_sequence(texts[:i] + [text] + texts[i + 1:], task_recognizer)
-            if not any(w.step_index == i for w in trial.warnings):
-                session.log("reheard", segment=seg.index, before=seg.transcript, after=text,
-                            variants=dict(heard))
-                seg.transcript = texts[i] = text
-                session.save()
+            return not any(w.step_index == i for w in trial.warnings)
+
+        heard: Counter[str] = Counter()
+        fits: dict[str, bool] = {}
+        for _, pad, gain in _VARIANTS:
+            text = recognizer.transcribe(_variant(samples, pad, gain), AUDIO_RATE,
+                                         hints=hints).text.strip()
+            heard[text] += 1
+            if text not in fits:
+                fits[text] = accepted(text)
+            if fits[text] and heard[text] >= 2:
                 break
+        best = next((text for text, _n in heard.most_common() if fits[text]), None)
+        if best is not None:
+            session.log("reheard", segment=seg.index, before=seg.transcript, after=best,
+                        variants=dict(heard))
+            seg.transcript = texts[i] = best
+            session.save()
 
 
 def scene_objects(texts: list[str | None]) -> list[str]:
@@ -397,6 +409,78 @@ def _task_recognizer(settings: Settings):
     return _recognizer_cache[path]
 
 
+class _Prefetch:
+    """Stage 2's perception of one session, started in the background during stage 1.
+
+    Why: the hands and poses at the segments' frames do not depend on what was said, and
+    whisper leaves part of the two cores idle (its beam search runs mostly on one), so finding
+    them while the speech is transcribed takes the larger part of stage 2 off the wall clock.
+    A plain daemon thread with a stop flag, joined at exit, so a process that ends early (an
+    error in stage 1, the app quitting) neither waits for it nor kills it inside MediaPipe.
+    """
+
+    def __init__(self, session: Session, settings: Settings) -> None:
+        from ites_agent.perception import daemons
+
+        self.findings = daemons.Findings()
+        self.error: BaseException | None = None
+        self._stop = threading.Event()
+        spans = [(s.start_frame, s.end_frame) for s in session.state.segments]
+        intr = load_intrinsics(
+            Path(session.state.inputs.intrinsics) if session.state.inputs.intrinsics else None,
+            settings,
+        )
+
+        def run() -> None:
+            try:
+                daemons.prefetch_findings(
+                    Path(session.state.inputs.video), spans, float(session.state.fps),
+                    tuple(session.state.frame_size), intr, self.findings, self._stop.is_set,
+                )
+            except Exception as exc:  # noqa: BLE001 - stage 2 redoes the work and reports
+                self.error = exc
+
+        self._thread = threading.Thread(target=run, name="ites-prefetch", daemon=True)
+        self._thread.start()
+
+    def result(self):
+        """The findings, once the background work is done (partial if it failed)."""
+        self._thread.join()
+        if self.error is not None:
+            log.warning("perception ahead of stage 2 failed (%s); stage 2 looks again",
+                        self.error)
+        return self.findings
+
+    def stop(self, timeout: float = 5.0) -> None:
+        self._stop.set()
+        self._thread.join(timeout)
+
+
+_prefetches: dict[Path, _Prefetch] = {}
+
+
+def _start_prefetch(session: Session, settings: Settings) -> None:
+    if not settings.perception.prefetch or not session.state.segments:
+        return
+    for old in list(_prefetches):  # one session's at a time: an abandoned one is stopped
+        _prefetches.pop(old).stop()
+    _prefetches[session.root.resolve()] = _Prefetch(session, settings)
+
+
+def _prefetched(session: Session):
+    """The session's findings from `_start_prefetch`, or fresh ones when none ran."""
+    from ites_agent.perception import daemons
+
+    job = _prefetches.pop(session.root.resolve(), None)
+    return job.result() if job is not None else daemons.Findings()
+
+
+@atexit.register
+def _stop_prefetches() -> None:
+    for job in _prefetches.values():
+        job.stop()
+
+
 def run_stage1(
     session: Session, settings: Settings | None = None, progress: Progress | None = None
 ) -> None:
@@ -408,6 +492,7 @@ def run_stage1(
         segment_session(session, settings)
         progress("segmenting", 1, 1)
     if not session.reached("transcribed"):
+        _start_prefetch(session, settings)
         transcribe_session(session, settings, progress)
         propose(session, settings)
         session.advance("transcribed")
@@ -489,7 +574,7 @@ def _skill_parameters(
     world = daemons.find_world_frame(video, [s.start_frame for s in steps[:3]], settings.camera,
                                      intrinsics=intr)
 
-    findings = daemons.Findings()
+    findings = _prefetched(session)
     laterality: dict[int, Any] = {}
     for group in _operations(steps):
         grasp_ends = [steps[i].end_frame for i in group if steps[i].task == "GRASP"]

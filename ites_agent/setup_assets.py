@@ -10,11 +10,12 @@ import importlib
 import sys
 
 REQUIRED = ("numpy", "cv2", "av", "mediapipe", "torch", "faster_whisper", "piper", "spacy",
-            "textual", "sklearn", "transformers", "silero_vad", "pocketsphinx")
+            "textual", "sklearn", "transformers", "silero_vad", "pocketsphinx", "onnxruntime",
+            "tokenizers", "onnx")
 
 
 def main() -> int:
-    """Import every required engine and assemble the whisper weights; report what fails."""
+    """Import every required engine, assemble the whisper weights and export MiniLM to ONNX."""
     failed = []
     for name in REQUIRED:
         try:
@@ -26,10 +27,12 @@ def main() -> int:
     if failed:
         return 1
     from ites_agent.errors import ItesError
+    from ites_agent.language.embedding import ensure_encoder
     from ites_agent.speech.weights import whisper_base_dir
 
     try:
         whisper_base_dir()  # joins and hash-checks the two PyPI parts, once
+        ensure_encoder(deep=True)  # re-hashes the ONNX export; (re-)exports it if not intact
     except ItesError as exc:
         print(f"ites setup: {exc}", file=sys.stderr)
         return 1

@@ -4,9 +4,11 @@
 - `sequence`: grasp-manipulation-release sense over a demonstration's steps.
 - `objects`: object name and attribute (spaCy), pronouns resolved to the last named object.
 - `intents`: reply intents for the dialogue, numbered commands included.
-- `embedding`: the offline MiniLM sentence encoder they share.
+- `embedding`: the offline MiniLM sentence encoder they share (ONNX Runtime; `encoder_export`
+  makes its ONNX file from the torch model at set-up).
 
-Importing this package loads no model: torch, transformers and spaCy are imported on first use.
+Importing this package loads no model: onnxruntime and spaCy are imported on first use, and a
+recognition never imports torch or transformers.
 """
 
 from __future__ import annotations

@@ -72,14 +72,36 @@ _nlp = None
 _lock = threading.Lock()
 
 
+def _import_spacy():
+    """`import spacy`, keeping torch out when nothing has loaded it yet.
+
+    Why: spaCy's thinc imports torch whenever it is installed (1.3 s, most of a first
+    recognition) only to offer torch layers, which the small English model does not use; it
+    runs on thinc's numpy ops either way. A `None` in `sys.modules` makes that one optional
+    import fail as if torch were absent; it is removed at once, so torch imports normally later.
+    """
+    import sys
+
+    if "torch" in sys.modules or "thinc" in sys.modules:
+        import spacy
+
+        return spacy
+    sys.modules["torch"] = None  # type: ignore[assignment]
+    try:
+        import spacy
+    finally:
+        if sys.modules.get("torch", False) is None:
+            del sys.modules["torch"]
+    return spacy
+
+
 def get_nlp():
     """The spaCy pipeline, loaded once (about 1 s); raises `EngineUnavailable` if missing."""
     global _nlp
     with _lock:
         if _nlp is None:
             try:
-                import spacy
-
+                spacy = _import_spacy()
                 _nlp = spacy.load(SPACY_MODEL, exclude=["ner", "lemmatizer"])
             except (ImportError, OSError) as exc:
                 raise EngineUnavailable(

@@ -35,7 +35,7 @@ rotation angle is positive (right-hand rule), i.e. the robot turns by +angle abo
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -56,7 +56,8 @@ from ites_agent.perception.laterality import determine_laterality
 
 __all__ = [
     "Findings", "ParamValue", "SegmentContext", "SegmentPerception", "extract_skill_parameters",
-    "extract_with", "determine_laterality", "find_world_frame", "task_parameter_names",
+    "extract_with", "determine_laterality", "find_world_frame", "prefetch_findings",
+    "task_parameter_names",
 ]
 
 
@@ -781,6 +782,43 @@ def extract_skill_parameters(ctx: SegmentContext, detector: HandDetector | None 
     segments of one demonstration; see `Findings`).
     """
     return extract_with(SegmentPerception(ctx, detector, pose_estimator, findings))
+
+
+def prefetch_findings(
+    video: Path,
+    spans: Iterable[tuple[int, int]],
+    fps: float,
+    frame_size: tuple[int, int],
+    intrinsics: Intrinsics | None = None,
+    findings: Findings | None = None,
+    stop: Callable[[], bool] = lambda: False,
+) -> Findings:
+    """Hands and poses at the frames every task of these segments looks at, found ahead.
+
+    Why: what a daemon needs of a segment's frames does not depend on its task: the hand at
+    its boundaries and along its path, and the pose at its boundaries (Labanotation). The
+    pipeline runs this while the speech is still being transcribed, so the models' time overlaps
+    whisper's; stage 2 then finds the answers in `findings`. Poses are asked for exactly as
+    `_laban` asks, so the answers are the ones stage 2 would have computed. `stop()` is checked
+    between frames.
+    """
+    found = findings if findings is not None else Findings()
+    for start, end in spans:
+        ctx = SegmentContext(video=Path(video), task="PTG12", start_frame=int(start),
+                             end_frame=int(end), fps=fps, frame_size=frame_size,
+                             intrinsics=intrinsics)
+        sp = SegmentPerception(ctx, findings=found)
+        frames = sp.boundary_frames("start") + sp.boundary_frames("end") + sp.trajectory_frames()
+        sp.load(frames)
+        for f in frames:
+            if stop():
+                return found
+            sp.hands(f)
+        for at in ("start", "end"):
+            if stop():
+                return found
+            _laban(sp, at)
+    return found
 
 
 def extract_with(sp: SegmentPerception) -> dict[str, ParamValue]:
