@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ites_agent.cache_folders import publish_folder
 from ites_agent.errors import ModelFileError
 from ites_agent.language.embedding import (
     ENCODER_FILE,
@@ -158,19 +159,7 @@ def export_onnx(folder: Path, source: Path | None = None) -> Path:
         }
         (tmp / MARKER).write_text(json.dumps(record), encoding="utf-8")
         Embedder(source, encoder_file=target)  # raises unless ONNX Runtime matches torch
-        os.chmod(tmp, 0o755)  # mkdtemp makes it private; the weights are not secret
-        if folder.exists():
-            if verified_marker(folder, source, deep=True):  # another process finished first
-                return folder / ENCODER_FILE
-            if folder.is_dir():
-                shutil.rmtree(folder)
-            else:
-                folder.unlink()
-        try:
-            os.rename(tmp, folder)
-        except OSError:
-            if not verified_marker(folder, source, deep=True):
-                raise
+        publish_folder(tmp, folder, lambda d: verified_marker(d, source, deep=True))
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)

@@ -14,13 +14,13 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 import shutil
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ites_agent.cache_folders import publish_folder
 from ites_agent.errors import ModelFileError
 
 log = logging.getLogger(__name__)
@@ -185,20 +185,7 @@ def assemble(weights: WeightSet, dest: Path) -> Path:
             json.dumps({"sha256": weights.expected(), "sizes": sizes}, indent=1),
             encoding="utf-8",
         )
-        os.chmod(tmp, 0o755)  # mkdtemp makes it private; the weights are not secret
-        if dest.exists():
-            if _is_assembled(dest, weights):  # another process finished first
-                return dest
-            if dest.is_dir():
-                shutil.rmtree(dest)
-            else:
-                dest.unlink()
-        try:
-            os.rename(tmp, dest)
-        except OSError:
-            if _is_assembled(dest, weights):
-                return dest
-            raise
+        publish_folder(tmp, dest, lambda d: _is_assembled(d, weights))
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
