@@ -28,7 +28,7 @@ import numpy as np
 from ites_agent import media
 from ites_agent.config import Settings, get_settings
 from ites_agent.errors import ItesError, MediaError
-from ites_agent.perception.geometry import Intrinsics
+from ites_agent.intrinsics import Intrinsics
 from ites_agent.session import Inputs, SegmentRecord, Session
 from ites_agent.taskmodel import TASKS, SegmentRef, Task, TaskModel, new_task
 
@@ -49,13 +49,12 @@ def _no_progress(stage: str, done: int, total: int) -> None:
 
 
 def load_intrinsics(path: Path | None, settings: Settings) -> Intrinsics:
-    """Intrinsics from a JSON file (`fx, fy, cx, cy, width, height`), else the settings'."""
+    """Intrinsics from a JSON file (`fx, fy, cx, cy, width, height`, as `ites record` writes
+    it), else the settings'."""
     if path is None:
         return Intrinsics.from_camera(settings.camera)
     try:
-        raw = json.loads(Path(path).read_text(encoding="utf-8"))
-        return Intrinsics(*(float(raw[k]) for k in ("fx", "fy", "cx", "cy")),
-                          int(raw["width"]), int(raw["height"]))
+        return Intrinsics.from_json(json.loads(Path(path).read_text(encoding="utf-8")))
     except FileNotFoundError:
         raise ItesError(f"{path}: intrinsics file not found") from None
     except (json.JSONDecodeError, UnicodeDecodeError):

@@ -87,14 +87,14 @@ def test_packet_buffer_carries_the_producers_error_to_the_reader():
 
 
 def test_intrinsics_scale_with_the_frame_and_round_trip_through_json():
-    k = Intrinsics.from_settings(CameraSettings())
+    k = Intrinsics.from_camera(CameraSettings())
     assert (k.width, k.height, k.fx) == (1280, 720, 599.849)
-    half = k.scaled(640, 360)
+    half = k.scaled_to((640, 360))
     assert half.fx == pytest.approx(599.849 / 2)
     assert half.cx == pytest.approx((636.460 + 0.5) / 2 - 0.5)
     assert Intrinsics.from_json(half.to_json()) == half
-    assert k.scaled(1280, 720) is k
-    assert k.matrix()[0, 2] == pytest.approx(636.460)
+    assert k.scaled_to((1280, 720)) is k
+    assert k.matrix[0, 2] == pytest.approx(636.460)
 
 
 def test_mono_float32_averages_channels_and_scales_integers():

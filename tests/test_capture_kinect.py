@@ -164,7 +164,7 @@ def test_playback_of_a_matroska_that_is_no_kinect_recording(tmp_path):
     from ites_agent.capture.recorder import Recorder
 
     with Recorder(tmp_path, fps=30, frame_size=SIZE, has_audio=False,
-                  intrinsics=Intrinsics(SIZE[0], SIZE[1], 100.0, 100.0, 80.0, 48.0)) as rec:
+                  intrinsics=Intrinsics(width=SIZE[0], height=SIZE[1], fx=100.0, fy=100.0, cx=80.0, cy=48.0)) as rec:
         for i in range(5):
             rec.write(FramePacket(i, i / 30, square_frame(i)))
     with pytest.raises(MediaError, match="not an Azure Kinect recording with colour") as err:

@@ -154,7 +154,7 @@ from capture_support import SIZE, square_frame
 from ites_agent.capture.base import AudioChunk, FramePacket, Intrinsics
 from ites_agent.capture.recorder import Recorder
 rec = Recorder(sys.argv[1], fps=30, frame_size=SIZE, has_depth=True,
-               intrinsics=Intrinsics(SIZE[0], SIZE[1], 100.0, 100.0, 80.0, 48.0))
+               intrinsics=Intrinsics(width=SIZE[0], height=SIZE[1], fx=100.0, fy=100.0, cx=80.0, cy=48.0))
 rec.start()
 t0 = time.monotonic()
 for i in range(100000):

@@ -20,12 +20,12 @@ def test_intrinsics_scale_with_frame_size():
     intr = G.Intrinsics.from_camera(CameraSettings(), (640, 360))
     assert intr.width == 640 and intr.height == 360
     assert intr.fx == pytest.approx(599.849 / 2)
-    assert intr.cy == pytest.approx(367.574 / 2)
+    assert intr.cy == pytest.approx((367.574 + 0.5) / 2 - 0.5)  # pixel centres move
     assert intr.scaled_to((640, 360)) is intr
 
 
 def test_back_projection_inverts_projection():
-    intr = G.Intrinsics(300.0, 300.0, 320.0, 180.0, 640, 360)
+    intr = G.Intrinsics(width=640, height=360, fx=300.0, fy=300.0, cx=320.0, cy=180.0)
     pts = np.array([[0.1, -0.2, 1.0], [-0.3, 0.05, 2.5]])
     uv = intr.project(pts)
     back = intr.back_project(uv, pts[:, 2])
@@ -42,7 +42,7 @@ def test_depth_at_ignores_holes_and_background():
 
 
 def test_hand_model_translation_recovers_the_offset():
-    intr = G.Intrinsics(300.0, 300.0, 320.0, 180.0, 640, 360)
+    intr = G.Intrinsics(width=640, height=360, fx=300.0, fy=300.0, cx=320.0, cy=180.0)
     rng = np.random.default_rng(0)
     model = rng.normal(0, 0.04, (21, 3))
     t = np.array([0.12, -0.05, 0.9])

@@ -24,78 +24,11 @@ import time
 from abc import ABC, abstractmethod
 from collections import deque
 from collections.abc import Iterator
-from dataclasses import asdict, dataclass, field
-from typing import TYPE_CHECKING
+from dataclasses import dataclass, field
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from ites_agent.config import CameraSettings
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    """Pinhole intrinsics of the colour camera at `width` x `height` (pixels).
-
-    `distortion` follows OpenCV's order (k1, k2, p1, p2, k3, k4, k5, k6); empty when unknown.
-    """
-
-    width: int
-    height: int
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    distortion: tuple[float, ...] = ()
-    model: str = "pinhole"
-    source: str = "settings"
-    """Where the values came from: `settings` (the reference Kinect's), `kinect` (factory
-    calibration of the device), `scaled` (settings scaled to another frame size)."""
-
-    @classmethod
-    def from_settings(cls, camera: CameraSettings) -> Intrinsics:
-        """The configured camera (the reference Azure Kinect at 1280x720 by default)."""
-        return cls(
-            width=camera.width, height=camera.height, fx=camera.fx, fy=camera.fy,
-            cx=camera.cx, cy=camera.cy, model="pinhole", source="settings",
-        )
-
-    def scaled(self, width: int, height: int) -> Intrinsics:
-        """The same camera at another frame size (a resized picture; the lens is unchanged).
-
-        Pixel centres move by half a pixel under scaling: cx' = (cx + 0.5) * sx - 0.5.
-        """
-        if (width, height) == (self.width, self.height):
-            return self
-        sx, sy = width / self.width, height / self.height
-        return Intrinsics(
-            width=width, height=height, fx=self.fx * sx, fy=self.fy * sy,
-            cx=(self.cx + 0.5) * sx - 0.5, cy=(self.cy + 0.5) * sy - 0.5,
-            distortion=self.distortion, model=self.model, source="scaled",
-        )
-
-    def matrix(self) -> np.ndarray:
-        """The 3x3 camera matrix K."""
-        return np.array(
-            [[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]], dtype=np.float64
-        )
-
-    def to_json(self) -> dict:
-        """A plain dict for `intrinsics.json` (what `ites encode --intrinsics` reads)."""
-        data = asdict(self)
-        data["distortion"] = list(self.distortion)
-        return data
-
-    @classmethod
-    def from_json(cls, data: dict) -> Intrinsics:
-        """Read what `to_json` wrote (unknown keys are ignored)."""
-        return cls(
-            width=int(data["width"]), height=int(data["height"]),
-            fx=float(data["fx"]), fy=float(data["fy"]),
-            cx=float(data["cx"]), cy=float(data["cy"]),
-            distortion=tuple(float(x) for x in data.get("distortion", ())),
-            model=str(data.get("model", "pinhole")), source=str(data.get("source", "file")),
-        )
+from ites_agent.intrinsics import Intrinsics
 
 
 @dataclass(frozen=True)

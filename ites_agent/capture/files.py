@@ -272,7 +272,7 @@ class RecordedSource(Source):
         from ites_agent.config import get_settings
 
         settings = self._settings or get_settings()
-        return Intrinsics.from_settings(settings.camera).scaled(*self._size)
+        return Intrinsics.from_camera(settings.camera, self._size)
 
 
 class FileSource(RecordedSource):
@@ -328,9 +328,9 @@ class FileSource(RecordedSource):
                 self._has_depth = True
             arg = self._intrinsics_arg
             if isinstance(arg, Intrinsics):
-                self._intrinsics = arg.scaled(*self._size)
+                self._intrinsics = arg.scaled_to(self._size)
             elif arg is not None:
-                self._intrinsics = load_intrinsics(arg).scaled(*self._size)
+                self._intrinsics = load_intrinsics(arg).scaled_to(self._size)
             else:
                 self._intrinsics = self._default_intrinsics()
         except BaseException:

@@ -294,7 +294,7 @@ class KinectSource(Source):
                 self._aligner = DepthAligner(calibration, DEPTH_SIZES[2], self._size)
         except Exception as exc:  # a device with unreadable calibration: use the configured one
             log.warning("kinect: calibration unreadable (%s); using configured intrinsics", exc)
-            self._intrinsics = Intrinsics.from_settings(self._settings.camera).scaled(*self._size)
+            self._intrinsics = Intrinsics.from_camera(self._settings.camera, self._size)
         from ites_agent.capture.microphone import open_microphone
 
         cap = self._settings.capture

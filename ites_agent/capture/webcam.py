@@ -84,7 +84,7 @@ class WebcamSource(Source):
         if np.isfinite(reported) and 1.0 <= reported <= 120.0:
             self._fps = reported
             self._clock = SlotClock(self._fps)
-        self._intrinsics = Intrinsics.from_settings(self._settings.camera).scaled(*self._size)
+        self._intrinsics = Intrinsics.from_camera(self._settings.camera, self._size)
         try:
             self._mic = open_microphone(
                 settings.microphone, self._buffer, required=settings.require_microphone,

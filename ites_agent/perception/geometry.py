@@ -3,9 +3,10 @@
 Units are metres and radians inside, degrees only where a parameter is reported in degrees.
 Camera coordinates follow OpenCV: x right, y down, z forward (away from the camera).
 
-- `Intrinsics`: the pinhole model of the colour camera, given at one resolution (the Azure
-  Kinect's 1280x720 by default) and scaled to the video's frame size, because the demos are
-  re-encoded at 640x360. Back-projection needs depth; without it a pixel is only a ray.
+- `Intrinsics` (from `ites_agent.intrinsics`, shared with capture): the pinhole model of the
+  colour camera, given at one resolution (the Azure Kinect's 1280x720 by default) and scaled to
+  the video's frame size, because the demos are re-encoded at 640x360. Back-projection needs
+  depth; without it a pixel is only a ray.
 - `WorldFrame` / `find_world_frame`: an ArUco marker (DICT_4X4_50, id 0, 0.10 m) lying on the
   table defines the world frame: origin at the marker's centre, x and y in its plane, z out of
   it (up from the table). Poses from several frames are combined (robust mean) because a single
@@ -27,64 +28,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ites_agent.intrinsics import Intrinsics
+
 if TYPE_CHECKING:
     from ites_agent.config import CameraSettings
 
 
 # ---------------------------------------------------------------------------------------------
 # camera
-
-
-@dataclass(frozen=True)
-class Intrinsics:
-    """Pinhole intrinsics at `width` x `height` pixels."""
-
-    fx: float
-    fy: float
-    cx: float
-    cy: float
-    width: int
-    height: int
-
-    @classmethod
-    def from_camera(
-        cls, camera: CameraSettings | None = None, frame_size: tuple[int, int] | None = None
-    ) -> Intrinsics:
-        """The configured camera's intrinsics, scaled to `frame_size` (width, height) if given."""
-        if camera is None:
-            from ites_agent.config import get_settings
-
-            camera = get_settings().camera
-        intr = cls(camera.fx, camera.fy, camera.cx, camera.cy, camera.width, camera.height)
-        return intr.scaled_to(frame_size) if frame_size else intr
-
-    def scaled_to(self, frame_size: tuple[int, int]) -> Intrinsics:
-        """The same camera at another resolution (each axis scaled by its own ratio)."""
-        w, h = int(frame_size[0]), int(frame_size[1])
-        if (w, h) == (self.width, self.height):
-            return self
-        sx, sy = w / self.width, h / self.height
-        return Intrinsics(self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy, w, h)
-
-    @property
-    def matrix(self) -> np.ndarray:
-        """The 3x3 camera matrix K."""
-        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
-
-    def back_project(self, uv: np.ndarray, depth_m: np.ndarray | float) -> np.ndarray:
-        """Camera-frame points (N x 3, metres) of pixels `uv` (N x 2) at depths `depth_m`."""
-        uv = np.atleast_2d(np.asarray(uv, dtype=float))
-        z = np.broadcast_to(np.asarray(depth_m, dtype=float), (len(uv),))
-        x = (uv[:, 0] - self.cx) * z / self.fx
-        y = (uv[:, 1] - self.cy) * z / self.fy
-        return np.stack([x, y, z], axis=1)
-
-    def project(self, points: np.ndarray) -> np.ndarray:
-        """Pixels (N x 2) of camera-frame points (N x 3)."""
-        p = np.atleast_2d(np.asarray(points, dtype=float))
-        return np.stack(
-            [self.fx * p[:, 0] / p[:, 2] + self.cx, self.fy * p[:, 1] / p[:, 2] + self.cy], axis=1
-        )
 
 
 def depth_at(
