@@ -230,11 +230,11 @@ class FrameStore:
 
 _stores: OrderedDict[tuple[Path, int, int], FrameStore] = OrderedDict()
 _stores_lock = threading.Lock()
-_STORES_KEPT = 2
+_STORES_KEPT = 1
 
 
 def frame_store(path: str | Path) -> FrameStore:
-    """The process's store for `path` (the two most recently used videos are kept)."""
+    """The process's store for `path`; one video's frames are kept (another's replace them)."""
     path = Path(path)
     try:
         stat = path.stat()

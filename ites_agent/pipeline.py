@@ -29,7 +29,7 @@ from ites_agent import media
 from ites_agent.config import Settings, get_settings
 from ites_agent.errors import ItesError, MediaError
 from ites_agent.intrinsics import Intrinsics
-from ites_agent.session import Inputs, SegmentRecord, Session
+from ites_agent.session import Inputs, SegmentRecord, Session, SplitPlan
 from ites_agent.taskmodel import TASKS, SegmentRef, Task, TaskModel, new_task
 
 log = logging.getLogger(__name__)
@@ -307,8 +307,18 @@ def rehear_out_of_sequence(
             session.save()
 
 
+#: How many transcripts must name an object for it to be the scene's: once may be a slip.
+SCENE_OBJECT_MIN_NAMED = 2
+
+
 def scene_objects(texts: list[str | None]) -> list[str]:
-    """The object the transcripts name most often (empty when none names one)."""
+    """The object the transcripts name most often, when at least two name it (else empty).
+
+    Why two: a demonstrator names the object in most steps, while a recognizer's slip names a
+    different word each time ("Bring the stem", "Pick up this time" for "the spam"); a hint
+    from a single hearing would be heard again in every clip and give every step a wrong
+    object, where no object leaves the question open for the review.
+    """
     from collections import Counter
 
     from ites_agent.language.objects import extract_object
@@ -319,7 +329,10 @@ def scene_objects(texts: list[str | None]) -> list[str]:
             name, _ = extract_object(text)
             if name:
                 counts[name.lower()] += 1
-    return [counts.most_common(1)[0][0]] if counts else []
+    if not counts:
+        return []
+    name, n = counts.most_common(1)[0]
+    return [name] if n >= SCENE_OBJECT_MIN_NAMED else []
 
 
 def _worth_hearing_again(text: str | None, hints: list[str]) -> bool:
@@ -371,10 +384,63 @@ def propose(session: Session, settings: Settings) -> None:
             seg.proposal = "merge_next"
             seg.proposal_reason = "its sentence goes on in the next pause"
     for seg in segs:
-        if seg.proposal is None and _count_instructions(seg.transcript, settings) > 1:
+        seg.split = None
+        parts = _split_text(seg.transcript, settings) if seg.proposal is None else None
+        if parts is not None:
             seg.proposal = "split"
-            seg.proposal_reason = "two instructions in one segment: redo, or split it"
+            seg.split = plan_split(session, seg, parts)
+            seg.proposal_reason = (
+                "two instructions in one segment: split it at the stillest moment inside "
+                f"(frame {seg.split.frame}), or redo" if seg.split else
+                "two instructions in one segment, and no second stop inside it: redo it")
     session.save()
+
+
+#: A second stop must be this much (log10) stiller than the segment's median motion, i.e. half.
+SPLIT_STILLER_BY = 0.3
+#: Nor closer than this to the segment's ends (seconds): the stops it already has.
+SPLIT_MARGIN_S = 0.5
+
+
+def plan_split(
+    session: Session, seg: SegmentRecord, parts: tuple[str, str]
+) -> SplitPlan | None:
+    """Where to cut a segment whose instruction holds two steps, or None when there is no stop.
+
+    The demonstrator said two steps in one pause and did both without a full stop between
+    them; the hand still slows down where one ends. The cut is the stillest stretch of the
+    motion signal inside the segment (`least_motion`, as for the stops themselves), away from
+    its ends, and only when it is clearly stiller than the segment's movement. The words go
+    to the parts as `parts` says (`_split_text`).
+    """
+    from ites_agent.perception.stops import least_motion
+
+    signal = np.asarray(session.state.extra.get("segmentation", {}).get("signal", []), float)
+    fps = float(session.state.fps or 30.0)
+    margin = int(round(SPLIT_MARGIN_S * fps))
+    lo, hi = seg.start_frame + margin, min(seg.end_frame - margin, len(signal) - 1)
+    if hi - lo < fps:
+        return None
+    values = np.log10(np.maximum(signal[lo:hi + 1], 1e-9))
+    at = least_motion(values, fps)
+    if values[max(0, at - 2):at + 3].mean() > np.median(values) - SPLIT_STILLER_BY:
+        return None
+    return SplitPlan(frame=lo + at, first=parts[0], second=parts[1])
+
+
+def _split_text(text: str | None, settings: Settings) -> tuple[str, str] | None:
+    """The sentences before the second instruction, and the rest (None with fewer than two)."""
+    if not _has_words(text):
+        return None
+    sentences = [s for s in re.split(r"(?<=[.!?])\s+", (text or "").strip()) if _has_words(s)]
+    if len(sentences) < 2:
+        return None
+    results = _task_recognizer(settings).recognize_many(sentences)
+    steps = [i for i, r in enumerate(results) if r.task in TASKS]
+    if len(steps) < 2:
+        return None
+    cut = steps[1]
+    return " ".join(sentences[:cut]), " ".join(sentences[cut:])
 
 
 def _continues(text: str | None, following: str | None) -> bool:
@@ -382,17 +448,6 @@ def _continues(text: str | None, following: str | None) -> bool:
     if not _has_words(text) or not _has_words(following):
         return False
     return not _SENTENCE_END.search(text.strip()) and following.strip()[:1].islower()
-
-
-def _count_instructions(text: str | None, settings: Settings) -> int:
-    """How many of the text's sentences are task instructions (not NONE/UNKNOWN)."""
-    if not _has_words(text):
-        return 0
-    sentences = [s for s in re.split(r"(?<=[.!?])\s+", text.strip()) if _has_words(s)]
-    if len(sentences) < 2:
-        return len(sentences)
-    recognizer = _task_recognizer(settings)
-    return sum(1 for r in recognizer.recognize_many(sentences) if r.task in TASKS)
 
 
 _recognizer_cache: dict[Path, Any] = {}

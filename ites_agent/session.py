@@ -18,6 +18,9 @@ import datetime as _dt
 import json
 import os
 import tempfile
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Literal
 
@@ -64,6 +67,16 @@ class Inputs(BaseModel):
     intrinsics: str | None = None
 
 
+class SplitPlan(BaseModel):
+    """How an under-segmented segment (two instructions, one pause) is cut in two."""
+
+    frame: int
+    """The second stop: the stillest moment inside the segment; the second part starts here."""
+    first: str
+    second: str
+    """The transcript's sentences up to the second instruction, and from it on."""
+
+
 class SegmentRecord(BaseModel):
     """One segment as the user reviews it."""
 
@@ -88,6 +101,8 @@ class SegmentRecord(BaseModel):
     proposal: str | None = None
     """What the agent proposes for review: `ignore`, `merge_next`, `split`..."""
     proposal_reason: str | None = None
+    split: SplitPlan | None = None
+    """With proposal `split`: where the second stop is and which words go to each part."""
     task: str | None = None
     task_confidence: float | None = None
     task_from_user: bool = False
@@ -132,6 +147,9 @@ class Session:
     def __init__(self, root: Path, state: SessionState) -> None:
         self.root = Path(root)
         self.state = state
+        self._hold = threading.local()
+        """Per thread: how deep in `saved_once` it is, and whether a save waits for its end (a
+        worker thread saving meanwhile is not held back by the screen's block)."""
 
     # -- creation and loading -------------------------------------------------------------
 
@@ -178,9 +196,32 @@ class Session:
     # -- persistence ----------------------------------------------------------------------
 
     def save(self) -> None:
-        """Write session.json atomically."""
+        """Write session.json atomically (inside `saved_once`: once, when it ends)."""
+        if getattr(self._hold, "depth", 0):
+            self._hold.unsaved = True
+            return
+        self._hold.unsaved = False
         self.state.updated_at = _now()
         atomic_write_text(self.root / SESSION_FILE, self.state.model_dump_json(indent=2) + "\n")
+
+    @contextmanager
+    def saved_once(self) -> Iterator[None]:
+        """Changes made inside are written in one atomic save when the block ends.
+
+        Why: one decision is several steps (record it, change the segments, remember the
+        dialogue's acknowledgements; undo may revert several), and each step saving on its
+        own costs an fsync apiece, 5-20 ms each, on the way from a typed answer to the next
+        question. The block still ends with the save, before its caller goes on, so every
+        decision is on disk at once; nested blocks save when the outermost one ends.
+        """
+        hold = self._hold
+        hold.depth = getattr(hold, "depth", 0) + 1
+        try:
+            yield
+        finally:
+            hold.depth -= 1
+            if not hold.depth and getattr(hold, "unsaved", False):
+                self.save()
 
     def log(self, event: str, **data: Any) -> None:
         """Append one event to log.jsonl (flushed at once)."""

@@ -47,6 +47,12 @@ def review_proposals(session: Session, ask: Ask = ask_on_terminal) -> list[str]:
             if ask(f"{where}: {seg.proposal_reason}. Merge it with segment {other}?"):
                 editing.merge(session, seg.index, other)
                 done.append(f"merged segments {seg.index} and {other}")
+        elif seg.proposal == "split" and seg.split is not None:
+            at = seg.split.frame / float(session.state.fps or 30.0)
+            if ask(f'{where}: two instructions. Split it at {at:.1f} s into "{seg.split.first}"'
+                   f' and "{seg.split.second}"?'):
+                new = editing.split(session, seg.index)
+                done.append(f"split segment {seg.index}; its second part is segment {new}")
         elif seg.proposal == "split":
             sys.stderr.write(f"{where}: {seg.proposal_reason}; kept as one step.\n")
     return done

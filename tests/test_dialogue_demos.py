@@ -106,11 +106,11 @@ def test_recorded_speech_gives_the_same_result_as_typing(demos, tmp_path):
     import numpy as np
     from scipy.signal import resample_poly
 
-    from ites_agent.speech.speakers import make_speaker
+    from ites_agent.speech.speakers.piper import PiperSpeaker
 
     settings = load_settings()
     settings.asr.command_engine = "pocketsphinx"
-    speaker = make_speaker(settings)
+    speaker = PiperSpeaker(deterministic=True)  # the same samples on every run
     script = ["ignore segment 1", "segment 2 says grasp the spam", "merge 5 and 6", "undo",
               "yes"]
     wavs = []

@@ -113,6 +113,39 @@ def test_all_yes_equals_accepting_every_proposal(session, tmp_path):
     assert log[-1]["speaker"] == "agent" and "wrote the task model" in log[-1]["text"]
 
 
+def test_every_answer_is_saved_at_once_in_one_atomic_write(session, monkeypatch):
+    """A decision reaches session.json before the manager answers, in one write (one fsync):
+    also an answer that makes two decisions (a new transcript and a task) and its undo."""
+    from ites_agent import session as session_module
+    from ites_agent.session import Session
+
+    h = Harness(session)
+    writes: list[int] = []
+    real = session_module.atomic_write_text
+
+    def counted(path, text):
+        if Path(path).name == "session.json":
+            writes.append(1)
+        return real(path, text)
+
+    monkeypatch.setattr(session_module, "atomic_write_text", counted)
+
+    def on_disk():
+        return [(s.state, s.transcript, s.task, s.proposal)
+                for s in Session.open(session.root).state.segments]
+
+    for answer in (UtteranceHeard("ignore segment 2"), UtteranceHeard("no"),
+                   CommandGiven("CORRECT", segment=5, new_text="grasp the spam", task="GRASP"),
+                   UtteranceHeard("undo"), UtteranceHeard("merge 5 and 6")):
+        writes.clear()
+        h.manager.handle(answer)
+        assert len(writes) == 1, answer
+        assert on_disk() == [(s.state, s.transcript, s.task, s.proposal)
+                             for s in session.state.segments]
+    assert session.segment(5).state == "kept" and session.segment(6).state == "merged"
+    assert session.segment(5).transcript == "Place the spam. Release the spam."
+
+
 def test_numbered_ignore_at_another_question(session):
     h = Harness(session)
     out = h.say("ignore segment 2")

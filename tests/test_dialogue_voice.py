@@ -2,7 +2,8 @@
 voice activity, heard by the real recognizers; the result must equal the typed script's.
 
 Commands go to the pocketsphinx grammar (`asr.command_engine = "pocketsphinx"`) and a
-correction, which no grammar holds, is heard again by whisper (see `voice.Recognizers`).
+correction, which no grammar holds, is heard again by whisper's one-pass reply decoding (see
+`voice.Recognizers.free_reply`).
 """
 
 from __future__ import annotations
@@ -44,10 +45,12 @@ def settings():
 
 
 @pytest.fixture(scope="module")
-def speaker(settings):
-    from ites_agent.speech.speakers import make_speaker
+def speaker():
+    """Piper without its generator noise: the same text gives the same samples on every run
+    (with the noise, "spam" came out as "span" to whisper on some runs and not on others)."""
+    from ites_agent.speech.speakers.piper import PiperSpeaker
 
-    return make_speaker(settings)
+    return PiperSpeaker(deterministic=True)
 
 
 @pytest.fixture(scope="module")
@@ -139,3 +142,25 @@ def test_silence_is_not_heard_as_a_reply(speaker, recognizers, settings, tmp_pat
     assert result.code == 3 and result.unanswered.startswith("Segment 1")
     assert session.segment(1).state == "kept"
 
+
+
+def test_a_correction_no_grammar_holds_is_heard_in_one_short_pass(speaker, recognizers,
+                                                                   monkeypatch):
+    """The grammar cannot hold "segment five says ...": the free-reply recognizer hears it,
+    in one pass over a 20 s encoder window instead of whisper's 30 s (the user waits)."""
+    from ites_agent.dialogue.actions import Listen
+    from ites_agent.language.intents import parse_intent
+    from ites_agent.speech.recognizers.whisper import REPLY_WINDOW_S
+
+    free = recognizers.free_reply()
+    windows: list[int] = []
+    encode = free.model.encode
+    monkeypatch.setattr(free.model, "encode",
+                        lambda features: (windows.append(features.shape[-1]), encode(features))[1])
+    event = recognizers.hear(spoken(speaker, "segment five says put down the spam"),
+                             Listen("command", "Shall I leave segment 1 out?", "q", ("spam",)))
+    assert event.engine == "whisper" and free.purpose == "command"
+    assert free.last.passes == 1 and windows == [int(REPLY_WINDOW_S * 100)]
+    intent = parse_intent(event.text)
+    assert (intent.intent, intent.segment) == ("CORRECT", 5)
+    assert intent.new_text.lower().strip(" .") == "put down the spam"

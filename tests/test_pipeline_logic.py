@@ -93,3 +93,56 @@ def test_hearing_again_skips_clips_with_the_object_or_only_the_hand():
     assert pipeline._worth_hearing_again("Move the youth.", hints)
     assert pipeline._worth_hearing_again("Place and shoot.", hints)
     assert pipeline._worth_hearing_again("Move your hand to the shoes.", hints)
+
+
+def _motion(n_frames: int, dips: list[int]) -> list[float]:
+    """A moving hand (1.0) that nearly stops (0.05) for a third of a second at each dip."""
+    signal = np.ones(n_frames)
+    for d in dips:
+        signal[d - 5:d + 5] = 0.05
+    return signal.tolist()
+
+
+def test_two_instructions_are_split_at_the_stop_inside_under_yes(tmp_path):
+    from ites_agent import editing
+
+    s = _session(tmp_path, ["Move your hand here.", "Grasp the cup. Pick it up.", "Place it."])
+    s.state.extra["segmentation"] = {"signal": _motion(300, [100, 160, 200])}
+    s.state.segments[2].state = "merged"  # a merged segment points at its number
+    s.state.segments[2].merged_into = 2
+    pipeline.propose(s, load_settings())
+    seg = s.segment(2)
+    assert seg.proposal == "split" and seg.split is not None
+    assert abs(seg.split.frame - 160) <= 3
+    assert (seg.split.first, seg.split.second) == ("Grasp the cup.", "Pick it up.")
+    cut = seg.split.frame
+    done = editing.accept_proposals(s)
+    assert any(line.startswith("split segment 2") for line in done)
+    spans = [(x.index, x.start_frame, x.end_frame, x.transcript) for x in s.state.segments]
+    assert spans == [(1, 0, 100, "Move your hand here."), (2, 100, cut, "Grasp the cup."),
+                     (3, cut, 200, "Pick it up."), (4, 200, 300, "Place it.")]
+    assert s.segment(3).audio_file is None and s.segment(2).task is None
+    assert s.segment(4).merged_into == 2  # merged into the first part, which kept number 2
+    s.undo()
+    assert [x.index for x in s.state.segments] == [1, 2, 3]
+    assert s.segment(2).transcript == "Grasp the cup. Pick it up."
+
+
+def test_no_split_without_a_stop_inside(tmp_path):
+    s = _session(tmp_path, ["Grasp the cup. Pick it up."])
+    s.state.extra["segmentation"] = {"signal": _motion(100, [])}
+    pipeline.propose(s, load_settings())
+    seg = s.segment(1)
+    assert seg.proposal == "split" and seg.split is None
+    assert "no second stop" in seg.proposal_reason
+    from ites_agent import editing
+
+    assert editing.accept_proposals(s) == []
+    assert len(s.state.segments) == 1
+
+
+def test_the_scene_object_is_one_named_at_least_twice():
+    assert pipeline.scene_objects(["Pick up the juice.", "Move the shoes.", "Move the juice."]) \
+        == ["juice"]
+    assert pipeline.scene_objects(["Grasp.", "Bring the stem.", "Pick up this time."]) == []
+    assert pipeline.scene_objects([None, "", "Move your hand here."]) == []

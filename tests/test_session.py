@@ -84,3 +84,36 @@ def test_azure_key_never_reaches_session_files(tmp_path, monkeypatch):
         if f.is_file():
             assert secret not in f.read_text()
     assert "***" in (s.root / "log.jsonl").read_text()
+
+
+def test_saved_once_writes_one_atomic_save_when_the_block_ends(tmp_path, monkeypatch):
+    import threading
+
+    from ites_agent import session as session_module
+
+    s = Session.create(tmp_path / "s")
+    s.state.segments = [_seg(1), _seg(2)]
+    s.save()
+    writes: list[str] = []
+    real = session_module.atomic_write_text
+    monkeypatch.setattr(session_module, "atomic_write_text",
+                        lambda path, text: (writes.append(threading.current_thread().name),
+                                            real(path, text))[1])
+    with s.saved_once():
+        s.record_decision("ignore", segment=1)
+        s.segment(1).state = "ignored"
+        with s.saved_once():  # nested: still nothing written
+            s.save()
+        s.save()
+        assert writes == [] and Session.open(tmp_path / "s").segment(1).state == "kept"
+        # another thread (a pipeline worker) saving meanwhile is not held back
+        worker = threading.Thread(target=s.save, name="worker")
+        worker.start()
+        worker.join()
+        assert writes == ["worker"]
+    assert len(writes) == 2
+    reopened = Session.open(tmp_path / "s")
+    assert reopened.segment(1).state == "ignored" and len(reopened.state.decisions) == 1
+    with s.saved_once():
+        pass  # nothing changed: nothing written
+    assert len(writes) == 2

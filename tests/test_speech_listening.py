@@ -152,3 +152,26 @@ def test_real_instructions_end_their_turns_promptly(demos_dir, ground_truth) -> 
     for step, (_, detected) in zip(steps, ends, strict=True):
         spoken_end = (step["speech_end"] + 1) / 30
         assert 0.0 < detected - spoken_end <= 0.65, step["text"]
+
+
+def test_one_end_of_turn_setting_for_every_listener(tmp_path) -> None:
+    """Replies, push-to-talk and the live teacher's instructions end a turn by the same
+    detector and the same `asr.end_of_turn_s`: on piper speech a longer setting decides the
+    end that much later."""
+    from ites_agent.capture.live import LiveTeaching
+    from ites_agent.speech.listening import turn_vad
+
+    clip = spoken("Pick up the red box and bring it here.")
+    delays = {}
+    for end_of_turn_s in (0.25, 0.5):
+        settings = Settings()
+        settings.asr.end_of_turn_s = end_of_turn_s
+        u = listen(chunked(clip.samples), listener=TurnListener.from_settings(settings))
+        assert u is not None and u.ended_by == "silence"
+        delays[end_of_turn_s] = u.detected_s - clip.speech_end_s
+        live = LiveTeaching(object(), None, settings=settings)
+        assert live.end_of_turn_s == end_of_turn_s
+    assert 0.0 < delays[0.25] <= 0.6
+    assert delays[0.5] - delays[0.25] == pytest.approx(0.25, abs=0.07)
+    vad = turn_vad(0.25)
+    assert (vad.stop_s, vad.start_s, vad.release) == (0.25, 0.15, vad.threshold)

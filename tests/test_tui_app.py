@@ -98,21 +98,48 @@ async def test_segment_keys_act_on_the_highlighted_row(tmp_path, video):
         assert "can't watch segment 2 again" in app.manager.turns[-2].text
 
 
-async def test_inline_transcript_edit(tmp_path, video):
+@pytest.mark.parametrize("size", [(80, 24), (120, 40)])
+async def test_inline_transcript_edit(tmp_path, video, size):
     app = make_app(tmp_path, video)
-    async with app.run_test(size=(80, 24)) as pilot:
+    async with app.run_test(size=size) as pilot:
         await settle(pilot)
-        app.screen.query_one("#segments", DataTable).move_cursor(row=4)
+        table = app.screen.query_one("#segments", DataTable)
+        table.move_cursor(row=4)
         await pilot.press("e")
+        await pilot.pause()
         edit = app.screen.query_one("#edit", Input)
         assert app.focused is edit and edit.value == "Place the spam."
+        # the edit line lies over the row's transcript cell, not somewhere else on the screen
+        header = table.header_height
+        row_y = table.content_region.y + header + 4 - table.scroll_offset.y
+        assert edit.region.y == row_y
+        cells = [c.get_render_width(table) for c in table.ordered_columns]
+        assert edit.region.x == table.content_region.x + cells[0] + cells[1]
+        assert edit.region.width == cells[2]
         edit.value = ""
         await pilot.press(*"put down the spam", "enter")
         assert app.session.segment(5).transcript == "Put down the spam."
         assert app.session.segment(5).corrected
         await pilot.press("e", "escape")
         assert app.session.segment(5).transcript == "Put down the spam."
-        assert not app.screen.query_one("#edit-row").display
+        assert not app.screen.query_one("#edit").display
+
+
+async def test_an_answer_repaints_only_the_rows_it_changed(tmp_path, video):
+    """Answering "no" to segment 1 changes its row (and moves the cursor to segment 3): the
+    other rows' cells are not rendered again, and the table shows the new state."""
+    app = make_app(tmp_path, video)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot)
+        table = app.screen.query_one("#segments", DataTable)
+        before = set(table._cell_render_cache.keys())
+        await pilot.press("n")
+        await pilot.pause()
+        assert app.manager.question.segment == 3
+        rendered = {key[0].value for key in set(table._cell_render_cache.keys()) - before}
+        assert rendered and rendered <= {"1", "3"}, rendered
+        assert table.get_row("1")[4].plain == "kept"
+        assert "kept" in str(app.screen.query_one("#segments").render_line(1))
 
 
 async def test_task_picker(tmp_path, video):

@@ -343,7 +343,7 @@ class LiveTeaching:
         listen_timeout_s: float = 10.0,
         lead_s: float = 1.0,
         preroll_s: float = 0.4,
-        end_of_turn_s: float = 0.6,
+        end_of_turn_s: float | None = None,
         max_utterance_s: float = 15.0,
         gate_own_voice: bool | None = None,
         synchronous: bool | None = None,
@@ -365,7 +365,9 @@ class LiveTeaching:
         self.listen_timeout_s = listen_timeout_s
         self.lead_s = lead_s
         self.preroll_s = preroll_s
-        self.end_of_turn_s = end_of_turn_s
+        self.end_of_turn_s = (self.settings.asr.end_of_turn_s if end_of_turn_s is None
+                              else end_of_turn_s)
+        """Silence that ends an utterance: the one end-of-turn setting of every listener."""
         self.max_utterance_s = max_utterance_s
         self.gate_own_voice = gate_own_voice
         self.synchronous = synchronous
@@ -448,9 +450,9 @@ class LiveTeaching:
 
             self.gate_own_voice = self.speaker is not None and not isinstance(source, RecordedSource)
         if source.has_audio:
-            from ites_agent.speech.vad import StreamingVad
+            from ites_agent.speech.listening import turn_vad
 
-            self._vad = StreamingVad(VAD_RATE, stop_s=self.end_of_turn_s, start_s=0.15)
+            self._vad = turn_vad(self.end_of_turn_s)
             # Load the recognizer now: its model takes seconds to load, which the frame loop
             # cannot spare once the camera runs.
             self.recognizer_for("instruction")

@@ -7,6 +7,7 @@ same `JobDone` back. Pipeline imports are lazy, so importing the dialogue stays 
 
 from __future__ import annotations
 
+import gc
 import re
 from pathlib import Path
 
@@ -34,7 +35,13 @@ def number_warnings(session: Session, warnings: list[str]) -> list[str]:
 
 def warm_up(settings: Settings | None = None) -> None:
     """Load the task recognizer and the reply parser before the first question needs them
-    (about 4 s on this machine), so answers come back at once."""
+    (about 4 s on this machine), so answers come back at once.
+
+    Then the objects loaded so far are moved out of the garbage collector's sight
+    (`gc.freeze`): the models are hundreds of thousands of objects that live as long as the
+    process, and a full collection walking them all paused the screen for 40-140 ms now and
+    then, the slowest answers of `benchmarks/dialogue.py`.
+    """
     from ites_agent import pipeline
     from ites_agent.language.intents import parse_intent
     from ites_agent.language.sequence import recognize_sequence
@@ -42,6 +49,8 @@ def warm_up(settings: Settings | None = None) -> None:
     settings = settings or get_settings()
     parse_intent("yes")
     recognize_sequence(["Grasp the cup."], recognizer=pipeline._task_recognizer(settings))
+    gc.collect()
+    gc.freeze()
 
 
 def run_job(action: Action, session: Session, settings: Settings | None = None,

@@ -8,9 +8,10 @@ segments changed since the last recognition; an UNKNOWN or low-confidence task; 
 warning; and last, whether to write the task model. An answer that changes nothing ("yes,
 that task is right") is remembered as an acknowledgement, so the question is not asked again.
 
-Every change goes through `ites_agent.editing`, which records the decision and saves the
-session at once. Undo reverts the last *answer*: the session decisions it made (through
-`Session.undo`) and the acknowledgements it gave.
+Every change goes through `ites_agent.editing`, which records the decision; the session is
+saved at once, in one atomic write per answer (`Session.saved_once` around `handle`). Undo
+reverts the last *answer*: the session decisions it made (through `Session.undo`) and the
+acknowledgements it gave.
 
 Segments are numbered from 1 in time order as shown, and "step N" means the same segment N:
 numbers never shift when a segment is ignored or merged, so what the user heard stays true.
@@ -235,7 +236,15 @@ class DialogueManager:
     # -- the one entry point ---------------------------------------------------------------
 
     def handle(self, event: Event) -> list[Action]:
-        """Answer one event with the actions to carry out."""
+        """Answer one event with the actions to carry out.
+
+        Whatever the answer changed (the decisions, the acknowledgements, several decisions
+        undone at once) is written in one atomic save before the actions are returned.
+        """
+        with self.session.saved_once():
+            return self._handle(event)
+
+    def _handle(self, event: Event) -> list[Action]:
         if isinstance(event, Started):
             return self._start(event)
         if isinstance(event, JobDone):

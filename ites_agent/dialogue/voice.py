@@ -6,7 +6,8 @@ speaks with the microphone gated (closed while the agent's voice plays and for
 one turn, which voice activity ends after `asr.end_of_turn_s` of silence. This module adds what
 the dialogue decides:
 - `Recognizers`: which recognizer hears a reply (the question's purpose; a command grammar
-  with a fallback to the instruction recognizer for free-text corrections);
+  with a fallback to the free-reply recognizer, whisper's quick reply pass, for free-text
+  corrections);
 - `VoiceDriver`: the manager run with `script.drive`, every `Say` spoken, every `Listen`
   answered by voice, jobs inline; it records how long each answer took to start;
 - `RecordedMicrophone`: a recording played as the microphone (tests, benchmarks, replaying a
@@ -70,11 +71,10 @@ class RecordedMicrophone:
 def cut_reply(samples: np.ndarray, settings: Settings | None = None) -> np.ndarray:
     """The spoken part of a recorded reply, cut as live listening cuts a turn (so a recording
     with silence around it is heard as the microphone would hear it)."""
-    from ites_agent.speech.listening import chunked, listen
+    from ites_agent.speech.listening import TurnListener, chunked, listen
 
-    asr = (settings or get_settings()).asr
     turn = listen(chunked(np.asarray(samples, dtype=np.float32)), timeout_s=None,
-                  end_of_turn_s=asr.end_of_turn_s, max_turn_s=asr.max_turn_s)
+                  listener=TurnListener.from_settings(settings))
     return turn.samples if turn is not None else np.zeros(0, np.float32)
 
 
@@ -84,9 +84,9 @@ class Recognizers:
     When replies go to a command grammar (`asr.command_engine = "pocketsphinx"`), a reply the
     grammar hears as a closed command (yes, no, ignore segment 2, merge 2 and 3, undo...) is
     taken at once (tens of milliseconds); one it hears as a correction or not at all is heard
-    again by the instruction recognizer, because a correction carries free text ("segment 3
-    says close the fridge") that no grammar holds, and a grammar forces any speech onto its
-    nearest phrase.
+    again by the free-reply recognizer (`free_reply`), because a correction carries free text
+    ("segment 3 says close the fridge") that no grammar holds, and a grammar forces any speech
+    onto its nearest phrase.
     """
 
     def __init__(self, settings: Settings | None = None, made: dict[str, Any] | None = None,
@@ -103,6 +103,19 @@ class Recognizers:
             self._made[purpose] = make_recognizer(self.settings, purpose=purpose)
         return self._made[purpose]
 
+    def free_reply(self) -> Any:
+        """The recognizer of a reply the grammar cannot hold: the configured engine heard as
+        for a short reply (whisper's one quick pass with the command prompt, Azure with the
+        command phrases), not as an instruction of the demonstration (the guard's passes over
+        30 s windows cost seconds while the user waits)."""
+        if "free" not in self._made:
+            from ites_agent.speech.recognizers import make_recognizer
+
+            free = self.settings.model_copy(deep=True)
+            free.asr.command_engine = "same"
+            self._made["free"] = make_recognizer(free, purpose="command")
+        return self._made["free"]
+
     def _closed(self, text: str) -> bool:
         if self._parse is None:
             from ites_agent.language.intents import parse_intent
@@ -115,7 +128,7 @@ class Recognizers:
         result = self.get(listen.purpose).transcribe(samples, RATE, hints=listen.hints)
         grammar = listen.purpose == "command" and result.engine == "pocketsphinx"
         if grammar and not self._closed(result.text):
-            result = self.get("instruction").transcribe(samples, RATE, hints=listen.hints)
+            result = self.free_reply().transcribe(samples, RATE, hints=listen.hints)
         return UtteranceHeard(result.text, confidence=result.confidence, audio=samples,
                               via="speech", engine=result.engine)
 
@@ -145,7 +158,9 @@ class VoiceDriver:
         self.latencies: list[float] = []
         """Seconds from the end of each reply's speech to the agent starting its answer: the
         end-of-turn wait (stream time) plus the time to recognize and decide, up to the
-        moment the answer is handed to the speaker (benchmarks/dialogue.py adds synthesis)."""
+        moment the answer is handed to the speaker. The end of speech is where voice activity
+        saw it, about 0.1 s after the sound stops; benchmarks/dialogue.py measures from the
+        sound itself and adds the synthesis of the answer's first sentence."""
         self._pending: tuple[float, float] | None = None
         self._silences = 0
 

@@ -83,8 +83,27 @@ class Utterance:
     ended_by: Literal["silence", "max_length", "end_of_stream"]
 
 
+def turn_vad(end_of_turn_s: float, *, start_s: float = START_S, threshold: float = 0.5,
+             release: float | None = None) -> StreamingVad:
+    """The end-of-turn detector every listener here uses (replies, push-to-talk, the live
+    teacher's instructions): speech for `start_s` opens a turn, voice activity below `release`
+    for `end_of_turn_s` ends it. Release at the start threshold (not silero's usual 0.15
+    lower): ends a turn ~20 ms sooner on the real recordings and split none of them."""
+    vad = StreamingVad(VAD_RATE, threshold=threshold, start_s=start_s, stop_s=end_of_turn_s)
+    vad.release = release if release is not None else threshold
+    return vad
+
+
 class TurnListener:
     """Feeds 16 kHz chunks to a streaming VAD and cuts out the first complete utterance."""
+
+    @classmethod
+    def from_settings(cls, settings: Settings | None = None) -> TurnListener:
+        """The listener the settings ask for (`asr.end_of_turn_s`, `asr.max_turn_s`)."""
+        from ites_agent.config import get_settings
+
+        asr = (settings or get_settings()).asr
+        return cls(end_of_turn_s=asr.end_of_turn_s, max_turn_s=asr.max_turn_s)
 
     def __init__(
         self,
@@ -97,13 +116,12 @@ class TurnListener:
         release: float | None = None,
         vad: StreamingVad | None = None,
     ) -> None:
-        self.vad = vad or StreamingVad(
-            VAD_RATE, threshold=threshold, start_s=start_s, stop_s=end_of_turn_s
-        )
-        self.vad.start_s, self.vad.stop_s = start_s, end_of_turn_s
-        # Release at the start threshold (not silero's usual 0.15 lower): ends a turn ~20 ms
-        # sooner on the real recordings and split none of them.
-        self.vad.release = release if release is not None else self.vad.threshold
+        if vad is None:
+            vad = turn_vad(end_of_turn_s, start_s=start_s, threshold=threshold, release=release)
+        else:
+            vad.start_s, vad.stop_s = start_s, end_of_turn_s
+            vad.release = release if release is not None else vad.threshold
+        self.vad = vad
         self.max_turn_s = max_turn_s
         self.preroll = int(preroll_s * VAD_RATE)
         self.reset()
@@ -197,8 +215,7 @@ class HalfDuplex:
         self.gate: Gate = getattr(microphone, "gate", None) or Gate()
         if getattr(microphone, "gate", None) is None:
             microphone.gate = self.gate
-        asr = self.settings.asr
-        self.listener = TurnListener(end_of_turn_s=asr.end_of_turn_s, max_turn_s=asr.max_turn_s)
+        self.listener = TurnListener.from_settings(self.settings)
 
     def say(self, text: str) -> None:
         """Speak with the microphone closed, reopening it `echo_tail_s` after the voice ends."""

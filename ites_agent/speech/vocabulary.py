@@ -134,10 +134,22 @@ def whisper_prompt(hints: Sequence[str] = ()) -> str:
 
 
 def command_prompt(hints: Sequence[str] = ()) -> str:
-    """The prompt for short review replies (yes/no, ignore, merge, a task name)."""
-    return (
+    """The prompt for review replies: the short commands (yes/no, ignore, merge, a task name),
+    then a correction introducing the teaching verbs ("Segment four says: Move your hand here.
+    Grasp. Pick up. ..."), because a correction is an instruction said again.
+
+    No object names (`hints` is ignored): the names come from the transcripts under review,
+    and a correction often fixes a misheard object ("segment 2 says grasp the spam" where the
+    transcript says "span"); with the session's "span" as a hint whisper heard "span" again.
+    On 42 spoken corrections (piper and espeak voices) whisper heard about half right with
+    the commands alone, and one example correction added leaked its verb and number into the
+    others; with this prompt `benchmarks/dialogue.py --accuracy` counts 30 of 42 corrections
+    and 43 of 48 commands understood as said (35 of 42 with the right object names added).
+    """
+    commands = (
         "Yes. No. Ignore segment two. Merge two and three. Step two is grasping. Undo. That's all."
     )
+    return f"{commands} Segment four says: {whisper_prompt(())}"
 
 
 def phrase_list(hints: Sequence[str] = (), *, purpose: str = "instruction") -> list[str]:

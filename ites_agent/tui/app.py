@@ -12,6 +12,7 @@ letters on the review and task screens, ctrl+letter keys everywhere (never ctrl+
 
 from __future__ import annotations
 
+import gc
 import threading
 import time
 from collections.abc import Callable
@@ -109,6 +110,15 @@ def _default_executor(action: Action, session: Session, settings: Settings,
     from ites_agent.dialogue.jobs import run_job
 
     return run_job(action, session, settings, progress=progress)
+
+
+def _freeze_long_lived() -> None:
+    """Once the first screen is drawn, its widgets, styles and the loaded libraries live as
+    long as the app: move them out of the garbage collector's sight (`gc.freeze`, as
+    `dialogue.jobs.warm_up` does for the models), so a full collection no longer walks them
+    between an answer and its redraw (up to 90 ms, measured in `benchmarks/dialogue.py`)."""
+    gc.collect()
+    gc.freeze()
 
 
 class _SerialManager:
@@ -213,6 +223,11 @@ class ItesApp(App):
             self.open_video(self.video)
         else:
             self.status = "no session"
+        self.call_after_refresh(_freeze_long_lived)
+
+    def on_unmount(self) -> None:
+        """The app ends: what it froze may be garbage now (tests run many apps in a process)."""
+        gc.unfreeze()
 
     @work(thread=True, exclusive=True, group="open")
     def open_video(self, video: Path) -> None:
@@ -262,6 +277,8 @@ class ItesApp(App):
             warm_up(self.settings)
         except ItesError as exc:
             self.call_from_thread(self.notify, str(exc), severity="error", timeout=20)
+        if not self.is_running:  # the app ended while the models loaded: nothing to freeze for
+            gc.unfreeze()
 
     # -- the dialogue ----------------------------------------------------------------------
 
@@ -471,14 +488,14 @@ class ItesApp(App):
         """One spoken reply: the microphone (gated while the agent speaks), the end of the
         turn by voice activity, the recognizer for the question's purpose."""
         from ites_agent.dialogue.voice import Recognizers
+        from ites_agent.speech.listening import TurnListener
         from ites_agent.speech.listening import listen as listen_turn
         from ites_agent.speech.microphone import Microphone
 
-        asr = self.settings.asr
         try:
             with Microphone.from_settings(self.settings, gate=self.gate) as mic:
-                turn = listen_turn(mic.chunks(), timeout_s=asr.listen_timeout_s,
-                                   end_of_turn_s=asr.end_of_turn_s, max_turn_s=asr.max_turn_s)
+                turn = listen_turn(mic.chunks(), timeout_s=self.settings.asr.listen_timeout_s,
+                                   listener=TurnListener.from_settings(self.settings))
             if turn is None:
                 self.post_message(Heard(None, "I did not hear anything"))
                 return

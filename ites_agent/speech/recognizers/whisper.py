@@ -12,6 +12,15 @@ How one utterance is decoded, and why:
 Decoding is a beam search at temperature 0 only (deterministic, and temperature fallback only
 lengthened hallucinations on these short clips), with a token budget proportional to the clip's
 length. The model is loaded once per process and folder (`WhisperRecognizer.shared`).
+
+A reply to the agent's question (`purpose="command"`: "yes", "segment 5 says put down the
+spam") is decoded for speed, since the user waits for the answer: one pass without word
+timings (so no guard and no unprompted fill pass), in an encoder window of `REPLY_WINDOW_S`
+instead of whisper's 30 s. faster-whisper pads every clip to 30 s, but the encoder's cost grows
+faster than its window (2 cores, int8, quiet: 0.40 s for 30 s, 0.15 s for 20 s) and
+CTranslate2 encodes a shorter one as well; on 42 spoken corrections, 56 commands and the 21 real
+instructions the 20 s window heard as well as 30 s (`benchmarks/dialogue.py` prints the pieces).
+Windows of 5-10 s did not: whisper then repeats the reply ("Yes. Yes. Yes.").
 """
 
 from __future__ import annotations
@@ -47,6 +56,11 @@ _END_SLACK_S = 0.3
 """How far before the end of voice activity whisper's last word may end and still count as the
 end of the speech (word ends come out early, and silero's end comes late, by about 0.1 s)."""
 _models_lock = threading.Lock()
+
+#: The encoder window of a reply (purpose "command"), in seconds; whisper's own is 30.
+REPLY_WINDOW_S = 20.0
+#: Mel frames per second of whisper's features.
+_FRAMES_PER_S = 100
 
 
 def load_model(model_dir: Path, compute_type: str = "int8", threads: int = 2):
@@ -201,10 +215,41 @@ class WhisperRecognizer:
             no_speech_prob=float(np.max(no_speech)) if no_speech else 1.0,
         )
 
+    def decode_reply(self, clip: np.ndarray, prompt: str | None, speech_s: float) -> Decoding:
+        """One pass over a short reply in a `REPLY_WINDOW_S` window; one "word", no timings.
+
+        The decoder settings of `decode` (language, beam, temperature 0, token budget) without
+        timestamps; tokens with non-Latin characters are suppressed, as a reply in English
+        holds none (in a short window whisper once wrote "five" as "五").
+        """
+        from faster_whisper.transcribe import get_suppressed_tokens
+
+        model = self.model
+        features = model.feature_extractor(clip)
+        frames = max(features.shape[1], int(REPLY_WINDOW_S * _FRAMES_PER_S))
+        if frames > model.feature_extractor.nb_max_frames:  # no short reply: whisper's way
+            return self.decode(clip, prompt, speech_s)
+        features = np.pad(features, ((0, 0), (0, frames + frames % 2 - features.shape[1])))
+        tokenizer = _tokenizer(model, self.language)
+        previous = tokenizer.encode(" " + prompt.strip()) if prompt else []
+        tokens = model.get_prompt(tokenizer, previous, without_timestamps=True)
+        suppress = sorted(set(get_suppressed_tokens(tokenizer, [-1])) | _non_latin(tokenizer))
+        result = model.model.generate(
+            model.encode(features), [tokens], beam_size=self.beam_size,
+            max_length=len(tokens) + int(6 + 7 * speech_s), suppress_blank=True,
+            suppress_tokens=suppress, return_scores=True, return_no_speech_prob=True,
+        )[0]
+        ids = [t for t in result.sequences_ids[0] if t < tokenizer.eot]
+        text = tokenizer.decode(ids)
+        words = [Word(text, 0.0, len(clip) / ASR_RATE, 1.0)] if text.strip() else []
+        return Decoding(words=words, avg_logprob=result.scores[0] * len(ids) / (len(ids) + 1),
+                        no_speech_prob=float(result.no_speech_prob))
+
     def transcribe(
         self, samples: np.ndarray, sample_rate: int, *, hints: Sequence[str] = ()
     ) -> Transcript:
-        """VAD, crop, prompted pass, guard (and an unprompted pass when it dropped words)."""
+        """VAD, crop, prompted pass, guard (and an unprompted pass when it dropped words);
+        for a reply (purpose "command"): VAD, crop, one quick pass (`decode_reply`)."""
         from ites_agent.speech import vad
         from ites_agent.speech.vocabulary import (
             command_prompt,
@@ -231,11 +276,15 @@ class WhisperRecognizer:
         prompt = make_prompt(hints) if self.biasing else None
         speech_s = sum(e - s for s, e in speech)
         speech_end = clip_speech[-1][1]
-        first = self.decode(clip, prompt, speech_s, speech_end)
+        reply = self.purpose == "command"
+        if reply:
+            first = self.decode_reply(clip, prompt, speech_s)
+        else:
+            first = self.decode(clip, prompt, speech_s, speech_end)
         words, dropped = first.words, []
         plain: Decoding | None = None
         passes = 1
-        if self.guard:
+        if self.guard and not reply:
             result = guard_words(first.words, clip_speech)
             if prompt is not None and needs_fill(result, len(first.words)):
                 plain = self.decode(clip, None, speech_s, speech_end)
@@ -267,3 +316,30 @@ class WhisperRecognizer:
             engine=self.name,
             words=shifted,
         )
+
+
+_tokenizers: dict[tuple[int, str], object] = {}
+_non_latin_ids: dict[int, frozenset[int]] = {}
+
+
+def _tokenizer(model, language: str):
+    """faster-whisper's tokenizer of `model` for transcribing `language` (built once)."""
+    key = (id(model), language)
+    if key not in _tokenizers:
+        from faster_whisper.tokenizer import Tokenizer
+
+        _tokenizers[key] = Tokenizer(model.hf_tokenizer, model.model.is_multilingual,
+                                     task="transcribe", language=language)
+    return _tokenizers[key]
+
+
+def _non_latin(tokenizer) -> frozenset[int]:
+    """Text tokens holding CJK, Hangul or full-width characters, or a piece of one."""
+    key = id(tokenizer)
+    if key not in _non_latin_ids:
+        texts = tokenizer.tokenizer.decode_batch([[i] for i in range(tokenizer.eot)])
+        _non_latin_ids[key] = frozenset(
+            i for i, text in enumerate(texts)
+            if any(c == "\ufffd" or "\u2e80" <= c <= "\u9fff" or "\uac00" <= c <= "\ud7af"
+                   or "\uff00" <= c <= "\uffef" for c in text))
+    return _non_latin_ids[key]

@@ -2,7 +2,7 @@
 the open question, and a key for every command (footer).
 
 Keys act on the highlighted row: i ignore, k keep, m merge with the next, p merge with the
-previous, e edit its transcript (inline, enter saves, escape cancels), t pick its task,
+previous, e edit its transcript (in its cell, enter saves, escape cancels), t pick its task,
 r redo; y / n answer the question; u undo; h help; s write the task model; a type an answer.
 """
 
@@ -10,10 +10,10 @@ from __future__ import annotations
 
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.containers import Horizontal
 from textual.screen import Screen
-from textual.widgets import DataTable, Input, Label, Static
+from textual.widgets import DataTable, Input, Static
 
+from ites_agent.tui.formatting import show_text
 from ites_agent.tui.screens.confirm_modal import ConfirmModal
 from ites_agent.tui.screens.task_picker_modal import TaskPickerModal
 from ites_agent.tui.widgets.frame_preview import FramePreview
@@ -47,9 +47,7 @@ class ReviewScreen(Screen):
         yield Static("", id="question")
         yield SegmentTable(id="segments")
         yield FramePreview(id="preview")
-        with Horizontal(id="edit-row"):
-            yield Label("", id="edit-label")
-            yield Input(id="edit", compact=True)
+        yield Input(id="edit", compact=True)
         yield Input(placeholder="press a to type an answer", id="reply", compact=True)
         yield KeyBar()
 
@@ -57,7 +55,7 @@ class ReviewScreen(Screen):
         """Fill in the widgets once they are mounted."""
         for box in self.query(Input):
             box.cursor_blink = self.app.cursor_blink
-        self.query_one("#edit-row").display = False
+        self.query_one("#edit").display = False
         self.sync()
         self.query_one(SegmentTable).focus()
 
@@ -77,8 +75,8 @@ class ReviewScreen(Screen):
     def sync(self) -> None:
         """Redraw from the app's session and the open question."""
         app = self.app
-        self.query_one("#title", Static).update(app.title_line())
-        self.query_one("#question", Static).update(app.now_text())
+        show_text(self.query_one("#title", Static), app.title_line(), layout=False)
+        show_text(self.query_one("#question", Static), app.now_text())
         if app.session is not None:
             self.table.load(app.session)
             if app.focus_segment is not None:
@@ -114,15 +112,18 @@ class ReviewScreen(Screen):
         self.app.press_command(key, self.table.selected_segment())
 
     def action_edit(self) -> None:
-        """Edit the highlighted segment's transcript in place."""
+        """Edit the highlighted segment's transcript in place: the edit line lies over the
+        row's transcript cell (enter saves, escape cancels)."""
         n = self.table.selected_segment()
         if n is None or self.app.session is None:
             return
-        row = self.query_one("#edit-row")
-        row.display = True
-        self.query_one("#edit-label", Label).update(f"segment {n} says: ")
         box = self.query_one("#edit", Input)
+        cell = self.table.transcript_cell_region()
+        box.styles.offset = (cell.x, cell.y)
+        box.styles.width = cell.width
+        box.display = True
         box.value = (self.app.session.segment(n).transcript or "").strip()
+        box.cursor_position = len(box.value)
         box.focus()
         self._editing = n
 
@@ -153,7 +154,7 @@ class ReviewScreen(Screen):
 
     def action_leave_input(self) -> None:
         """Back to the table (an edit in progress is dropped)."""
-        self.query_one("#edit-row").display = False
+        self.query_one("#edit").display = False
         self.table.focus()
 
     def on_input_submitted(self, event: Input.Submitted) -> None:
@@ -165,7 +166,7 @@ class ReviewScreen(Screen):
             self.app.reply(text)
         elif event.input.id == "edit":
             n = getattr(self, "_editing", None)
-            self.query_one("#edit-row").display = False
+            event.input.display = False
             self.table.focus()
             if n is not None and event.value.strip():
                 self.app.give_command("CORRECT", segment=n, new_text=event.value)

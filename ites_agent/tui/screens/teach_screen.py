@@ -11,6 +11,7 @@ from textual.containers import Horizontal, Vertical
 from textual.screen import Screen
 from textual.widgets import DataTable, Input, Label, ProgressBar, Static
 
+from ites_agent.tui.formatting import show_text
 from ites_agent.tui.widgets.conversation import ConversationLog
 from ites_agent.tui.widgets.key_bar import KeyBar
 from ites_agent.tui.widgets.motion_meter import MotionMeter
@@ -54,15 +55,18 @@ class TeachScreen(Screen):
     def sync(self) -> None:
         """Redraw from the app's session and dialogue."""
         app = self.app
-        self.query_one("#title", Static).update(app.title_line())
-        self.query_one("#now", Static).update(app.now_text())
+        show_text(self.query_one("#title", Static), app.title_line(), layout=False)
+        show_text(self.query_one("#now", Static), app.now_text())
         self.query_one("#log", ConversationLog).sync(app.turns())
-        steps = self.query_one("#steps", DataTable)
-        steps.clear()
         if app.session is not None:
-            for seg in app.session.kept_segments():
-                steps.add_row(str(seg.index), (seg.transcript or "").strip() or "-",
-                              seg.task or "", key=str(seg.index))
+            rows = [(str(seg.index), (seg.transcript or "").strip() or "-", seg.task or "")
+                    for seg in app.session.kept_segments()]
+            if rows != getattr(self, "_rows", None):  # rebuilt only when a step changed
+                self._rows = rows
+                steps = self.query_one("#steps", DataTable)
+                steps.clear()
+                for row in rows:
+                    steps.add_row(*row, key=row[0])
             signal = app.session.state.extra.get("segmentation", {}).get("signal")
             if signal:
                 self.query_one(MotionMeter).show_signal(signal)

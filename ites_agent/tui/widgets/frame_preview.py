@@ -8,11 +8,13 @@ to the nearest of 256 (or 16) when the terminal has fewer, so it works over SSH 
 
 from __future__ import annotations
 
+from collections import OrderedDict
+
 import numpy as np
-from rich.console import Group
+from rich.color import Color
 from rich.segment import Segment
 from rich.style import Style
-from rich.text import Text
+from textual.strip import Strip
 from textual.widget import Widget
 
 UPPER_HALF = "\u2580"
@@ -44,49 +46,75 @@ def half_block_lines(image: np.ndarray) -> list[list[Segment]]:
     for y in range(0, image.shape[0] - 1, 2):
         top, bottom = image[y], image[y + 1]
         line = [
-            Segment(UPPER_HALF, Style(color=f"rgb({t[0]},{t[1]},{t[2]})",
-                                      bgcolor=f"rgb({b[0]},{b[1]},{b[2]})"))
+            Segment(UPPER_HALF, Style(color=Color.from_rgb(*t), bgcolor=Color.from_rgb(*b)))
             for t, b in zip(top.tolist(), bottom.tolist(), strict=True)
         ]
         lines.append(line)
     return lines
 
 
-class _Picture:
-    """A Rich renderable of pre-fitted pixels."""
-
-    def __init__(self, image: np.ndarray) -> None:
-        self.lines = half_block_lines(image)
-
-    def __rich_console__(self, console, options):
-        for line in self.lines:
-            yield from line
-            yield Segment.line()
-
-
 class FramePreview(Widget):
-    """The first and last frames of the selected segment, side by side, with captions."""
+    """The first and last frames of the selected segment, side by side, with captions.
+
+    Drawn line by line from strips kept per picture and size (Textual's line API): the
+    review's answers move between a few segments, and turning a few thousand coloured cells
+    into strips again each time took 20-160 ms of the redraw after an answer.
+    """
 
     DEFAULT_CSS = """
     FramePreview { height: 7; }
     """
 
+    #: Pictures kept (each a few kB of strips): enough for every segment of a session to
+    #: come back drawn.
+    KEPT = 32
+
     def __init__(self, *, id: str | None = None) -> None:
         super().__init__(id=id)
         self._images: list[tuple[str, np.ndarray | None]] = []
         self._message = "no segment selected"
+        self._drawn: OrderedDict[tuple, list[Strip]] = OrderedDict()
+        """Strips drawn, by what they were drawn from (images, message and size)."""
 
     def show(self, images: list[tuple[str, np.ndarray | None]], message: str = "") -> None:
-        """Draw `images` (caption, RGB thumbnail or None) side by side."""
+        """Draw `images` (caption, RGB thumbnail or None) side by side.
+
+        The same images again (every answer redraws the screen) repaint nothing."""
+        if self._key(images, message) == self._key(self._images, self._message):
+            return
         self._images = images
         self._message = message
         self.refresh()
 
-    def render(self):
-        """Draw the widget for its current size."""
+    @staticmethod
+    def _key(images: list[tuple[str, np.ndarray | None]], message: str) -> tuple:
+        return message, tuple((caption, id(image)) for caption, image in images)
+
+    def render_line(self, y: int) -> Strip:
+        """Line `y` of the picture (or of the message when there is none)."""
+        strips = self._strips()
+        return strips[y] if y < len(strips) else Strip.blank(self.size.width)
+
+    def _strips(self) -> list[Strip]:
         width, height = self.size.width, self.size.height
-        if not self._images or width < 8 or height < 2:
-            return Text(self._message, style="dim")
+        key = (self._key(self._images, self._message), width, height)
+        strips = self._drawn.get(key)
+        if strips is None:
+            if not self._images or width < 8 or height < 2:
+                lines = [[Segment(self._message, Style(dim=True))]]
+            else:
+                lines = self._picture(width, height)
+            base = self.rich_style  # what Textual lays under a render()'s text
+            strips = [Strip(line).apply_style(base).adjust_cell_length(width, base)
+                      for line in lines]
+            self._drawn[key] = strips
+            while len(self._drawn) > self.KEPT:
+                self._drawn.popitem(last=False)
+        self._drawn.move_to_end(key)
+        return strips
+
+    def _picture(self, width: int, height: int) -> list[list[Segment]]:
+        """The images side by side with their captions, fitted to `width` x `height` cells."""
         n = len(self._images)
         gap = 2
         cols = max(4, (width - gap * (n - 1)) // n)
@@ -116,13 +144,4 @@ class FramePreview(Widget):
                 else:
                     text_line.append(Segment(" " * widths[i]))
             out.append(text_line)
-        return Group(*[_Line(line) for line in out])
-
-
-class _Line:
-    def __init__(self, segments: list[Segment]) -> None:
-        self.segments = segments
-
-    def __rich_console__(self, console, options):
-        yield from self.segments
-        yield Segment.line()
+        return out

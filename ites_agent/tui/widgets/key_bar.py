@@ -26,10 +26,16 @@ class KeyBar(Widget):
 
     def on_mount(self) -> None:
         """Fill in the widgets once they are mounted."""
+        self._shown: list[tuple[str, str]] = []
         self.screen.bindings_updated_signal.subscribe(self, self._changed)
 
     def _changed(self, _screen) -> None:
-        self.refresh(layout=True)
+        """The bindings changed (focus moved): lay out again only if the keys shown did, as
+        moving between the table and the answer line changes none of them."""
+        entries = self._entries()
+        if entries != self._shown:
+            self._shown = entries
+            self.refresh(layout=True)
 
     def _entries(self) -> list[tuple[str, str]]:
         seen: set[str] = set()

@@ -3,7 +3,10 @@
 from __future__ import annotations
 
 from rich.text import Text
+from textual.coordinate import Coordinate
+from textual.geometry import Region
 from textual.widgets import DataTable
+from textual.widgets.data_table import RowKey
 
 from ites_agent.session import SegmentRecord, Session
 
@@ -38,10 +41,11 @@ class SegmentTable(DataTable):
         keys = [str(s.index) for s in session.state.segments]
         if self.row_count and [k.value for k in self.rows] == keys:
             for seg in session.state.segments:
-                for column, cell in zip(self.columns, self._cells(seg), strict=True):
-                    old = self.get_cell(str(seg.index), column)
-                    if (old.plain, str(old.style)) != (cell.plain, str(cell.style)):
-                        self.update_cell(str(seg.index), column, cell)
+                cells = self._cells(seg)
+                shown = self.get_row(str(seg.index))
+                if [(c.plain, str(c.style)) for c in cells] != [
+                        (c.plain, str(c.style)) for c in shown]:
+                    self._replace_row(str(seg.index), cells)
             return
         selected = self.selected_segment()
         self.clear()
@@ -49,6 +53,24 @@ class SegmentTable(DataTable):
             self.add_row(*self._cells(seg), key=str(seg.index))
         if selected is not None:
             self.select_segment(selected)
+
+    def _replace_row(self, key: str, cells: tuple[Text, ...]) -> None:
+        """New cells for one row, repainting that row only.
+
+        Why not `update_cell`: it bumps a counter that is part of every cached cell and line
+        of the table, so one changed cell paints all rows again, which was most of the time
+        from an answer to the next question on screen. Here the row's data is replaced and
+        only its own cached renders are dropped (the line cache, cheap to rebuild from the
+        cached rows, is dropped whole). Relies on DataTable's caches as of Textual 8.2.
+        """
+        row_key = RowKey(key)
+        for column, cell in zip(self.columns, cells, strict=True):
+            self._data[row_key][column] = cell
+        for cache in (self._cell_render_cache, self._row_render_cache):
+            for cached in [k for k in cache.keys() if k[0] == row_key]:
+                cache.discard(cached)
+        self._line_cache.clear()
+        self.refresh_row(self.get_row_index(key))
 
     @staticmethod
     def _cells(seg: SegmentRecord) -> tuple[Text, ...]:
@@ -69,6 +91,15 @@ class SegmentTable(DataTable):
             Text(task, style=style),
             Text(state, style=style),
         )
+
+    def transcript_cell_region(self) -> Region:
+        """Where the highlighted row's transcript cell is on the screen (for editing it in
+        place); the row is scrolled into view first."""
+        row = self.cursor_coordinate.row
+        self.scroll_to_region(self._get_row_region(row), animate=False, immediate=True)
+        cell = self._get_cell_region(Coordinate(row, 2))
+        origin = self.content_region.offset - self.scroll_offset
+        return Region(origin.x + cell.x, origin.y + cell.y, cell.width, cell.height)
 
     def selected_segment(self) -> int | None:
         """The segment number of the highlighted row."""
