@@ -206,7 +206,7 @@ PIECES = ("end_of_turn", "recognize", "manager", "speak")
 def whisper_pieces(speaker, settings, repeats: int = 5) -> None:
     """Where a spoken correction's recognition time goes: whisper's encoder at its own 30 s
     window and at the reply window, and a reply decoded the instruction way vs the reply way."""
-    from ites_agent.speech.recognizers.whisper import REPLY_WINDOW_S, WhisperRecognizer
+    from ites_agent.speech.recognizers.whisper import WINDOW_S, WhisperRecognizer
 
     clip, _ = speech_clip(speaker, CORRECTIONS[0])
     reply = WhisperRecognizer.shared(settings, purpose="command")
@@ -223,7 +223,7 @@ def whisper_pieces(speaker, settings, repeats: int = 5) -> None:
         return statistics.median(times)
 
     print(f"whisper pieces on {CORRECTIONS[0]!r} (median of {repeats}; {load()}):")
-    for seconds in (30.0, REPLY_WINDOW_S):
+    for seconds in (30.0, WINDOW_S):
         frames = np.zeros((80, int(seconds * 100)), np.float32)
         ms = best(lambda f=frames: model.encode(f)) * 1000
         print(f"  encoder, {seconds:4.0f} s window{'':24} {ms:6.0f} ms")

@@ -118,7 +118,9 @@ def test_biasing_fixes_a_misheard_verb_on_real_speech(
 def test_guard_removes_a_real_leak(whisper, demos_dir: Path, ground_truth) -> None:
     """throw.webm, "Grasp the juice." cut at the annotated speech +-0.5 s with a prompt listing
     the verbs: the prompted pass says "Grasp, pick juice." with a zero-length "pick" that was
-    never said; the guard drops it and fills the gap from the unprompted pass."""
+    never said; the guard drops it and fills the gap from the unprompted pass. The clip is
+    decoded in whisper's own 30 s window (`_decode_long`), where this leak happens; in the
+    20 s window the prompt does not leak on this clip."""
     from ites_agent.speech import vad
     from ites_agent.speech.vocabulary import guard_words, words_text
 
@@ -127,10 +129,10 @@ def test_guard_removes_a_real_leak(whisper, demos_dir: Path, ground_truth) -> No
     lo, hi = step["speech_start"] / 30 - 0.5, step["speech_end"] / 30 + 0.5
     clip = audio[int(lo * RATE) : int(hi * RATE)]
     prompt = "Grasp, pick up, move, bring, place, release the juice; move your hand here."
-    prompted = whisper.decode(clip, prompt)
+    prompted = whisper._decode_long(clip, prompt)
     assert "pick" in normalize(words_text(prompted.words))  # the leak happens
     speech = vad.speech_intervals(clip, RATE)
-    guarded = guard_words(prompted.words, speech, whisper.decode(clip, None).words)
+    guarded = guard_words(prompted.words, speech, whisper._decode_long(clip, None).words)
     assert [w.text.strip() for w, _ in guarded.dropped] == ["pick"]
     assert normalize(guarded.text) == ["grasp", "the", "juice"]
 

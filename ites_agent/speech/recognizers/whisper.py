@@ -13,14 +13,19 @@ Decoding is a beam search at temperature 0 only (deterministic, and temperature 
 lengthened hallucinations on these short clips), with a token budget proportional to the clip's
 length. The model is loaded once per process and folder (`WhisperRecognizer.shared`).
 
+The encoder window: faster-whisper pads every clip to whisper's 30 s, but a clip shorter than
+`WINDOW_S` is encoded in a window of that length instead. The encoder's cost grows faster than
+its window (2 cores, int8, quiet: 0.40 s for 30 s, 0.15 s for 20 s) and CTranslate2 encodes a
+shorter one as well; on the 21 real instructions, 42 spoken corrections and 56 commands the 20 s
+window heard as well as 30 s, except one verb flip on a real instruction that the pipeline's
+rehearing corrects (`benchmarks/speech.py`, `benchmarks/dialogue.py`). Windows of 5-10 s did
+not: whisper then repeats itself ("Yes. Yes. Yes."). Such a clip is beam-searched with
+CTranslate2 directly (faster-whisper's loop would pad it to 30 s) and its words are timed with
+faster-whisper's own alignment; a longer clip goes through faster-whisper's loop.
+
 A reply to the agent's question (`purpose="command"`: "yes", "segment 5 says put down the
 spam") is decoded for speed, since the user waits for the answer: one pass without word
-timings (so no guard and no unprompted fill pass), in an encoder window of `REPLY_WINDOW_S`
-instead of whisper's 30 s. faster-whisper pads every clip to 30 s, but the encoder's cost grows
-faster than its window (2 cores, int8, quiet: 0.40 s for 30 s, 0.15 s for 20 s) and
-CTranslate2 encodes a shorter one as well; on 42 spoken corrections, 56 commands and the 21 real
-instructions the 20 s window heard as well as 30 s (`benchmarks/dialogue.py` prints the pieces).
-Windows of 5-10 s did not: whisper then repeats the reply ("Yes. Yes. Yes.").
+timings, so no guard and no unprompted fill pass.
 """
 
 from __future__ import annotations
@@ -57,8 +62,11 @@ _END_SLACK_S = 0.3
 end of the speech (word ends come out early, and silero's end comes late, by about 0.1 s)."""
 _models_lock = threading.Lock()
 
-#: The encoder window of a reply (purpose "command"), in seconds; whisper's own is 30.
-REPLY_WINDOW_S = 20.0
+#: The encoder window of a clip shorter than it, in seconds; whisper's own is 30.
+WINDOW_S = 20.0
+#: Punctuation faster-whisper joins to the word before (or after) it when it times words.
+_PREPEND = "\"'“¿([{-"
+_APPEND = "\"'.。,，!！?？:：”)]}、"
 #: Mel frames per second of whisper's features.
 _FRAMES_PER_S = 100
 
@@ -178,6 +186,74 @@ class WhisperRecognizer:
     ) -> Decoding:
         """One pass at temperature 0 over a 16 kHz clip, with word timestamps.
 
+        In a `WINDOW_S` window when the clip fits (see the module's docstring), else through
+        faster-whisper's loop (`_decode_long`).
+        """
+        duration = len(clip) / ASR_RATE
+        got = self._search(clip, prompt, duration if speech_s is None else speech_s,
+                           timestamps=True)
+        if got is None:
+            return self._decode_long(clip, prompt, speech_s, speech_end_s)
+        result, ids, tokenizer, encoded, frames = got
+        if not ids:
+            return Decoding([], -math.inf, float(result.no_speech_prob))
+        from faster_whisper.transcribe import merge_punctuations
+
+        alignment = self.model.find_alignment(tokenizer, [ids], encoded, frames)[0]
+        merge_punctuations(alignment, _PREPEND, _APPEND)
+        words = [Word(w["word"], float(w["start"]), float(w["end"]), float(w["probability"]))
+                 for w in alignment if w["word"]]
+        return Decoding(words, _avg_logprob(result, ids), float(result.no_speech_prob))
+
+    def decode_reply(self, clip: np.ndarray, prompt: str | None, speech_s: float) -> Decoding:
+        """One pass over a short reply, without timings: its text as one "word"."""
+        got = self._search(clip, prompt, speech_s, timestamps=False)
+        if got is None:  # no short reply: whisper's way
+            return self._decode_long(clip, prompt, speech_s)
+        result, ids, tokenizer, _encoded, _frames = got
+        text = tokenizer.decode(ids)
+        words = [Word(text, 0.0, len(clip) / ASR_RATE, 1.0)] if text.strip() else []
+        return Decoding(words, _avg_logprob(result, ids), float(result.no_speech_prob))
+
+    def _search(self, clip: np.ndarray, prompt: str | None, speech_s: float, timestamps: bool):
+        """Encode a clip in a `WINDOW_S` window and beam-search it, or None when it is longer.
+
+        Returns (CTranslate2 result, text token ids, tokenizer, encoder output, the clip's own
+        frames). The decoder settings are `_decode_long`'s (language, beam, temperature 0,
+        token budget); tokens with non-Latin characters are suppressed, as the speech here is
+        English (in a short window whisper once wrote "five" as "五").
+        """
+        from faster_whisper.transcribe import get_suppressed_tokens
+
+        model = self.model
+        features = model.feature_extractor(clip)
+        frames = features.shape[1]
+        window = max(frames, int(WINDOW_S * _FRAMES_PER_S))
+        if window > model.feature_extractor.nb_max_frames:
+            return None
+        features = np.pad(features, ((0, 0), (0, window + window % 2 - frames)))
+        tokenizer = _tokenizer(model, self.language)
+        previous = tokenizer.encode(" " + prompt.strip()) if prompt else []
+        tokens = model.get_prompt(tokenizer, previous, without_timestamps=not timestamps)
+        suppress = sorted(set(get_suppressed_tokens(tokenizer, [-1])) | _non_latin(tokenizer))
+        encoded = model.encode(features)
+        result = model.model.generate(
+            encoded, [tokens], beam_size=self.beam_size,
+            max_length=len(tokens) + int(6 + 7 * speech_s), suppress_blank=True,
+            suppress_tokens=suppress, return_scores=True, return_no_speech_prob=True,
+        )[0]
+        ids = [t for t in result.sequences_ids[0] if t < tokenizer.eot]  # no timestamps
+        return result, ids, tokenizer, encoded, frames
+
+    def _decode_long(
+        self,
+        clip: np.ndarray,
+        prompt: str | None,
+        speech_s: float | None = None,
+        speech_end_s: float | None = None,
+    ) -> Decoding:
+        """A clip longer than `WINDOW_S`, through faster-whisper's loop of 30 s windows.
+
         With `speech_end_s` (where voice activity ends, clip time) decoding stops once the
         words reach it. Why: whisper ends a short utterance without a closing timestamp, and
         faster-whisper then opens a second 30 s window at the last word's end, over the
@@ -214,36 +290,6 @@ class WhisperRecognizer:
             avg_logprob=float(np.mean(logprobs)) if logprobs else -math.inf,
             no_speech_prob=float(np.max(no_speech)) if no_speech else 1.0,
         )
-
-    def decode_reply(self, clip: np.ndarray, prompt: str | None, speech_s: float) -> Decoding:
-        """One pass over a short reply in a `REPLY_WINDOW_S` window; one "word", no timings.
-
-        The decoder settings of `decode` (language, beam, temperature 0, token budget) without
-        timestamps; tokens with non-Latin characters are suppressed, as a reply in English
-        holds none (in a short window whisper once wrote "five" as "五").
-        """
-        from faster_whisper.transcribe import get_suppressed_tokens
-
-        model = self.model
-        features = model.feature_extractor(clip)
-        frames = max(features.shape[1], int(REPLY_WINDOW_S * _FRAMES_PER_S))
-        if frames > model.feature_extractor.nb_max_frames:  # no short reply: whisper's way
-            return self.decode(clip, prompt, speech_s)
-        features = np.pad(features, ((0, 0), (0, frames + frames % 2 - features.shape[1])))
-        tokenizer = _tokenizer(model, self.language)
-        previous = tokenizer.encode(" " + prompt.strip()) if prompt else []
-        tokens = model.get_prompt(tokenizer, previous, without_timestamps=True)
-        suppress = sorted(set(get_suppressed_tokens(tokenizer, [-1])) | _non_latin(tokenizer))
-        result = model.model.generate(
-            model.encode(features), [tokens], beam_size=self.beam_size,
-            max_length=len(tokens) + int(6 + 7 * speech_s), suppress_blank=True,
-            suppress_tokens=suppress, return_scores=True, return_no_speech_prob=True,
-        )[0]
-        ids = [t for t in result.sequences_ids[0] if t < tokenizer.eot]
-        text = tokenizer.decode(ids)
-        words = [Word(text, 0.0, len(clip) / ASR_RATE, 1.0)] if text.strip() else []
-        return Decoding(words=words, avg_logprob=result.scores[0] * len(ids) / (len(ids) + 1),
-                        no_speech_prob=float(result.no_speech_prob))
 
     def transcribe(
         self, samples: np.ndarray, sample_rate: int, *, hints: Sequence[str] = ()
@@ -316,6 +362,12 @@ class WhisperRecognizer:
             engine=self.name,
             words=shifted,
         )
+
+
+def _avg_logprob(result, ids: list[int]) -> float:
+    """faster-whisper's avg_logprob (sum over the tokens and the end token, per token) from
+    CTranslate2's length-normalised score."""
+    return float(result.scores[0]) * len(ids) / (len(ids) + 1)
 
 
 _tokenizers: dict[tuple[int, str], object] = {}
