@@ -227,7 +227,7 @@ def whisper_pieces(speaker, settings, repeats: int = 5) -> None:
         frames = np.zeros((80, int(seconds * 100)), np.float32)
         ms = best(lambda f=frames: model.encode(f)) * 1000
         print(f"  encoder, {seconds:4.0f} s window{'':24} {ms:6.0f} ms")
-    for name, rec in (("as an instruction (30 s, word times, guard)", instruction),
+    for name, rec in (("as an instruction (word times, guard)", instruction),
                       ("as a reply (one pass, 20 s window)", reply)):
         ms = best(lambda r=rec: r.transcribe(clip, RATE, hints=("spam",))) * 1000
         print(f"  {name:44} {ms:6.0f} ms  {rec.transcribe(clip, RATE, hints=('spam',)).text!r}")

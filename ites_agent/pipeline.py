@@ -566,7 +566,8 @@ def recognize_tasks(session: Session, settings: Settings | None = None) -> list[
     settings = settings or get_settings()
     kept = session.kept_segments()
     texts = [s.transcript or "" for s in kept]
-    result = recognize_sequence(texts, recognizer=_task_recognizer(settings))
+    fixed = {i: s.task for i, s in enumerate(kept) if s.task_from_user and s.task}
+    result = recognize_sequence(texts, recognizer=_task_recognizer(settings), fixed=fixed)
     for seg, step in zip(kept, result.steps, strict=True):
         if not seg.task_from_user:
             seg.task = step.task

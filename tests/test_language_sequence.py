@@ -178,3 +178,13 @@ def test_a_bare_grasp_takes_the_object_the_hand_approached(recognizer):
     result = recognize_sequence(["Move your hand to the kettle.", "Grasp.", "Lift."], recognizer)
     assert [s.task for s in result.steps][:2] == ["PTG12", "GRASP"]
     assert result.steps[1].object == "kettle" and result.steps[2].object == "kettle"
+
+
+def test_a_task_the_user_set_is_kept_and_the_sequence_follows_it(recognizer):
+    texts = ["Hmm, that one.", "Place it on the tray.", "Release it."]
+    alone = recognize_sequence(texts, recognizer)
+    assert any(w.step_index == 1 for w in alone.warnings)  # a place before any grasp
+    told = recognize_sequence(texts, recognizer, fixed={0: "GRASP"})
+    assert (told.steps[0].task, told.steps[0].decided_by) == ("GRASP", "user")
+    assert [s.task for s in told.steps[1:]] == ["PTG13", "RELEASE"]
+    assert told.warnings == []

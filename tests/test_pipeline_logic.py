@@ -146,3 +146,13 @@ def test_the_scene_object_is_one_named_at_least_twice():
         == ["juice"]
     assert pipeline.scene_objects(["Grasp.", "Bring the stem.", "Pick up this time."]) == []
     assert pipeline.scene_objects([None, "", "Move your hand here."]) == []
+
+
+def test_sequence_warnings_follow_the_task_the_user_set(tmp_path):
+    from ites_agent import editing
+
+    s = _session(tmp_path, ["Hmm, that one.", "Place it on the tray.", "Release it."])
+    assert any(w.startswith("step 2:") for w in pipeline.recognize_tasks(s, load_settings()))
+    editing.set_task(s, 1, "GRASP")
+    assert pipeline.recognize_tasks(s, load_settings()) == []
+    assert s.segment(1).task == "GRASP"

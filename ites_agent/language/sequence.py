@@ -20,7 +20,7 @@ nothing acts on the held object; "move your hand here" has no object.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -161,9 +161,15 @@ def _threshold(recognizer) -> float:
 
 
 def recognize_sequence(
-    texts: Sequence[str], recognizer: TaskRecognizer | None = None
+    texts: Sequence[str],
+    recognizer: TaskRecognizer | None = None,
+    fixed: Mapping[int, str] | None = None,
 ) -> SequenceResult:
-    """Recognize a demonstration's instructions in order, applying the GMR sequence rules."""
+    """Recognize a demonstration's instructions in order, applying the GMR sequence rules.
+
+    `fixed`: step position -> the task the user set for it ("step 2 is grasping"). Such a step
+    keeps its task (decided by "user"), and the sequence, its warnings included, follows it.
+    """
     from ites_agent.language.objects import get_nlp, object_from_doc
     from ites_agent.language.tasks import default_recognizer
 
@@ -189,6 +195,9 @@ def recognize_sequence(
         if obj is not None and obj == last[0] and attr is None:
             attr = last[1]
         decided_by = "text"
+        by_user = fixed is not None and index in fixed
+        if by_user:
+            task, conf, decided_by = fixed[index], 1.0, "user"
         allowed = HOLDING_TASKS if holding else EMPTY_HAND_TASKS
         prior = TRANSITIONS.get(previous, {})
 
@@ -196,13 +205,13 @@ def recognize_sequence(
         forbidden_but_unsure = (
             task not in (UNKNOWN, NONE) and task not in allowed and conf < CLEAR_CONFIDENCE
         )
-        if task == UNKNOWN or fragment or forbidden_but_unsure:
+        if not by_user and (task == UNKNOWN or fragment or forbidden_but_unsure):
             best, posterior = _decide(scores, allowed, prior, FRAGMENT_TEMPER if fragment else 1.0)
             if posterior >= threshold and best != NONE:
                 task, conf, decided_by = best, posterior, "context"
 
         # open/close: the object decides between sliding and hinge
-        if task in _OPEN_CLOSE:
+        if task in _OPEN_CLOSE and not by_user:
             kind_obj, kind_attr = (obj, attr) if obj else held
             kind = object_kind(kind_obj, kind_attr)
             if kind is not None:
