@@ -239,7 +239,7 @@ class WhisperRecognizer:
         encoded = model.encode(features)
         result = model.model.generate(
             encoded, [tokens], beam_size=self.beam_size,
-            max_length=len(tokens) + int(6 + 7 * speech_s), suppress_blank=True,
+            max_length=len(tokens) + _token_budget(speech_s), suppress_blank=True,
             suppress_tokens=suppress, return_scores=True, return_no_speech_prob=True,
         )[0]
         ids = [t for t in result.sequences_ids[0] if t < tokenizer.eot]  # no timestamps
@@ -271,9 +271,7 @@ class WhisperRecognizer:
             condition_on_previous_text=False,
             word_timestamps=True,
             vad_filter=False,
-            # About 4 words (6 tokens) a second is fast speech; a tighter budget also cuts
-            # hallucinated continuations short, which were most of the decoding time.
-            max_new_tokens=int(6 + 7 * (duration if speech_s is None else speech_s)),
+            max_new_tokens=_token_budget(duration if speech_s is None else speech_s),
         )
         words: list[Word] = []
         logprobs: list[float] = []
@@ -362,6 +360,15 @@ class WhisperRecognizer:
             engine=self.name,
             words=shifted,
         )
+
+
+def _token_budget(speech_s: float) -> int:
+    """Tokens a pass may write for `speech_s` seconds of speech.
+
+    About 4 words (6 tokens) a second is fast speech; a tighter budget also cuts hallucinated
+    continuations short, which were most of the decoding time.
+    """
+    return int(6 + 7 * speech_s)
 
 
 def _avg_logprob(result, ids: list[int]) -> float:
