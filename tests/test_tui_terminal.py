@@ -70,8 +70,8 @@ def test_review_in_a_real_terminal(tmp_path):
     term = Tmux(f"cd {REPO} && env {env} {sys.executable} -m ites_agent.cli review "
                 f"{session.root}; sleep 2")
     try:
-        screen = term.wait_for("Shall I leave it out?")
-        assert "7 segments" in screen
+        term.wait_for("Shall I leave it out?")
+        screen = term.wait_for("7 segments")  # the status line may come a frame later
         assert "(no speech)" in screen and "Grasp the spam." in screen
         assert "y yes" in screen and "u undo" in screen  # every command key is on screen
         term.wait_for("\u2580")  # the frame preview, in half blocks, once decoded

@@ -75,7 +75,7 @@ class ReviewScreen(Screen):
     def sync(self) -> None:
         """Redraw from the app's session and the open question."""
         app = self.app
-        show_text(self.query_one("#title", Static), app.title_line(), layout=False)
+        show_text(self.query_one("#title", Static), app.title_line())
         show_text(self.query_one("#question", Static), app.now_text())
         if app.session is not None:
             self.table.load(app.session)

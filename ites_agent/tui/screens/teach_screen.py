@@ -55,7 +55,7 @@ class TeachScreen(Screen):
     def sync(self) -> None:
         """Redraw from the app's session and dialogue."""
         app = self.app
-        show_text(self.query_one("#title", Static), app.title_line(), layout=False)
+        show_text(self.query_one("#title", Static), app.title_line())
         show_text(self.query_one("#now", Static), app.now_text())
         self.query_one("#log", ConversationLog).sync(app.turns())
         if app.session is not None:
