@@ -8,7 +8,9 @@ rule keeps a recorded `intrinsics.json` and the numbers the daemons use the same
 
 from __future__ import annotations
 
+import json
 from dataclasses import asdict, dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -93,6 +95,26 @@ class Intrinsics:
         data = asdict(self)
         data["distortion"] = list(self.distortion)
         return data
+
+    @classmethod
+    def from_file(cls, path: str | Path) -> Intrinsics:
+        """Read an `intrinsics.json` (`ites record` writes one; `--intrinsics` takes one).
+
+        Raises `MediaError` naming the file and what is wrong with it.
+        """
+        from ites_agent.errors import MediaError
+
+        path = Path(path)
+        try:
+            return cls.from_json(json.loads(path.read_text(encoding="utf-8")))
+        except FileNotFoundError:
+            raise MediaError(path, "intrinsics file not found") from None
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            raise MediaError(path, "intrinsics file is not valid JSON") from None
+        except (KeyError, TypeError, ValueError) as exc:
+            raise MediaError(
+                path, f"intrinsics need numbers fx, fy, cx, cy, width, height (bad or missing {exc})"
+            ) from None
 
     @classmethod
     def from_json(cls, data: dict) -> Intrinsics:

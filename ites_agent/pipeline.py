@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import atexit
 import datetime as _dt
-import json
 import logging
 import re
 import threading
@@ -51,18 +50,7 @@ def _no_progress(stage: str, done: int, total: int) -> None:
 def load_intrinsics(path: Path | None, settings: Settings) -> Intrinsics:
     """Intrinsics from a JSON file (`fx, fy, cx, cy, width, height`, as `ites record` writes
     it), else the settings'."""
-    if path is None:
-        return Intrinsics.from_camera(settings.camera)
-    try:
-        return Intrinsics.from_json(json.loads(Path(path).read_text(encoding="utf-8")))
-    except FileNotFoundError:
-        raise ItesError(f"{path}: intrinsics file not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise ItesError(f"{path}: intrinsics file is not valid JSON") from None
-    except (KeyError, TypeError, ValueError) as exc:
-        raise ItesError(
-            f"{path}: intrinsics need numbers fx, fy, cx, cy, width, height (bad or missing {exc})"
-        ) from None
+    return Intrinsics.from_camera(settings.camera) if path is None else Intrinsics.from_file(path)
 
 
 def load_depth(path: Path, n_frames: int) -> np.ndarray:

@@ -15,7 +15,6 @@ as they are.
 
 from __future__ import annotations
 
-import json
 import logging
 import threading
 import time
@@ -62,20 +61,6 @@ def _load_npy(path: Path) -> np.ndarray:
         return np.load(path, mmap_mode="r", allow_pickle=False)
     except (ValueError, OSError) as exc:
         raise MediaError(path, f"not a readable .npy array ({exc})") from None
-
-
-def load_intrinsics(path: str | Path) -> Intrinsics:
-    """Intrinsics from a JSON file as the recorder writes it (`Intrinsics.to_json`)."""
-    path = Path(path)
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-        return Intrinsics.from_json(data)
-    except FileNotFoundError:
-        raise MediaError(path, "intrinsics file not found") from None
-    except (json.JSONDecodeError, UnicodeDecodeError):
-        raise MediaError(path, "intrinsics file is not valid JSON") from None
-    except (KeyError, TypeError, ValueError) as exc:
-        raise MediaError(path, f"intrinsics file lacks a field or has a bad value ({exc})") from None
 
 
 def merge_av(
@@ -330,7 +315,7 @@ class FileSource(RecordedSource):
             if isinstance(arg, Intrinsics):
                 self._intrinsics = arg.scaled_to(self._size)
             elif arg is not None:
-                self._intrinsics = load_intrinsics(arg).scaled_to(self._size)
+                self._intrinsics = Intrinsics.from_file(arg).scaled_to(self._size)
             else:
                 self._intrinsics = self._default_intrinsics()
         except BaseException:
