@@ -112,9 +112,8 @@ class Intrinsics:
         except (json.JSONDecodeError, UnicodeDecodeError):
             raise MediaError(path, "intrinsics file is not valid JSON") from None
         except (KeyError, TypeError, ValueError) as exc:
-            raise MediaError(
-                path, f"intrinsics need numbers fx, fy, cx, cy, width, height (bad or missing {exc})"
-            ) from None
+            raise MediaError(path, "intrinsics need numbers fx, fy, cx, cy, width, height "
+                                   f"(bad or missing {exc})") from None
 
     @classmethod
     def from_json(cls, data: dict) -> Intrinsics:

@@ -56,11 +56,11 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 _models: dict[tuple[str, str, int], object] = {}
+_models_lock = threading.Lock()
 
 _END_SLACK_S = 0.3
 """How far before the end of voice activity whisper's last word may end and still count as the
 end of the speech (word ends come out early, and silero's end comes late, by about 0.1 s)."""
-_models_lock = threading.Lock()
 
 #: The encoder window of a clip shorter than it, in seconds; whisper's own is 30.
 WINDOW_S = 20.0
@@ -223,8 +223,6 @@ class WhisperRecognizer:
         token budget); tokens with non-Latin characters are suppressed, as the speech here is
         English (in a short window whisper once wrote "five" as "五").
         """
-        from faster_whisper.transcribe import get_suppressed_tokens
-
         model = self.model
         features = model.feature_extractor(clip)
         frames = features.shape[1]
@@ -235,7 +233,7 @@ class WhisperRecognizer:
         tokenizer = _tokenizer(model, self.language)
         previous = tokenizer.encode(" " + prompt.strip()) if prompt else []
         tokens = model.get_prompt(tokenizer, previous, without_timestamps=not timestamps)
-        suppress = sorted(set(get_suppressed_tokens(tokenizer, [-1])) | _non_latin(tokenizer))
+        suppress = _suppressed(tokenizer)
         encoded = model.encode(features)
         result = model.model.generate(
             encoded, [tokens], beam_size=self.beam_size,
@@ -378,7 +376,7 @@ def _avg_logprob(result, ids: list[int]) -> float:
 
 
 _tokenizers: dict[tuple[int, str], object] = {}
-_non_latin_ids: dict[int, frozenset[int]] = {}
+_suppressed_ids: dict[int, list[int]] = {}
 
 
 def _tokenizer(model, language: str):
@@ -392,13 +390,17 @@ def _tokenizer(model, language: str):
     return _tokenizers[key]
 
 
-def _non_latin(tokenizer) -> frozenset[int]:
-    """Text tokens holding CJK, Hangul or full-width characters, or a piece of one."""
+def _suppressed(tokenizer) -> list[int]:
+    """Tokens the decoder may not write (built once per tokenizer): faster-whisper's default
+    set, and text tokens holding CJK, Hangul or full-width characters, or a piece of one."""
     key = id(tokenizer)
-    if key not in _non_latin_ids:
+    if key not in _suppressed_ids:
+        from faster_whisper.transcribe import get_suppressed_tokens
+
         texts = tokenizer.tokenizer.decode_batch([[i] for i in range(tokenizer.eot)])
-        _non_latin_ids[key] = frozenset(
+        non_latin = {
             i for i, text in enumerate(texts)
             if any(c == "\ufffd" or "\u2e80" <= c <= "\u9fff" or "\uac00" <= c <= "\ud7af"
-                   or "\uff00" <= c <= "\uffef" for c in text))
-    return _non_latin_ids[key]
+                   or "\uff00" <= c <= "\uffef" for c in text)}
+        _suppressed_ids[key] = sorted(set(get_suppressed_tokens(tokenizer, [-1])) | non_latin)
+    return _suppressed_ids[key]
