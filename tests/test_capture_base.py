@@ -121,7 +121,9 @@ def test_audio_clock_follows_samples_and_resyncs_after_lost_audio():
 @pytest.mark.parametrize(
     "spec, expected",
     [("kinect", ("kinect", None)), ("webcam", ("webcam", None)), ("webcam:2", ("webcam", 2)),
-     ("KINECT:1", ("kinect", 1)), ("demo.webm", ("file", None))],
+     ("KINECT:1", ("kinect", 1)), ("demo.webm", ("file", "demo.webm")),
+     ("replay:demo.webm", ("replay", "demo.webm")),
+     ("replay:/tmp/a b/rec", ("replay", "/tmp/a b/rec"))],
 )
 def test_parse_spec(spec, expected):
     assert parse_spec(spec) == expected
@@ -130,3 +132,16 @@ def test_parse_spec(spec, expected):
 def test_parse_spec_rejects_a_bad_device_number():
     with pytest.raises(DeviceNotFound, match="integer"):
         parse_spec("webcam:front")
+
+
+def test_parse_spec_needs_a_recording_after_replay():
+    with pytest.raises(DeviceNotFound, match="replay:FILE"):
+        parse_spec("replay:")
+
+
+def test_every_kind_parse_spec_gives_has_a_factory():
+    from ites_agent.capture import LIVE_KINDS, SOURCES
+
+    for spec in ("kinect", "webcam:1", "replay:x.webm", "x.webm"):
+        assert parse_spec(spec)[0] in SOURCES
+    assert set(LIVE_KINDS) <= set(SOURCES) and "file" not in LIVE_KINDS

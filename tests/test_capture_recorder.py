@@ -78,9 +78,7 @@ def test_recording_reopens_as_video_wav_depth_and_intrinsics(tmp_path):
     assert list(depth[:, 0, 0]) == [900 + i for i in range(60)]
     again = Intrinsics.from_json(json.loads(result.intrinsics.read_text()))
     assert again == intrinsics()
-    from ites_agent.pipeline import load_intrinsics
-
-    assert load_intrinsics(result.intrinsics, Settings()).fx == 100.0  # what `ites encode` reads
+    assert Intrinsics.from_file(result.intrinsics).fx == 100.0  # what `ites encode` reads
     rows = result.frames_csv.read_text().splitlines()
     assert rows[0].startswith("index,source_index") and len(rows) == 61
     meta = json.loads((tmp_path / "recording.json").read_text())

@@ -9,7 +9,7 @@ import pytest
 from capture_support import write_video
 from ites_agent.capture.base import AudioChunk
 from ites_agent.capture.files import FileSource
-from ites_agent.capture.live import (
+from ites_agent.drivers.live import (
     AudioTimeline,
     Decimator,
     Ended,

@@ -1,15 +1,19 @@
 """Capture: what the agent is shown (an Azure Kinect, a webcam with a microphone, or recorded
 files played as a camera) and the recorder that keeps it in the session folder.
 
-`make_source(spec)` picks the source from the `--source` text: `kinect`, `kinect:N`, `webcam`,
-`webcam:N`, a video file, an Azure Kinect `.mkv`, or a recording folder written by the
-recorder. `open_source_or_fail(spec)` also opens it, so a missing device is reported (a
-one-line `DeviceNotFound` saying what was looked for) before any window or model loads.
-Importing this package imports no device library; each source loads its own when it opens.
+`make_source(spec)` picks the source from the `--source` text through one registry of source
+kinds (`SOURCES`: name -> factory): `kinect`, `kinect:N`, `webcam`, `webcam:N`,
+`replay:FILE` (a recording played in real time as a live camera and microphone, see
+`capture.replay`), or a bare FILE (a video, an Azure Kinect `.mkv`, or a recording folder
+written by the recorder). `open_source_or_fail(spec)` also opens it, so a missing device is
+reported (a one-line `DeviceNotFound` saying what was looked for) before any window or model
+loads. Importing this package imports no device library; each source loads its own when it
+opens. Capture knows nothing of the dialogue: drivers (`ites_agent.drivers`) consume sources.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 from ites_agent.capture.base import (
@@ -21,14 +25,16 @@ from ites_agent.capture.base import (
     SlotClock,
     Source,
 )
-from ites_agent.errors import DeviceNotFound, MediaError
+from ites_agent.errors import DeviceNotFound
 
 __all__ = [
     "AudioChunk",
     "FramePacket",
     "Intrinsics",
+    "LIVE_KINDS",
     "Packet",
     "PacketBuffer",
+    "SOURCES",
     "SlotClock",
     "Source",
     "make_source",
@@ -36,12 +42,60 @@ __all__ = [
     "parse_spec",
 ]
 
+#: A source factory: (the text after `kind:` -- a device index, a path or None -- the
+#: settings, options) -> an unopened Source.
+SourceFactory = Callable[..., Source]
 
-def parse_spec(spec: str) -> tuple[str, int | None]:
-    """(`kinect` | `webcam` | `file`, device index or None) of a `--source` text."""
+#: Kinds whose `:N` suffix is a device index.
+_DEVICE_KINDS = ("kinect", "webcam")
+
+
+def _kinect(arg, settings, **options) -> Source:
+    from ites_agent.capture.kinect import KinectSource
+
+    return KinectSource(arg, settings=settings)
+
+
+def _webcam(arg, settings, **options) -> Source:
+    from ites_agent.capture.webcam import WebcamSource
+
+    return WebcamSource(arg, settings=settings)
+
+
+def _file(arg, settings, **options) -> Source:
+    from ites_agent.capture.replay import recorded_source
+
+    return recorded_source(Path(arg), settings, **options)
+
+
+def _replay(arg, settings, **options) -> Source:
+    from ites_agent.capture.replay import replay_source
+
+    return replay_source(Path(arg), settings, **options)
+
+
+#: Every kind of source by name: `--source NAME[:ARG]` (a bare path is `file`).
+SOURCES: dict[str, SourceFactory] = {
+    "kinect": _kinect,
+    "webcam": _webcam,
+    "file": _file,
+    "replay": _replay,
+}
+
+#: Kinds that show what happens now, or a recording as if it happened now: `ites teach`
+#: runs these as live stop-and-go teaching.
+LIVE_KINDS = ("kinect", "webcam", "replay")
+
+
+def parse_spec(spec: str) -> tuple[str, int | str | None]:
+    """(kind, argument) of a `--source` text: the kind names a `SOURCES` entry; the argument is
+    a device index (or None) for `kinect`/`webcam`, the path for `replay:` and a bare FILE."""
     text = (spec or "").strip()
     lower = text.lower()
-    for kind in ("kinect", "webcam"):
+    if not text:
+        raise DeviceNotFound("--source is empty: give kinect, webcam, webcam:N, replay:FILE "
+                             "or a FILE")
+    for kind in _DEVICE_KINDS:
         if lower == kind:
             return kind, None
         if lower.startswith(kind + ":"):
@@ -50,78 +104,23 @@ def parse_spec(spec: str) -> tuple[str, int | None]:
                 return kind, int(rest)
             if not Path(text).exists():
                 raise DeviceNotFound(f"--source {text}: the device number must be an integer")
-    if not text:
-        raise DeviceNotFound("--source is empty: give kinect, webcam, webcam:N or a FILE")
-    return "file", None
-
-
-def _is_kinect_recording(path: Path) -> bool:
-    """Whether libk4arecord opens `path` (an Azure Kinect MKV rather than any Matroska file)."""
-    from ites_agent.capture.devices import quiet_k4a_log, quiet_stderr
-
-    quiet_k4a_log()
-    try:
-        with quiet_stderr():
-            from pyk4a import PyK4APlayback
-
-            playback = PyK4APlayback(path)
-            playback.open()
-            try:
-                config = playback.configuration
-            finally:
-                playback.close()
-        # libk4arecord opens any Matroska file; a Kinect recording has its COLOR track
-        return bool(config["color_track_enabled"])
-    except Exception:  # not a k4a recording, or pyk4a unusable here
-        return False
+    if lower.startswith("replay:") and not Path(text).exists():
+        rest = text[len("replay:") :].strip()
+        if not rest:
+            raise DeviceNotFound("--source replay: needs a recording: replay:FILE or "
+                                 "replay:FOLDER")
+        return "replay", rest
+    return "file", text
 
 
 def make_source(spec: str, settings=None, **options) -> Source:
-    """The (unopened) source `spec` names; `options` go to a file source (start_s, stop_s,
-    realtime, speed, audio, depth, intrinsics).
-
-    A recording folder (a session's `recording/` or the session folder itself) plays its
-    `color.mkv` with `audio.wav`, `depth.npy` and `intrinsics.json`.
-    """
+    """The (unopened) source `spec` names; `options` go to a recorded source (start_s, stop_s,
+    realtime, speed, audio, depth, intrinsics; see `capture.replay.recorded_source`)."""
     from ites_agent.config import get_settings
 
     settings = settings or get_settings()
-    kind, index = parse_spec(spec)
-    if kind == "kinect":
-        from ites_agent.capture.kinect import KinectSource
-
-        return KinectSource(index, settings=settings)
-    if kind == "webcam":
-        from ites_agent.capture.webcam import WebcamSource
-
-        return WebcamSource(index, settings=settings)
-    cap = settings.capture
-    file_options = {
-        "realtime": cap.realtime, "sample_rate": cap.sample_rate, "chunk_s": cap.audio_chunk_s,
-        "buffer_frames": cap.buffer_frames, "settings": settings,
-    }
-    file_options.update(options)
-    path = Path(spec).expanduser()
-    if path.is_dir():
-        from ites_agent.capture.files import FileSource
-        from ites_agent.capture.recorder import open_recording_files
-
-        files = open_recording_files(path)
-        file_options.setdefault("audio", files.audio)
-        file_options.setdefault("depth", files.depth)
-        file_options.setdefault("intrinsics", files.intrinsics)
-        return FileSource(files.video, use_video_audio=False, **file_options)
-    if not path.exists():
-        raise MediaError(path, "file not found (and not kinect, webcam or webcam:N)")
-    if path.suffix.lower() == ".mkv" and _is_kinect_recording(path):
-        from ites_agent.capture.kinect import KinectPlayback
-
-        file_options.pop("depth", None)
-        file_options.pop("intrinsics", None)
-        return KinectPlayback(path, **file_options)
-    from ites_agent.capture.files import FileSource
-
-    return FileSource(path, **file_options)
+    kind, arg = parse_spec(spec)
+    return SOURCES[kind](arg, settings, **options)
 
 
 def open_source_or_fail(spec: str, settings=None, **options) -> Source:

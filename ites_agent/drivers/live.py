@@ -540,7 +540,8 @@ class LiveTeaching:
         base = self._last_frame_t - self._first_t
         if not self.source.live or self._last_frame_host == 0.0:
             return base
-        return base + max(0.0, time.monotonic() - self._last_frame_host)
+        speed = float(getattr(self.source, "speed", 1.0) or 1.0)  # a replay played faster
+        return base + max(0.0, time.monotonic() - self._last_frame_host) * speed
 
     # -- video ---------------------------------------------------------------------------
 
