@@ -33,6 +33,15 @@ class SessionError(ItesError):
     """A folder is not a session, or a session file is damaged."""
 
 
+class StorageError(ItesError):
+    """A file cannot be written (disk full, read-only folder); names it. The copy on disk from
+    before is kept."""
+
+
+class SessionBusy(SessionError):
+    """Another ites process has the session open; says which."""
+
+
 class TaskModelError(ItesError):
     """A task model does not follow the contract; the message names the task and the field."""
 

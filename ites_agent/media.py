@@ -8,7 +8,9 @@ Every failure is a `MediaError` naming the file and what is wrong with it.
 from __future__ import annotations
 
 import functools
+import io
 import threading
+import wave
 from collections import OrderedDict
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -17,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ites_agent.errors import MediaError
+from ites_agent.private_files import atomic_write_bytes
 
 AUDIO_SUFFIXES = {".wav", ".flac", ".ogg", ".mp3", ".opus", ".m4a"}
 
@@ -34,6 +37,60 @@ class VideoInfo:
     @property
     def duration_s(self) -> float:
         return self.n_frames / self.fps if self.fps else 0.0
+
+
+@dataclass(frozen=True)
+class ContainerHeader:
+    """What a file's container says it holds, before anything is decoded.
+
+    A recording that was cut short (a copy interrupted, a recorder killed) still carries the
+    header written when it began, so comparing it with what decodes tells a damaged file from
+    a short one.
+    """
+
+    path: Path
+    duration_s: float | None
+    """The container's declared duration (None when it declares none, as live webm may not)."""
+    fps: float | None
+    frames: int | None
+    """Declared video frames: the stream's index count, else duration x rate; None if neither."""
+    width: int | None
+    height: int | None
+    audio_duration_s: float | None
+
+
+def read_header(path: str | Path) -> ContainerHeader:
+    """The container's declared duration, rate, frame count and size (PyAV, nothing decoded)."""
+    import av
+
+    path = Path(path)
+    try:
+        container = av.open(str(path))
+    except (av.error.FFmpegError, OSError) as exc:
+        raise MediaError(path, f"cannot be opened as media ({exc.__class__.__name__})") from None
+    with container:
+        duration = container.duration / 1e6 if container.duration else None
+        video = next((s for s in container.streams if s.type == "video"), None)
+        audio = next((s for s in container.streams if s.type == "audio"), None)
+        fps = frames = width = height = None
+        if video is not None:
+            rate = video.average_rate or video.guessed_rate
+            fps = float(rate) if rate else None
+            own = _stream_seconds(video)
+            if video.frames:
+                frames = int(video.frames)
+            elif fps and (own or duration):
+                frames = int(round((own or duration) * fps))
+            width, height = video.codec_context.width or None, video.codec_context.height or None
+        audio_s = _stream_seconds(audio) if audio is not None else None
+    return ContainerHeader(path=path, duration_s=duration, fps=fps, frames=frames, width=width,
+                           height=height, audio_duration_s=audio_s)
+
+
+def _stream_seconds(stream) -> float | None:
+    if stream.duration and stream.time_base:
+        return float(stream.duration * stream.time_base)
+    return None
 
 
 def open_capture(path: Path):
@@ -298,15 +355,16 @@ def read_audio(path: str | Path, sample_rate: int = 16000) -> np.ndarray:
 
 
 def write_wav(path: str | Path, samples: np.ndarray, sample_rate: int) -> Path:
-    """Write mono float samples as 16-bit PCM WAV (no extra dependency: the stdlib `wave`)."""
-    import wave
+    """Write mono float samples as 16-bit PCM WAV (no extra dependency: the stdlib `wave`).
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    The file is built in memory and written atomically and private (600): a clip is a
+    person's voice, and a crash must not leave half of one for the recognizer to choke on.
+    """
     pcm = (np.clip(np.asarray(samples, dtype=np.float32), -1.0, 1.0) * 32767).astype("<i2")
-    with wave.open(str(path), "wb") as w:
+    buffer = io.BytesIO()
+    with wave.open(buffer, "wb") as w:
         w.setnchannels(1)
         w.setsampwidth(2)
         w.setframerate(int(sample_rate))
         w.writeframes(pcm.tobytes())
-    return path
+    return atomic_write_bytes(Path(path), buffer.getvalue())

@@ -2,7 +2,10 @@
 
 Why a folder and not memory: review can crash, the user can walk away, an SSH link can drop.
 Every change is written at once, atomically (temp file, fsync, rename), so `ites review DIR` or
-`ites encode --resume DIR` continues from the last decision and a crash loses nothing.
+`ites encode --resume DIR` continues from the last decision and a crash loses nothing. The
+folder is private (700, its files 600: it holds a person's voice and video), and a process
+that works on it holds its lock (`.lock`, an flock the kernel drops when the process dies), so
+a second `ites` on the same session is refused instead of overwriting the first one's work.
 
 Layout of a session folder::
 
@@ -10,15 +13,18 @@ Layout of a session folder::
     log.jsonl        one JSON line per event (append-only; never holds secrets)
     audio/           instruction clips, 16 kHz WAV, one per segment
     taskmodel.json   the emitted task model (when stage 2 has run)
+    .lock            held by the process working on the session; names its pid
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import fcntl
 import json
+import logging
 import os
-import tempfile
 import threading
+import weakref
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -26,32 +32,25 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field, ValidationError
 
-from ites_agent.errors import SessionError
+from ites_agent.errors import SessionBusy, SessionError, StorageError
+from ites_agent.private_files import (
+    append_line,
+    atomic_write_text,
+    ensure_dir,
+    make_private,
+    remove_stale_temps,
+)
+
+log_ = logging.getLogger(__name__)
 
 SESSION_FILE = "session.json"
 LOG_FILE = "log.jsonl"
+LOCK_FILE = ".lock"
 SCHEMA_VERSION = 1
 
 Stage = Literal["new", "segmented", "transcribed", "reviewed", "recognized", "encoded"]
 STAGES: tuple[str, ...] = ("new", "segmented", "transcribed", "reviewed", "recognized", "encoded")
 SegmentState = Literal["kept", "ignored", "merged"]
-
-
-def atomic_write_text(path: Path, text: str) -> Path:
-    """Write `text` to `path` so that a reader sees the old file or the new one, never half."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def _now() -> str:
@@ -141,6 +140,110 @@ class SessionState(BaseModel):
     """Stage-specific results (e.g. per-segment skill parameters) keyed by stage name."""
 
 
+class _Locks:
+    """The session locks this process holds: one flock per folder, shared by its Session objects.
+
+    Why per process and not per object: a process opens one session several times (the app
+    and its worker, a test and the code it drives); only another process must be refused.
+    The kernel releases an flock when its process dies, so a lock left by `kill -9` is stale
+    at once: the next process takes it over and says so.
+    """
+
+    def __init__(self) -> None:
+        self._held: dict[Path, list[int]] = {}
+        """Folder (resolved) -> [descriptor, how many Session objects hold it]."""
+        self._mutex = threading.Lock()
+
+    def acquire(self, root: Path) -> Path:
+        key = root.resolve()
+        with self._mutex:
+            if key in self._held:
+                self._held[key][1] += 1
+                return key
+            fd = self._open(root)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = _read_pid(fd)
+                os.close(fd)
+                who = f" (pid {holder})" if holder else ""
+                raise SessionBusy(f"{root}: in use by another ites process{who}; close it there "
+                                  "first (two at once would overwrite each other's decisions)"
+                                  ) from None
+            stale = _read_pid(fd)
+            if stale and stale != os.getpid():
+                log_.info("%s: lock of pid %s, which is no longer running, taken over", root,
+                          stale)
+            os.ftruncate(fd, 0)
+            os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+            self._held[key] = [fd, 1]
+            return key
+
+    def release(self, key: Path) -> None:
+        with self._mutex:
+            held = self._held.get(key)
+            if held is None:
+                return
+            held[1] -= 1
+            if held[1] <= 0:
+                del self._held[key]
+                os.close(held[0])  # closing the descriptor drops the flock
+
+    def holds(self, root: Path) -> bool:
+        return root.resolve() in self._held
+
+    @staticmethod
+    def _open(root: Path) -> int:
+        try:
+            return os.open(root / LOCK_FILE, os.O_RDWR | os.O_CREAT, 0o600)
+        except OSError as exc:
+            raise StorageError(f"{root}: session folder cannot be written "
+                               f"({exc.strerror}); nothing there was changed") from None
+
+
+def _read_pid(fd: int) -> int | None:
+    try:
+        return int(os.pread(fd, 32, 0).decode("ascii", "replace").strip() or 0) or None
+    except (OSError, ValueError):
+        return None
+
+
+_locks = _Locks()
+
+
+def _load_state(file: Path) -> SessionState:
+    """Parse session.json; every way it can be damaged is one SessionError line naming it."""
+    try:
+        raw = json.loads(file.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise SessionError(f"{file}: damaged, not valid JSON ({_one_line(exc)})") from None
+    except RecursionError:
+        raise SessionError(f"{file}: damaged, nested too deep to be a session") from None
+    except OSError as exc:
+        raise SessionError(f"{file}: cannot be read ({exc.strerror})") from None
+    if not isinstance(raw, dict):
+        raise SessionError(f"{file}: damaged, expected a JSON object")
+    version = raw.get("schema_version")
+    if version != SCHEMA_VERSION:
+        raise SessionError(f"{file}: session schema {_one_line(repr(version))}, this ites reads "
+                           f"{SCHEMA_VERSION}")
+    try:
+        return SessionState.model_validate(raw)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err["loc"])
+        raise SessionError(f"{file}: damaged at {_one_line(where)}: {_one_line(err['msg'])}"
+                           ) from None
+    except RecursionError:
+        raise SessionError(f"{file}: damaged, nested too deep to be a session") from None
+
+
+def _one_line(value: object, limit: int = 80) -> str:
+    """`value` as text on one line, cut to `limit` (a damaged file can hold anything)."""
+    text = " ".join(str(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 class Session:
     """A session folder and its state; call `save()` (or a method that saves) after a change."""
 
@@ -150,48 +253,80 @@ class Session:
         self._hold = threading.local()
         """Per thread: how deep in `saved_once` it is, and whether a save waits for its end (a
         worker thread saving meanwhile is not held back by the screen's block)."""
+        self._unlock: weakref.finalize | None = None
+
+    # -- the lock: one process at a time ---------------------------------------------------
+
+    def lock(self) -> "Session":
+        """Hold the session's lock until `close()`, this object's end or the process's.
+
+        SessionBusy (one line, naming the other process) when another process holds it;
+        StorageError when the folder is read-only. Leftover temp files of a killed writer are
+        removed and the folder is made private once the lock is held.
+        """
+        if self._unlock is None or not self._unlock.alive:
+            key = _locks.acquire(self.root)
+            self._unlock = weakref.finalize(self, _locks.release, key)
+            for folder in (self.root, self.root / "audio"):
+                if folder.is_dir():
+                    remove_stale_temps(folder)
+            make_private(self.root)
+        return self
+
+    def close(self) -> None:
+        """Release the lock (if held); the session can still be read, and locked again."""
+        if self._unlock is not None:
+            self._unlock()
+
+    @property
+    def locked(self) -> bool:
+        """Whether this object holds the session's lock."""
+        return self._unlock is not None and self._unlock.alive
 
     # -- creation and loading -------------------------------------------------------------
 
     @classmethod
-    def create(cls, root: str | Path, inputs: Inputs | None = None) -> "Session":
-        """A new session in `root` (created; must be empty or absent)."""
+    def create(cls, root: str | Path, inputs: Inputs | None = None,
+               lock: bool = False) -> "Session":
+        """A new session in `root` (created private; must be empty or absent).
+
+        With `lock`, the new session's lock is held (see `lock()`).
+        """
         root = Path(root)
         if (root / SESSION_FILE).exists():
             raise SessionError(f"{root}: already holds a session (use --resume or another folder)")
         if root.exists() and not root.is_dir():
             raise SessionError(f"{root}: exists and is not a folder")
-        root.mkdir(parents=True, exist_ok=True)
+        try:
+            ensure_dir(root)
+        except OSError as exc:
+            raise StorageError(f"{root}: cannot create the session folder ({exc.strerror})"
+                               ) from None
         session = cls(root, SessionState(inputs=inputs or Inputs()))
+        if lock:
+            session.lock()
         session.save()
         session.log("session_created", inputs=session.state.inputs.model_dump())
         return session
 
     @classmethod
-    def open(cls, root: str | Path) -> "Session":
-        """Load a saved session; a folder that is not one, or a damaged file, is a SessionError."""
+    def open(cls, root: str | Path, lock: bool = False) -> "Session":
+        """Load a saved session; a folder that is not one, or a damaged file, is a SessionError.
+
+        Loading never writes: a damaged file stays as it is for the user to look at. With
+        `lock`, the session's lock is taken first (SessionBusy when another process has it).
+        """
         root = Path(root)
         file = root / SESSION_FILE
         if not root.is_dir():
             raise SessionError(f"{root}: no such session folder")
         if not file.is_file():
             raise SessionError(f"{root}: not a session folder (no {SESSION_FILE})")
-        try:
-            raw = json.loads(file.read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise SessionError(f"{file}: damaged, not valid JSON ({exc})") from None
-        if not isinstance(raw, dict):
-            raise SessionError(f"{file}: damaged, expected a JSON object")
-        version = raw.get("schema_version")
-        if version != SCHEMA_VERSION:
-            raise SessionError(f"{file}: session schema {version!r}, this ites reads {SCHEMA_VERSION}")
-        try:
-            state = SessionState.model_validate(raw)
-        except ValidationError as exc:
-            err = exc.errors()[0]
-            where = ".".join(str(p) for p in err["loc"])
-            raise SessionError(f"{file}: damaged at {where}: {err['msg']}") from None
-        return cls(root, state)
+        session = cls(root, _load_state(file))
+        if lock:
+            session.lock()
+            session.state = _load_state(file)  # as saved by whoever held the lock before
+        return session
 
     # -- persistence ----------------------------------------------------------------------
 
@@ -203,6 +338,7 @@ class Session:
         self._hold.unsaved = False
         self.state.updated_at = _now()
         atomic_write_text(self.root / SESSION_FILE, self.state.model_dump_json(indent=2) + "\n")
+        make_private(self.root)  # files that other writers (recorder, dialogue log) created
 
     @contextmanager
     def saved_once(self) -> Iterator[None]:
@@ -228,9 +364,11 @@ class Session:
         from ites_agent.config import redact
 
         line = json.dumps({"at": _now(), "event": event, **data}, ensure_ascii=False, default=str)
-        with open(self.root / LOG_FILE, "a", encoding="utf-8") as f:
-            f.write(redact(line) + "\n")
-            f.flush()
+        append_line(self.root / LOG_FILE, redact(line))
+
+    def private_dir(self, relative: str) -> Path:
+        """A folder inside the session, created 700 (for clips, recordings...)."""
+        return ensure_dir(self.root / relative)
 
     def path(self, relative: str) -> Path:
         """A path inside the session folder."""
