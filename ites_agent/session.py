@@ -23,6 +23,7 @@ import fcntl
 import json
 import logging
 import os
+import tempfile
 import threading
 import weakref
 from collections.abc import Iterator
@@ -34,6 +35,7 @@ from pydantic import BaseModel, Field, ValidationError
 
 from ites_agent.errors import SessionBusy, SessionError, StorageError
 from ites_agent.private_files import (
+    TEMP_SUFFIX,
     append_line,
     atomic_write_text,
     ensure_dir,
@@ -201,6 +203,21 @@ class _Locks:
                                f"({exc.strerror}); nothing there was changed") from None
 
 
+def _check_writable(root: Path) -> None:
+    """StorageError now, when the folder cannot take a file, rather than at the first decision.
+
+    A probe file and not `os.access`: access() answers for the real uid, and a read-only mount,
+    a full disk's reserved blocks or dropped capabilities only show when a file is made.
+    """
+    try:
+        fd, probe = tempfile.mkstemp(prefix=".probe.", suffix=TEMP_SUFFIX, dir=root)
+    except OSError as exc:
+        raise StorageError(f"{root}: session folder cannot be written ({exc.strerror}); "
+                           "nothing there was changed") from None
+    os.close(fd)
+    os.unlink(probe)
+
+
 def _read_pid(fd: int) -> int | None:
     try:
         return int(os.pread(fd, 32, 0).decode("ascii", "replace").strip() or 0) or None
@@ -267,6 +284,11 @@ class Session:
         if self._unlock is None or not self._unlock.alive:
             key = _locks.acquire(self.root)
             self._unlock = weakref.finalize(self, _locks.release, key)
+            try:
+                _check_writable(self.root)
+            except StorageError:
+                self.close()
+                raise
             for folder in (self.root, self.root / "audio"):
                 if folder.is_dir():
                     remove_stale_temps(folder)
