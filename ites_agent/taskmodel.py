@@ -360,6 +360,24 @@ def new_task(label: str, **meta: Any) -> Task:
     return Task(task=label, parameters=params, **meta)
 
 
+def inherit_parameters(tasks: list[Task]) -> None:
+    """Fill parameters that follow from neighbouring tasks, in place.
+
+    A task's start_position, when its own daemon found none, is the previous task's
+    end_position; a GRASP's prepre_grasp_position is where the approach (PTG12) before it began.
+    """
+    for prev, task in zip(tasks, tasks[1:]):
+        start, end = task.parameters["start_position"], prev.parameters["end_position"]
+        if start.value is None and end.value is not None:
+            start.value, start.coordinate_system = end.value, end.coordinate_system
+            start.source, start.reason = "inherited", None
+        if task.task == "GRASP" and prev.task == "PTG12":
+            pre, src = task.parameters["prepre_grasp_position"], prev.parameters["start_position"]
+            if pre.value is None and src.value is not None:
+                pre.value, pre.coordinate_system = src.value, src.coordinate_system
+                pre.source, pre.reason = "inherited", None
+
+
 def _task_from_json(raw: Any, index: int) -> Task | None:
     if not isinstance(raw, dict):
         raise TaskModelError(f"task {index}: must be a JSON object")

@@ -6,10 +6,13 @@ import numpy as np
 import pytest
 
 from ites_agent import pipeline
+from ites_agent.language.scene import worth_hearing_again
+from ites_agent.language.sequence import operations
+from ites_agent.pipeline.stage2 import steps
 from ites_agent.config import load_settings
 from ites_agent.errors import ItesError, MediaError
 from ites_agent.session import SegmentRecord, Session
-from ites_agent.taskmodel import new_task
+from ites_agent.taskmodel import inherit_parameters, new_task
 
 
 def _session(tmp_path, texts, tasks=None):
@@ -42,7 +45,7 @@ def test_operations_group_grasp_manipulation_release(tmp_path):
     labels = ["PTG12", "GRASP", "PTG11", "PTG12", "PTG13", "RELEASE", "PTG12",
               "GRASP", "RELEASE", "PTG12"]
     s = _session(tmp_path, ["x."] * len(labels), labels)
-    groups = pipeline._operations(pipeline._steps(s))
+    groups = operations([seg.task for seg in steps(s)])
     assert groups == [[0, 1, 2, 3, 4, 5, 6], [7, 8, 9]]
 
 
@@ -51,7 +54,7 @@ def test_inherited_parameters():
     approach.parameters["start_position"].value = [0.1, 0.2, 0.3]
     approach.parameters["end_position"].value = [0.4, 0.5, 0.6]
     grasp.parameters["end_position"].value = [0.7, 0.8, 0.9]
-    pipeline._inherit([approach, grasp, pick])
+    inherit_parameters([approach, grasp, pick])
     assert grasp.parameters["prepre_grasp_position"].value == [0.1, 0.2, 0.3]
     assert grasp.parameters["start_position"].value == [0.4, 0.5, 0.6]
     assert grasp.parameters["start_position"].source == "inherited"
@@ -88,11 +91,11 @@ def test_inputs_checked_before_anything_is_written(tmp_path):
 
 def test_hearing_again_skips_clips_with_the_object_or_only_the_hand():
     hints = ["juice"]
-    assert not pipeline._worth_hearing_again("Pick up the juice.", hints)
-    assert not pipeline._worth_hearing_again("Move your hand here.", hints)
-    assert pipeline._worth_hearing_again("Move the youth.", hints)
-    assert pipeline._worth_hearing_again("Place and shoot.", hints)
-    assert pipeline._worth_hearing_again("Move your hand to the shoes.", hints)
+    assert not worth_hearing_again("Pick up the juice.", hints)
+    assert not worth_hearing_again("Move your hand here.", hints)
+    assert worth_hearing_again("Move the youth.", hints)
+    assert worth_hearing_again("Place and shoot.", hints)
+    assert worth_hearing_again("Move your hand to the shoes.", hints)
 
 
 def _motion(n_frames: int, dips: list[int]) -> list[float]:

@@ -274,3 +274,30 @@ def recognize_sequence(
             len(steps) - 1, f"the demonstration ends while the hand still holds {what}: "
                             "no release"))
     return SequenceResult(steps, warnings, roles)
+
+
+def operations(labels: Sequence[str]) -> list[list[int]]:
+    """Group step positions into grasp-manipulation-release operations.
+
+    An operation runs from the approach before a GRASP to the retreat after its RELEASE: a
+    second GRASP while the operation already has one starts the next operation, and after a
+    RELEASE anything but a retreat (PTG12) does.
+    """
+    groups: list[list[int]] = []
+    current: list[int] = []
+    released = False
+    for i, label in enumerate(labels):
+        if label == "GRASP" and any(labels[j] == "GRASP" for j in current):
+            groups.append(current)
+            current = []
+            released = False
+        elif released and label != "PTG12":
+            groups.append(current)
+            current = []
+            released = False
+        current.append(i)
+        if label == "RELEASE":
+            released = True
+    if current:
+        groups.append(current)
+    return groups

@@ -389,14 +389,19 @@ def train(corpus_dir: Path | str | None = None, out: Path | str | None = None) -
 _default: dict[Path, TaskRecognizer] = {}
 
 
+def load_cached(path: Path | str) -> TaskRecognizer:
+    """The recognizer of the model file `path`, loaded once per process (about a second)."""
+    path = Path(path)
+    if path not in _default:
+        _default[path] = TaskRecognizer.load(path)
+    return _default[path]
+
+
 def default_recognizer() -> TaskRecognizer:
     """The recognizer of the configured model file, loaded once per process."""
     from ites_agent.config import get_settings
 
-    path = Path(get_settings().language.model_file)
-    if path not in _default:
-        _default[path] = TaskRecognizer.load(path)
-    return _default[path]
+    return load_cached(get_settings().language.model_file)
 
 
 __all__ = [
@@ -409,6 +414,7 @@ __all__ = [
     "TrainReport",
     "default_recognizer",
     "fit",
+    "load_cached",
     "load_corpus",
     "normalize_text",
     "train",

@@ -299,6 +299,30 @@ def least_motion(values: np.ndarray, fps: float, tolerance: float = 0.3) -> int:
     return int(best + (best_len - 1) // 2)
 
 
+#: A stop inside a segment must be this much (log10) stiller than its median motion, i.e. half.
+INNER_STOP_STILLER_BY = 0.3
+#: Nor closer than this to the segment's ends (seconds): the stops it already has.
+INNER_STOP_MARGIN_S = 0.5
+
+
+def inner_stop(signal: np.ndarray, fps: float, start: int, end: int) -> int | None:
+    """The frame of a second stop inside the segment `start..end`, or None when it has none.
+
+    A demonstrator who did two steps without a full stop between them still slows the hand
+    where one ends: the stillest stretch of the motion signal (`least_motion`, as for the stops
+    themselves) away from the segment's ends, when it is clearly stiller than its movement.
+    """
+    margin = int(round(INNER_STOP_MARGIN_S * fps))
+    lo, hi = start + margin, min(end - margin, len(signal) - 1)
+    if hi - lo < fps:
+        return None
+    values = np.log10(np.maximum(np.asarray(signal[lo:hi + 1], float), 1e-9))
+    at = least_motion(values, fps)
+    if values[max(0, at - 2):at + 3].mean() > np.median(values) - INNER_STOP_STILLER_BY:
+        return None
+    return lo + at
+
+
 def speech_overlap(pause: Pause, speech_frames: list[tuple[float, float]]) -> float:
     """Frames of speech inside the pause."""
     total = 0.0

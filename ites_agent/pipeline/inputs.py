@@ -1,0 +1,127 @@
+"""The pipeline's inputs: checking a demonstration's files and opening its session.
+
+Inputs are checked before anything is written, so a bad file costs nothing and its error
+names the file and what is wrong.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+
+from ites_agent import media
+from ites_agent.config import Settings, get_settings
+from ites_agent.errors import ItesError, MediaError
+from ites_agent.intrinsics import Intrinsics
+from ites_agent.language.tasks import TaskRecognizer, load_cached
+from ites_agent.session import Inputs, Session
+
+#: progress(stage, done, total): called as long steps advance.
+Progress = Callable[[str, int, int], None]
+
+#: The rate of the instruction clips the pipeline writes and its recognizers hear.
+AUDIO_RATE = 16000
+
+
+def no_progress(stage: str, done: int, total: int) -> None:
+    """A `Progress` that reports nothing."""
+    return None
+
+
+def load_intrinsics(path: Path | None, settings: Settings) -> Intrinsics:
+    """Intrinsics from a JSON file (`fx, fy, cx, cy, width, height`, as `ites record` writes
+    it), else the settings'."""
+    return Intrinsics.from_camera(settings.camera) if path is None else Intrinsics.from_file(path)
+
+
+def session_intrinsics(session: Session, settings: Settings) -> Intrinsics:
+    """The intrinsics of the session's camera: its intrinsics file, else the settings'."""
+    path = session.state.inputs.intrinsics
+    return load_intrinsics(Path(path) if path else None, settings)
+
+
+def load_depth(path: Path, n_frames: int) -> np.ndarray:
+    """Depth frames (frames x H x W, millimetres), memory-mapped; the count must match the video."""
+    try:
+        depth = np.load(path, mmap_mode="r", allow_pickle=False)
+    except FileNotFoundError:
+        raise ItesError(f"{path}: depth file not found") from None
+    except (ValueError, OSError) as exc:
+        raise ItesError(f"{path}: not a numpy depth array ({exc})") from None
+    if depth.ndim != 3:
+        raise ItesError(f"{path}: depth must be frames x height x width, got shape {depth.shape}")
+    if depth.shape[0] != n_frames:
+        raise ItesError(
+            f"{path}: {depth.shape[0]} depth frames, but the video has {n_frames}"
+        )
+    return depth
+
+
+def default_session_dir(video: Path, settings: Settings) -> Path:
+    """A new folder under the sessions directory, named after the video and the time."""
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return settings.paths.sessions_dir / f"{video.stem}-{stamp}"
+
+
+def open_or_create_session(
+    video: Path | None = None,
+    audio: Path | None = None,
+    depth: Path | None = None,
+    intrinsics: Path | None = None,
+    session_dir: Path | None = None,
+    resume: Path | None = None,
+    settings: Settings | None = None,
+) -> Session:
+    """Check the inputs and create a session for them, or reopen `resume`.
+
+    Inputs are checked before anything is written, so a bad file costs nothing: the video must
+    decode, its audio (or `audio`) must exist, depth must have one frame per video frame.
+    """
+    settings = settings or get_settings()
+    if resume is not None:
+        return Session.open(resume)
+    if video is None:
+        raise ItesError("no video given (ites encode VIDEO, or --resume SESSION_DIR)")
+    video = Path(video).resolve()
+    info = media.probe_video(video)
+    if audio is not None:
+        audio = Path(audio).resolve()
+        if not audio.exists():
+            raise MediaError(audio, "file not found")
+        if not media.has_audio(audio):
+            raise MediaError(audio, "has no audio")
+    elif not media.has_audio(video):
+        raise MediaError(video, "has no audio track; give the instructions' audio with --audio WAV")
+    if depth is not None:
+        depth = Path(depth).resolve()
+        load_depth(depth, info.n_frames)
+    if intrinsics is not None:
+        intrinsics = Path(intrinsics).resolve()
+        load_intrinsics(intrinsics, settings)
+    root = Path(session_dir) if session_dir else default_session_dir(video, settings)
+    inputs = Inputs(
+        video=str(video),
+        audio=str(audio) if audio else None,
+        depth=str(depth) if depth else None,
+        intrinsics=str(intrinsics) if intrinsics else None,
+    )
+    session = Session.create(root, inputs)
+    session.state.fps = info.fps
+    session.state.n_frames = info.n_frames
+    session.state.frame_size = (info.width, info.height)
+    session.save()
+    return session
+
+
+def audio_source(session: Session) -> Path:
+    """The file the session's instructions are heard from: its audio file, else the video."""
+    inputs = session.state.inputs
+    return Path(inputs.audio or inputs.video)
+
+
+def task_recognizer(settings: Settings) -> TaskRecognizer:
+    """The task recognizer of the settings' model file, loaded once per process."""
+    return load_cached(settings.language.model_file)
