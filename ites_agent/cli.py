@@ -303,11 +303,15 @@ def devices(
 
 @app.command()
 def teach(
-    source: Annotated[str, typer.Option(help="kinect, webcam, or a recorded FILE.")] = "webcam",
+    source: Annotated[str, typer.Option(help="kinect, webcam, replay:FILE (a recording played as a live camera), or a recorded FILE.")] = "webcam",
     replies: Annotated[
         Optional[Path], typer.Option(help="JSON-lines script of replies (for tests).")
     ] = None,
     headless: Annotated[bool, typer.Option(help="No screen: drive by --replies.")] = False,
+    speed: Annotated[float, typer.Option(help="replay: play X times as fast (2 = twice).",
+                                         metavar="X")] = 1.0,
+    session_dir: Annotated[Optional[Path], typer.Option(
+        "--session", help="replay: the session folder to create, or to resume.")] = None,
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Task model file.")] = None,
 ) -> None:
     """Teach interactively: demonstrate, talk it through, review."""
@@ -315,17 +319,22 @@ def teach(
     from ites_agent.session import SESSION_FILE, Session
 
     settings = get_settings()
-    if source.split(":")[0] in ("webcam", "kinect"):
-        import datetime as _dt
+    from ites_agent.capture import LIVE_KINDS, parse_spec
 
+    kind = parse_spec(source)[0]
+    if kind == "replay" and (headless or replies is not None):
+        _rehearse(source, speed, replies, output, session_dir, settings)
+        return
+    if kind in LIVE_KINDS:
         from ites_agent.capture import open_source_or_fail
         from ites_agent.tui.app import ItesApp
 
         if headless or replies is not None:
-            raise ItesError("--headless --replies runs on a recorded FILE or session, not live")
-        camera = open_source_or_fail(source, settings)  # no device: one line, within seconds
-        stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-        session = Session.create(settings.paths.sessions_dir / f"{source.replace(':', '')}-{stamp}")
+            raise ItesError("--headless --replies runs on replay:FILE, a recorded FILE or a "
+                            "session, not on a camera")
+        options = {"speed": speed} if kind == "replay" else {}
+        camera = open_source_or_fail(source, settings, **options)  # no device: one line, at once
+        session = _live_session(source, session_dir, settings)
         try:
             ItesApp(session=session, output=output, settings=settings, live_source=camera,
                     speak=settings.tts.engine != "none").run()
@@ -358,13 +367,7 @@ def teach(
         return
     if replies is None:
         raise ItesError("ites teach --headless needs --replies FILE (JSON lines)")
-    from ites_agent.dialogue.script import (
-        EXIT_NO_END,
-        EXIT_REPLIES_RAN_OUT,
-        dialogue_log_path,
-        load_replies,
-        run_script,
-    )
+    from ites_agent.dialogue.script import dialogue_log_path, load_replies, run_script
 
     script = load_replies(replies)
     session = open_source()
@@ -377,6 +380,13 @@ def teach(
         "session": str(session.root),
         "unanswered": result.unanswered,
     })
+    _script_exit(result, session)
+
+
+def _script_exit(result, session) -> None:
+    """The end of a scripted dialogue: why it stopped (on stderr), and its exit code."""
+    from ites_agent.drivers.script import EXIT_NO_END, EXIT_REPLIES_RAN_OUT
+
     if result.code == EXIT_REPLIES_RAN_OUT:
         sys.stderr.write(f"ites: replies ran out; unanswered question: {result.unanswered}\n"
                          f"ites: session saved in {session.root}\n")
@@ -386,6 +396,86 @@ def teach(
     elif result.code:
         sys.stderr.write(f"ites: error: {'; '.join(result.messages)}\n")
     raise typer.Exit(result.code)
+
+
+def _live_session(source: str, session_dir: Path | None, settings):
+    """The session of a live run: `session_dir` (resumed when it holds one), else a new folder
+    named after the source and the time."""
+    import datetime as _dt
+
+    from ites_agent.capture import parse_spec
+    from ites_agent.session import SESSION_FILE, Session
+
+    if session_dir is not None:
+        if (session_dir / SESSION_FILE).is_file():
+            return Session.open(session_dir)
+        return Session.create(session_dir)
+    kind, arg = parse_spec(source)
+    name = f"replay-{Path(str(arg)).stem}" if kind == "replay" else source.replace(":", "")
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Session.create(settings.paths.sessions_dir / f"{name}-{stamp}")
+
+
+def _conversation_line(speaker: str, text: str) -> None:
+    """One line of a rehearsed conversation on stderr (stdout carries the JSON result)."""
+    typer.echo(f"{'agent' if speaker == 'agent' else 'user '}: {text}", err=True)
+
+
+def _rehearse(source: str, speed: float, replies: Path | None, output: Path | None,
+              session_dir: Path | None, settings) -> None:
+    """`ites teach --source replay:FILE --headless`: live teaching on the recording played in
+    real time, answered by the recording's own voice and the timed --replies."""
+    from ites_agent.capture import open_source_or_fail
+    from ites_agent.drivers.rehearsal import rehearse
+    from ites_agent.drivers.script import load_replies
+
+    script = load_replies(replies) if replies is not None else []
+    camera = open_source_or_fail(source, settings, speed=speed)  # a bad recording: one line
+    session = _live_session(source, session_dir, settings)
+    typer.echo(f"ites: session {session.root}", err=True)
+    try:
+        result = rehearse(camera, session, script, output=output, settings=settings,
+                          show=_conversation_line)
+    finally:
+        camera.close()
+    _emit({
+        "exit_code": result.code,
+        "taskmodel": str(result.review.taskmodel) if result.review.taskmodel else None,
+        "dialogue_log": str(result.log_path),
+        "session": str(session.root),
+        "unanswered": result.review.unanswered,
+        "frames_dropped": result.live.dropped_frames,
+        "audio_dropped_s": round(result.live.dropped_audio_s, 3),
+    })
+    _script_exit(result.review, session)
+
+
+@app.command()
+def record(
+    out: Annotated[Path, typer.Argument(help="The recording folder to write.", metavar="OUT")],
+    source: Annotated[str, typer.Option(help="kinect, kinect:N, webcam or webcam:N.",
+                                        metavar="SOURCE")] = "webcam",
+    seconds: Annotated[Optional[float], typer.Option(
+        help="Stop after this many seconds (else ctrl+c).", metavar="S")] = None,
+) -> None:
+    """Record a demonstration from a camera and microphone, to replay with --source replay:OUT."""
+    from ites_agent.capture import open_source_or_fail, parse_spec
+    from ites_agent.capture.recorder import record_source
+    from ites_agent.config import get_settings
+
+    settings = get_settings()
+    if parse_spec(source)[0] not in ("kinect", "webcam"):
+        raise ItesError(f"--source {source}: ites record records a camera (kinect or webcam); "
+                        "a file is a recording already")
+    camera = open_source_or_fail(source, settings)  # no device: one line, at once
+    typer.echo(f"ites: recording {camera.name} into {out} (ctrl+c to stop)", err=True)
+    try:
+        recording = record_source(camera, out, seconds, settings=settings)
+    finally:
+        camera.close()
+    _emit({"recording": str(recording.folder), "frames": recording.n_frames,
+           "seconds": round(recording.duration_s, 2), "dropped": recording.stats.dropped,
+           "replay": f"ites teach --source replay:{recording.folder}"})
 
 
 @app.command()

@@ -588,3 +588,27 @@ def recorder_for_session(session, source, settings=None) -> Recorder:
     session.save()
     session.log("recording_started", source=source.name, folder=str(folder))
     return recorder
+
+
+def record_source(source, folder: str | Path, seconds: float | None = None,
+                  settings=None, stop: threading.Event | None = None) -> Recording:
+    """Record an open `source` into `folder` until it ends, `seconds` of it have passed, `stop`
+    is set, or the user interrupts (ctrl+c ends the recording cleanly: it is kept).
+
+    For `ites record`: a demonstration recorded now and replayed later with `--source
+    replay:FOLDER`, as often as wanted, instead of demonstrating again.
+    """
+    recorder = Recorder.for_source(folder, source, settings=settings).start()
+    try:
+        while stop is None or not stop.is_set():
+            packet = source.read(timeout=0.1)
+            if packet is None:
+                if source.ended or not source.live:
+                    break
+                continue
+            recorder.write(packet)
+            if seconds is not None and isinstance(packet, FramePacket) and packet.t >= seconds:
+                break
+    except KeyboardInterrupt:  # the user's way to stop a recording: keep what was recorded
+        pass
+    return recorder.close()

@@ -103,6 +103,8 @@ class AudioTimeline:
         self._kept = 0
         self.total = 0
         """Samples placed so far (also the stream position of the next one)."""
+        self.padded = 0
+        """Samples of silence put into gaps: microphone audio that never came (lost)."""
         self._resamplers: dict[int, Any] = {}
 
     def _to_16k(self, chunk: AudioChunk) -> np.ndarray:
@@ -124,6 +126,7 @@ class AudioTimeline:
         offset = position - self.total
         if offset > int(0.002 * VAD_RATE):
             x = np.concatenate([np.zeros(offset, np.float32), x])
+            self.padded += offset
         elif offset < -int(0.002 * VAD_RATE):
             x = x[min(len(x), -offset) :]
         if len(x):
@@ -301,6 +304,10 @@ class LiveResult:
     first_source_index: int = 0
     dropped_frames: int = 0
     """Frames the source lost (the driver or the machine was too slow to take them)."""
+    dropped_audio_s: float = 0.0
+    """Microphone audio that never reached the driver (gaps filled with silence), seconds."""
+    spent: list = field(default_factory=list)
+    """The scheduled replies (`schedule`) given to the dialogue during the demonstration."""
 
     def of(self, kind: type) -> list:
         """The events of one kind, in order."""
@@ -413,12 +420,41 @@ class LiveTeaching:
         self._closed = False
         self._in_review = False
         self._pending_actions: list = []
+        self._scheduled: list[tuple[float, Callable[[], Any], Any]] = []
+        self._spent: list[tuple[float, Callable[[], Any], Any]] = []
 
     # -- the public surface -------------------------------------------------------------
 
     def finish(self) -> None:
         """End the demonstration (the app's key); safe from any thread."""
         self._finish.set()
+
+    def schedule(self, t_s: float, make_event: Callable[[], Any], tag: Any = None) -> None:
+        """At recording time `t_s`, hand the dialogue the event `make_event()` returns (a timed
+        reply of a headless rehearsal: typed text, or a WAV heard by the recognizer). An
+        `UtteranceHeard` goes the way a spoken one goes: kept with its time for the segment
+        of the pause it falls in. Call before `run()`; `LiveResult.spent` lists the tags of
+        those given before the demonstration ended."""
+        self._scheduled.append((float(t_s), make_event, tag))
+        self._scheduled.sort(key=lambda item: item[0])
+
+    def _take_scheduled(self) -> None:
+        now = self._now_s()
+        while self._scheduled and self._scheduled[0][0] <= now and self._done_reason is None:
+            item = self._scheduled.pop(0)
+            self._spent.append(item)
+            event = item[1]()
+            if type(event).__name__ == "UtteranceHeard":
+                self._utterance(event.text, event.confidence, event.engine or event.via,
+                                event.audio, item[0], item[0], self._open_pause_no(), 0.0,
+                                via=event.via)
+            elif event is not None:
+                self._dispatch(event)
+
+    @property
+    def last_listen(self):
+        """The dialogue's last `Listen` (what a reply given now answers), or None."""
+        return self._last_listen
 
     @property
     def manager(self):
@@ -485,6 +521,9 @@ class LiveTeaching:
             events=list(self._events), n_frames=n_frames,
             first_source_index=self._first_index or 0,
             dropped_frames=source.dropped - dropped_before,
+            dropped_audio_s=(self._timeline.padded / VAD_RATE if self._timeline is not None
+                             else 0.0),
+            spent=[tag for _, _, tag in self._spent],
         )
 
     # -- the loop -----------------------------------------------------------------------
@@ -512,6 +551,8 @@ class LiveTeaching:
                 self._on_frame(packet)
             else:
                 self._on_audio(packet)
+            if self._scheduled:
+                self._take_scheduled()
             if max_s is not None and self._done_reason is None and self._now_s() >= max_s:
                 self._wait_for_recognition()
                 if self._done_reason is None:
@@ -865,16 +906,29 @@ class LiveTeaching:
 
     def _heard(self, listen: _ListenRequest, result, samples: np.ndarray, start: float,
                end: float) -> None:
-        from ites_agent.dialogue.events import UtteranceHeard
-
         if self._listen is listen:
             self._listen = None
-        self._heard_since_prompt = True
         text = result.text.strip() if result is not None else ""
         confidence = float(result.confidence) if result is not None else 0.0
         engine = result.engine if result is not None else "none"
-        self._emit(Heard(text, confidence, engine, start, end, listen.pause_no,
-                         max(0.0, self._now_s() - end)))
+        self._utterance(text, confidence, engine, samples, start, end, listen.pause_no,
+                        max(0.0, self._now_s() - end))
+
+    def _open_pause_no(self) -> int:
+        return self._open_pause.no if self._open_pause is not None else len(self._pauses)
+
+    def _utterance(self, text: str, confidence: float | None, engine: str | None, samples,
+                   start: float, end: float, pause_no: int, latency_s: float,
+                   via: str = "speech") -> None:
+        """What the user said (heard, or a scripted reply) from `start` to `end`: the end of
+        the demonstration when it is a finish phrase, else an instruction kept with its time
+        (for the segment of its pause), and in any case the dialogue's next event."""
+        from ites_agent.dialogue.events import UtteranceHeard
+
+        self._heard_since_prompt = True
+        text = (text or "").strip()
+        self._emit(Heard(text, float(confidence or 0.0), engine or "none", start, end,
+                         pause_no, latency_s))
         if self._done_reason is not None or self._in_review:
             return
         if _is_finish(text, self.manager):
@@ -885,7 +939,7 @@ class LiveTeaching:
             heard = Instruction(text, confidence, engine, samples, start, end)
             self._heard_list.append(heard)
             self._fill_late(heard)
-        self._dispatch(UtteranceHeard(text, confidence=confidence, audio=samples, via="speech",
+        self._dispatch(UtteranceHeard(text, confidence=confidence, audio=samples, via=via,
                                       engine=engine))
 
     # -- the dialogue --------------------------------------------------------------------
