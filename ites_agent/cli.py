@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
+# typer 0.29 carries its own copy of Click; its exceptions (usage errors) live there
+from typer._click import exceptions as click
 
 from ites_agent import __version__
 from ites_agent.errors import ItesError, NotBuiltYet
@@ -29,6 +31,24 @@ app = typer.Typer(
 )
 
 log = logging.getLogger("ites_agent")
+
+
+class _WordArgument(typer.core.TyperArgument):
+    """An argument with a metavar shows only that in --help (typer 0.29 appends the Python
+    annotation, `TEXT... <list[str]>`, which tells a user nothing)."""
+
+    def display_type_rich(self, ctx) -> str | None:
+        return None if self.metavar else super().display_type_rich(ctx)
+
+
+class _WordsHelp(typer.core.TyperCommand):
+    """A command whose named arguments read as words in --help (see `_WordArgument`)."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        for param in self.params:
+            if type(param) is typer.core.TyperArgument:
+                param.__class__ = _WordArgument
 
 
 def _emit(obj: object) -> None:
@@ -212,9 +232,10 @@ def _texts(texts: list[str] | None) -> list[str]:
     return [line.strip() for line in sys.stdin if line.strip()]
 
 
-@app.command()
+@app.command(cls=_WordsHelp)
 def recognize(
-    texts: Annotated[Optional[list[str]], typer.Argument(help="Instructions (else stdin).")] = None,
+    texts: Annotated[Optional[list[str]], typer.Argument(help="Instructions (else stdin).",
+                                                         metavar="TEXT")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="One JSON object per line.")] = False,
 ) -> None:
     """Recognize the task, object and attribute of each instruction."""
@@ -231,9 +252,10 @@ def recognize(
             typer.echo(f"{rec.task}\t{rec.confidence:.2f}\t{what}\t{rec.text}")
 
 
-@app.command()
+@app.command(cls=_WordsHelp)
 def intent(
-    texts: Annotated[Optional[list[str]], typer.Argument(help="Replies (else stdin).")] = None,
+    texts: Annotated[Optional[list[str]], typer.Argument(help="Replies (else stdin).",
+                                                         metavar="TEXT")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="One JSON object per line.")] = False,
 ) -> None:
     """Say what the agent understands from each reply."""
@@ -303,7 +325,8 @@ def devices(
 
 @app.command()
 def teach(
-    source: Annotated[str, typer.Option(help="kinect, webcam, replay:FILE (a recording played as a live camera), or a recorded FILE.")] = "webcam",
+    source: Annotated[str, typer.Option(help="kinect, webcam, replay:FILE (a recording played as a live camera), or a recorded FILE.",
+                                        metavar="SOURCE")] = "webcam",
     replies: Annotated[
         Optional[Path], typer.Option(help="JSON-lines script of replies (for tests).")
     ] = None,
@@ -336,20 +359,22 @@ def teach(
         camera = open_source_or_fail(source, settings, **options)  # no device: one line, at once
         session = _live_session(source, session_dir, settings)
         try:
-            ItesApp(session=session, output=output, settings=settings, live_source=camera,
-                    speak=settings.tts.engine != "none").run()
+            _run_app(ItesApp(session=session, output=output, settings=settings,
+                             live_source=camera, speak=settings.tts.engine != "none"), session)
         finally:
             camera.close()
         return
     src = Path(source)
     if src.is_dir() and not (src / SESSION_FILE).is_file():
         raise ItesError(f"{src}: a folder that is not a session (give a video or a session)")
+    if not src.is_dir() and not src.is_file():
+        raise ItesError(f"{src}: no such file (give a video, a session folder, webcam or kinect)")
 
     def open_source() -> Session:
         from ites_agent.pipeline import open_or_create_session
 
         if src.is_dir():
-            return Session.open(src)
+            return Session.open(src, lock=True)
         return open_or_create_session(video=src, settings=settings)
 
     if not headless:
@@ -357,13 +382,12 @@ def teach(
             raise ItesError("--replies drives the headless dialogue: add --headless")
         from ites_agent.tui.app import ItesApp
 
-        if src.is_dir():
-            app_ = ItesApp(session=Session.open(src), output=output, settings=settings,
-                           start_view="review", speak=settings.tts.engine != "none")
-        else:
-            app_ = ItesApp(video=src, output=output, settings=settings,
-                           speak=settings.tts.engine != "none")
-        app_.run()
+        if not src.is_dir():
+            typer.echo(f"ites: opening {src.name}...", err=True)
+        session = open_source()  # a bad video or session: one line, before the app opens
+        _run_app(ItesApp(session=session, output=output, settings=settings,
+                         start_view="review" if src.is_dir() else "teach",
+                         speak=settings.tts.engine != "none"), session)
         return
     if replies is None:
         raise ItesError("ites teach --headless needs --replies FILE (JSON lines)")
@@ -408,12 +432,12 @@ def _live_session(source: str, session_dir: Path | None, settings):
 
     if session_dir is not None:
         if (session_dir / SESSION_FILE).is_file():
-            return Session.open(session_dir)
-        return Session.create(session_dir)
+            return Session.open(session_dir, lock=True)
+        return Session.create(session_dir, lock=True)
     kind, arg = parse_spec(source)
     name = f"replay-{Path(str(arg)).stem}" if kind == "replay" else source.replace(":", "")
     stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
-    return Session.create(settings.paths.sessions_dir / f"{name}-{stamp}")
+    return Session.create(settings.paths.sessions_dir / f"{name}-{stamp}", lock=True)
 
 
 def _conversation_line(speaker: str, text: str) -> None:
@@ -478,9 +502,10 @@ def record(
            "replay": f"ites teach --source replay:{recording.folder}"})
 
 
-@app.command()
+@app.command(cls=_WordsHelp)
 def review(
-    session_dir: Annotated[Path, typer.Argument(help="A saved session folder.")],
+    session_dir: Annotated[Path, typer.Argument(help="A saved session folder.",
+                                                metavar="SESSION")],
 ) -> None:
     """Reopen a saved session on the review screen."""
     from ites_agent.config import get_settings
@@ -488,9 +513,36 @@ def review(
     from ites_agent.tui.app import ItesApp
 
     settings = get_settings()
-    session = Session.open(session_dir)
-    ItesApp(session=session, settings=settings, start_view="review",
-            speak=settings.tts.engine != "none").run()
+    session = Session.open(_session_folder(session_dir), lock=True)
+    _run_app(ItesApp(session=session, settings=settings, start_view="review",
+                     speak=settings.tts.engine != "none"), session)
+
+
+def _session_folder(path: Path) -> Path:
+    """The session folder a user means: the folder, or the one holding a given session.json;
+    any other file is refused naming what it is."""
+    from ites_agent.session import SESSION_FILE
+
+    if path.is_file():
+        if path.name == SESSION_FILE:
+            return path.parent
+        what = "a task model or other file" if path.suffix == ".json" else "a file"
+        raise ItesError(f"{path}: {what}, not a session folder (give the folder that holds "
+                        f"{SESSION_FILE})")
+    return path
+
+
+def _run_app(app_, session) -> None:
+    """Run the Textual app with the native libraries' log lines going to the session's
+    native.log (on the terminal they would paint over the screen); Textual's own shutdown
+    then restores the terminal on every way out. A crash inside the app (Textual has printed
+    its traceback once the terminal is back) exits with the app's return code."""
+    from ites_agent.native_logs import NATIVE_LOG, native_logs_to
+
+    with native_logs_to(session.path(NATIVE_LOG)):
+        app_.run()
+    if app_.return_code:
+        raise typer.Exit(app_.return_code)
 
 
 def _quiet_native_logs() -> None:
@@ -511,7 +563,20 @@ def main() -> None:
 
         filter_native_stderr()
     try:
-        app(standalone_mode=True)
+        code = app(standalone_mode=False)
+    except click.NoArgsIsHelpError as exc:  # `ites` alone: the help, as before
+        exc.show()
+        sys.exit(exc.exit_code)
+    except click.UsageError as exc:  # one line, not Click's four-line block
+        where = exc.ctx.command_path if exc.ctx is not None else "ites"
+        sys.stderr.write(f"ites: error: {exc.format_message()} (see {where} --help)\n")
+        sys.exit(exc.exit_code)
+    except click.ClickException as exc:
+        sys.stderr.write(f"ites: error: {exc.format_message()}\n")
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        sys.stderr.write("ites: interrupted\n")
+        sys.exit(130)
     except ItesError as exc:
         from ites_agent.config import redact
 
@@ -520,6 +585,8 @@ def main() -> None:
     except KeyboardInterrupt:
         sys.stderr.write("ites: interrupted\n")
         sys.exit(130)
+    if isinstance(code, int) and code:  # typer.Exit(n) of a command (non-standalone mode)
+        sys.exit(code)
 
 
 if __name__ == "__main__":
