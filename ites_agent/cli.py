@@ -510,10 +510,11 @@ def review(
     """Reopen a saved session on the review screen."""
     from ites_agent.config import get_settings
     from ites_agent.session import Session
-    from ites_agent.tui.app import ItesApp
 
     settings = get_settings()
-    session = Session.open(_session_folder(session_dir), lock=True)
+    session = Session.open(_session_folder(session_dir), lock=True)  # refused before the app
+    from ites_agent.tui.app import ItesApp  # deferred: the app's libraries take a second
+
     _run_app(ItesApp(session=session, settings=settings, start_view="review",
                      speak=settings.tts.engine != "none"), session)
 
@@ -543,6 +544,63 @@ def _run_app(app_, session) -> None:
         app_.run()
     if app_.return_code:
         raise typer.Exit(app_.return_code)
+
+
+# ---------------------------------------------------------------------------------------------
+# many recordings, and robot-side formats
+
+
+@app.command()
+def batch(
+    inputs: Annotated[list[str], typer.Argument(
+        help="Recordings: files, folders, globs, or list files (.txt, one a line).")],
+    out: Annotated[Path, typer.Option("--out", help="Folder for the outputs and the summary.")],
+    workers: Annotated[Optional[int], typer.Option(
+        help="Worker processes (Ray actors with --ray); default: one per core.", min=1)] = None,
+    ray_address: Annotated[Optional[str], typer.Option(
+        "--ray", is_flag=False, flag_value="local", metavar="[ADDRESS]",
+        help="Run on Ray: a local cluster, or the cluster at ADDRESS (auto, ray://host:10001). "
+             "Put it after the inputs.")] = None,
+    retries: Annotated[int, typer.Option(help="Tries again after a failure.", min=0)] = 2,
+    replies_dir: Annotated[Optional[Path], typer.Option(
+        help="Reply scripts: DIR/<recording stem>.jsonl answers that recording's questions; "
+             "a recording without one is encoded as with --yes.")] = None,
+) -> None:
+    """Encode many recordings as `ites encode --yes` does; resumable, a summary at the end."""
+    from ites_agent.batch import expand_inputs, make_runner, run_batch
+    from ites_agent.batch.report import BatchProgress, print_summary
+    from ites_agent.config import get_settings
+
+    recordings = expand_inputs(inputs, replies_dir)
+    if ray_address is None:
+        runner = make_runner("local", workers)
+    else:
+        runner = make_runner("ray", workers, None if ray_address == "local" else ray_address)
+    with BatchProgress(len(recordings)) as progress:
+        report = run_batch(recordings, out, get_settings(), runner, retries, progress.update)
+    print_summary(report)
+    _emit(report.to_json())
+    if report.counts()["failed"]:
+        raise typer.Exit(1)
+
+
+export_app = typer.Typer(help="Write a task model in a robot-side format.", no_args_is_help=True)
+app.add_typer(export_app, name="export")
+
+
+@export_app.command("bt")
+def export_bt(
+    model_file: Annotated[Path, typer.Argument(help="A task model (JSON).", metavar="TASKMODEL")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="The tree (XML).")],
+) -> None:
+    """A BehaviorTree.CPP v4 tree: one action per task, its skill parameters as ports."""
+    from ites_agent import taskmodel
+    from ites_agent.export.bt import export_bt as write_tree
+
+    model = taskmodel.read(model_file)
+    path = write_tree(model, output)
+    typer.echo(f"ites: {len(model.tasks)} tasks -> {path}", err=True)
+    _emit({"tree": str(path), "tasks": [t.task for t in model.tasks]})
 
 
 def _quiet_native_logs() -> None:
