@@ -17,6 +17,7 @@ from ites_agent.config import Settings, get_settings
 from ites_agent.errors import ItesError, MediaError
 from ites_agent.intrinsics import Intrinsics
 from ites_agent.language.tasks import TaskRecognizer, load_cached
+from ites_agent.media_checks import check_inputs
 from ites_agent.session import Inputs, Session
 
 #: progress(stage, done, total): called as long steps advance.
@@ -78,11 +79,13 @@ def open_or_create_session(
     """Check the inputs and create a session for them, or reopen `resume`.
 
     Inputs are checked before anything is written, so a bad file costs nothing: the video must
-    decode, its audio (or `audio`) must exist, depth must have one frame per video frame.
+    decode, its audio (or `audio`) must exist, depth must have one frame per video frame, and
+    `media_checks` finds what decodes but is damaged or mismatched (a video cut short, silent
+    audio, depth in metres...). The session is locked: a second process is refused.
     """
     settings = settings or get_settings()
     if resume is not None:
-        return Session.open(resume)
+        return Session.open(resume, lock=True)
     if video is None:
         raise ItesError("no video given (ites encode VIDEO, or --resume SESSION_DIR)")
     video = Path(video).resolve()
@@ -95,12 +98,9 @@ def open_or_create_session(
             raise MediaError(audio, "has no audio")
     elif not media.has_audio(video):
         raise MediaError(video, "has no audio track; give the instructions' audio with --audio WAV")
-    if depth is not None:
-        depth = Path(depth).resolve()
-        load_depth(depth, info.n_frames)
-    if intrinsics is not None:
-        intrinsics = Path(intrinsics).resolve()
-        load_intrinsics(intrinsics, settings)
+    depth = Path(depth).resolve() if depth is not None else None
+    intrinsics = Path(intrinsics).resolve() if intrinsics is not None else None
+    report = check_inputs(video, audio, depth, intrinsics)
     root = Path(session_dir) if session_dir else default_session_dir(video, settings)
     inputs = Inputs(
         video=str(video),
@@ -108,7 +108,8 @@ def open_or_create_session(
         depth=str(depth) if depth else None,
         intrinsics=str(intrinsics) if intrinsics else None,
     )
-    session = Session.create(root, inputs)
+    session = Session.create(root, inputs, lock=True)
+    session.state.warnings.extend(report.warnings)
     session.state.fps = info.fps
     session.state.n_frames = info.n_frames
     session.state.frame_size = (info.width, info.height)

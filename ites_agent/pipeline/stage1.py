@@ -39,13 +39,7 @@ def segment_session(session: Session, settings: Settings) -> None:
     """Stops, segments and one instruction clip per segment (16 kHz WAV in audio/)."""
     video = Path(session.state.inputs.video)
     audio_path = audio_source(session)
-    samples = media.read_audio(audio_path, AUDIO_RATE)
-    duration = session.state.n_frames / session.state.fps
-    if len(samples) < 0.98 * duration * AUDIO_RATE:
-        message = (f"{audio_path}: audio is {len(samples) / AUDIO_RATE:.1f} s, shorter than "
-                   f"the video ({duration:.1f} s); segments past its end have no instruction")
-        log.warning(message)
-        session.state.warnings.append(message)
+    samples = media.read_audio(audio_path, AUDIO_RATE)  # its length: media_checks, at the inputs
     result = segment_video(
         video, audio=Path(session.state.inputs.audio) if session.state.inputs.audio else None,
         settings=settings.segmentation,
