@@ -1,0 +1,233 @@
+"""One recording's job in a batch: its key, its folder, and encoding it inside a worker.
+
+Why a key: a lab re-runs the same batch after a crash, after adding recordings, or after a model
+improved. A job's key is the SHA-256 of the recording's content, of its reply script and of the
+settings that change what an encoding says (the recognizer's model file by content), so a done
+output is skipped only when it would come out the same, and a changed setting or model encodes
+everything again into new folders (the old outputs stay). Settings that only change speed
+(threads, workers) and where files go are left out of the key.
+
+A job's folder is `OUT/recordings/<stem>-<key12>/`: `session/` (the session the encode path
+writes, every file atomic), `taskmodel.json`, and `result.json`, written last, atomically: a
+folder without it is not done, and a retry starts its session afresh.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import logging
+import os
+import shutil
+import socket
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from ites_agent import __version__
+from ites_agent.batch.inputs import Recording
+from ites_agent.config import Settings
+from ites_agent.private_files import append_line, atomic_write_text, ensure_dir
+
+log = logging.getLogger(__name__)
+
+RECORDINGS_DIR = "recordings"
+RESULT_FILE = "result.json"
+ATTEMPTS_FILE = "attempts.log"
+"""One line per attempt a worker started on the job (host:pid and time), appended first."""
+TASKMODEL_FILE = "taskmodel.json"
+SESSION_DIR = "session"
+_CHUNK = 1 << 20
+
+#: Settings sections that change what an encoding says; the rest (paths, voice, capture,
+#: dialogue, secrets) cannot change a `--yes` or scripted encoding's task model.
+_KEY_SECTIONS = ("asr", "segmentation", "perception", "camera", "language")
+#: Fields inside those sections that change only speed.
+_SPEED_ONLY = {("asr", "whisper_threads"), ("perception", "workers"),
+               ("perception", "prefetch"), ("asr", "microphone")}
+
+Status = Literal["done", "failed", "skipped"]
+
+
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file's content, read in 1 MiB chunks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while chunk := fh.read(_CHUNK):
+            digest.update(chunk)
+    return digest.hexdigest()
+
+
+def settings_fingerprint(settings: Settings) -> str:
+    """SHA-256 of the settings that decide an encoding's result, and of the task model file."""
+    plain = settings.model_dump(mode="json", include=set(_KEY_SECTIONS))
+    for section, name in _SPEED_ONLY:
+        plain.get(section, {}).pop(name, None)
+    model_file = Path(settings.language.model_file)
+    plain["language"]["model_file"] = file_sha256(model_file) if model_file.is_file() else None
+    plain["ites_version"] = __version__
+    return hashlib.sha256(json.dumps(plain, sort_keys=True).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class Job:
+    """A recording, its key and where its outputs go (plain data: sent to other processes)."""
+
+    video: str
+    replies: str | None
+    key: str
+    folder: str
+
+    @property
+    def name(self) -> str:
+        """The job's folder name (recording stem and key prefix)."""
+        return Path(self.folder).name
+
+
+@dataclass
+class JobResult:
+    """What became of one job (one attempt, or the last one)."""
+
+    video: str
+    key: str
+    folder: str
+    status: Status
+    attempts: int = 1
+    seconds: float = 0.0
+    taskmodel: str | None = None
+    n_tasks: int | None = None
+    tasks: list[str] = field(default_factory=list)
+    error: str | None = None
+    worker: str | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """Plain JSON (result.json, the summary, rows sent back by Ray)."""
+        return asdict(self)
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> JobResult:
+        """Read `to_json`'s output (unknown keys ignored)."""
+        return cls(**{k: v for k, v in data.items() if k in cls.__dataclass_fields__})
+
+
+def make_jobs(recordings: list[Recording], out: Path, settings: Settings) -> list[Job]:
+    """One job per recording, keyed on its content, its reply script and the settings."""
+    fingerprint = settings_fingerprint(settings)
+    jobs = []
+    for rec in recordings:
+        digest = hashlib.sha256()
+        digest.update(file_sha256(rec.video).encode())
+        digest.update(file_sha256(rec.replies).encode() if rec.replies else b"--yes")
+        digest.update(fingerprint.encode())
+        key = digest.hexdigest()
+        folder = out / RECORDINGS_DIR / f"{rec.video.stem}-{key[:12]}"
+        jobs.append(Job(video=str(rec.video), replies=str(rec.replies) if rec.replies else None,
+                        key=key, folder=str(folder)))
+    return jobs
+
+
+def done_result(job: Job) -> JobResult | None:
+    """The result of a job finished earlier (same key), else None."""
+    path = Path(job.folder) / RESULT_FILE
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (FileNotFoundError, json.JSONDecodeError, UnicodeDecodeError):
+        return None
+    if data.get("key") != job.key or data.get("status") != "done":
+        return None
+    return JobResult.from_json(data)
+
+
+def attempts(job: Job) -> int:
+    """How many attempts workers started on this job's folder so far (this run and earlier)."""
+    try:
+        text = (Path(job.folder) / ATTEMPTS_FILE).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return 0
+    return sum(1 for line in text.splitlines() if line.strip())
+
+
+def one_line(exc: BaseException) -> str:
+    """An error as one line: our errors already are; others get their type in front."""
+    from ites_agent.config import redact
+    from ites_agent.errors import ItesError
+
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    line = text if isinstance(exc, ItesError) else f"{type(exc).__name__}: {text}".rstrip(": ")
+    return redact(line)
+
+
+def _encode(job: Job, settings: Settings) -> Path:
+    """The job's task model through the same public path as `ites encode --yes` (or, with a
+    reply script, as `ites teach FILE --headless --replies`)."""
+    from ites_agent import pipeline
+    from ites_agent.pipeline.encode import encode_recording
+
+    folder = Path(job.folder)
+    output = folder / TASKMODEL_FILE
+    session_dir = folder / SESSION_DIR
+    if job.replies is None:
+        path, _session = encode_recording(
+            Path(job.video), output=output, session_dir=session_dir, settings=settings,
+        )
+        return path
+    from ites_agent.drivers.script import load_replies, run_script
+
+    session = pipeline.open_or_create_session(video=Path(job.video), session_dir=session_dir,
+                                              settings=settings)
+    result = run_script(session, load_replies(Path(job.replies)), output=output,
+                        settings=settings)
+    if result.code or result.taskmodel is None:
+        why = "; ".join(result.messages) or f"unanswered question: {result.unanswered}"
+        raise RuntimeError(f"{job.replies}: the reply script did not finish ({why})")
+    return Path(result.taskmodel)
+
+
+def run_job(job: Job, settings: Settings) -> JobResult:
+    """Encode one job in this process; never raises for the recording's own problems.
+
+    A folder left by an earlier attempt without its result is started afresh (its session
+    may stop mid-way in any stage); the result is written last, atomically.
+    """
+    from ites_agent import taskmodel
+
+    started = time.perf_counter()
+    folder = Path(job.folder)
+    worker = f"{socket.gethostname()}:{os.getpid()}"
+    ensure_dir(folder)
+    append_line(folder / ATTEMPTS_FILE, f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {worker}")
+    shutil.rmtree(folder / SESSION_DIR, ignore_errors=True)
+    try:
+        path = _encode(job, settings)
+        model = taskmodel.read(path)
+    except Exception as exc:  # noqa: BLE001 - reported per file, the batch goes on
+        return JobResult(video=job.video, key=job.key, folder=job.folder, status="failed",
+                         seconds=round(time.perf_counter() - started, 2), error=one_line(exc),
+                         worker=worker)
+    result = JobResult(
+        video=job.video, key=job.key, folder=job.folder, status="done",
+        seconds=round(time.perf_counter() - started, 2), taskmodel=str(path),
+        n_tasks=len(model.tasks), tasks=[t.task for t in model.tasks], worker=worker,
+    )
+    atomic_write_text(folder / RESULT_FILE, json.dumps(result.to_json(), indent=2) + "\n")
+    return result
+
+
+def warm_up(settings: Settings) -> None:
+    """Load the models a job needs once per worker process (whisper, the task recognizer), so
+    the first job of each worker does not pay for them and no job loads them twice.
+
+    A model that fails to load here is not fatal: the job that needs it reports the failure
+    with its one-line error (a pool whose initializer raises would only say it broke).
+    """
+    from ites_agent import pipeline
+    from ites_agent.config import set_settings
+    from ites_agent.speech.recognizers import make_recognizer
+
+    set_settings(settings)
+    try:
+        make_recognizer(settings, purpose="instruction")
+        pipeline.task_recognizer(settings)
+    except Exception as exc:  # noqa: BLE001 - see above
+        log.warning("worker %s: models not loaded ahead (%s)", os.getpid(), one_line(exc))
