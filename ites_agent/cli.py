@@ -152,28 +152,17 @@ def _progress_printer():
 
 def _encode(video, audio, depth, intrinsics, yes, output, session_dir, resume) -> tuple[Path, Path]:
     """Stage 1, review (proposals accepted or asked), stage 2; summary on stderr."""
-    from ites_agent import editing, pipeline, taskmodel
+    from ites_agent import editing
     from ites_agent.config import get_settings
+    from ites_agent.pipeline.encode import encode_recording
     from ites_agent.terminal_review import review_proposals
 
-    settings = get_settings()
-    session = pipeline.open_or_create_session(
-        video, audio, depth, intrinsics, session_dir=session_dir, resume=resume,
-        settings=settings,
+    path, session = encode_recording(
+        video, audio, depth, intrinsics, output=output, session_dir=session_dir,
+        resume=resume, settings=get_settings(), progress=_progress_printer(),
+        review=editing.accept_proposals if yes else review_proposals,
+        say=lambda line: typer.echo(line, err=True),
     )
-    typer.echo(f"ites: session {session.root}", err=True)
-    progress = _progress_printer()
-    pipeline.run_stage1(session, settings, progress)
-    if not session.reached("reviewed"):
-        done = editing.accept_proposals(session) if yes else review_proposals(session)
-        for line in done:
-            typer.echo(f"ites: {line}", err=True)
-        session.advance("reviewed")
-    path = pipeline.run_stage2(session, settings, output, progress)
-    for warning in session.state.extra.get("sequence_warnings", []):
-        typer.echo(f"ites: warning: {warning}", err=True)
-    for line in pipeline.summary_lines(session, taskmodel.read(path)):
-        typer.echo(line, err=True)
     return path, session.root
 
 
