@@ -539,32 +539,37 @@ def _run_app(app_, session) -> None:
 # many recordings, and robot-side formats
 
 
-@app.command()
+@app.command(cls=_WordsHelp)
 def batch(
     inputs: Annotated[list[str], typer.Argument(
-        help="Recordings: files, folders, globs, or list files (.txt, one a line).")],
-    out: Annotated[Path, typer.Option("--out", help="Folder for the outputs and the summary.")],
+        help="Recordings: files, folders, globs, or list files (.txt, one a line).",
+        metavar="INPUTS")],
+    out: Annotated[Path, typer.Option("--out", help="Folder for the outputs and the summary.",
+                                      metavar="DIR")],
     workers: Annotated[Optional[int], typer.Option(
-        help="Worker processes (Ray actors with --ray); default: one per core.", min=1)] = None,
+        help="Worker processes (Ray actors with --ray); default: one per core.", min=1,
+        metavar="N")] = None,
     ray_address: Annotated[Optional[str], typer.Option(
-        "--ray", is_flag=False, flag_value="local", metavar="[ADDRESS]",
-        help="Run on Ray: a local cluster, or the cluster at ADDRESS (auto, ray://host:10001). "
-             "Put it after the inputs.")] = None,
-    retries: Annotated[int, typer.Option(help="Tries again after a failure.", min=0)] = 2,
+        "--ray", metavar="[ADDRESS]",
+        help="Run on Ray: a local cluster, or the cluster at ADDRESS (auto, "
+             "ray://host:10001, host:6379).")] = None,
+    retries: Annotated[int, typer.Option(help="Tries again after a failure.",
+                                         min=0, metavar="K")] = 2,
     replies_dir: Annotated[Optional[Path], typer.Option(
         help="Reply scripts: DIR/<recording stem>.jsonl answers that recording's questions; "
-             "a recording without one is encoded as with --yes.")] = None,
+             "a recording without one is encoded as with --yes.", metavar="DIR")] = None,
 ) -> None:
     """Encode many recordings as `ites encode --yes` does; resumable, a summary at the end."""
     from ites_agent.batch import expand_inputs, make_runner, run_batch
     from ites_agent.batch.report import BatchProgress, print_summary
+    from ites_agent.batch.runners import LOCAL_CLUSTER
     from ites_agent.config import get_settings
 
     recordings = expand_inputs(inputs, replies_dir)
     if ray_address is None:
         runner = make_runner("local", workers)
     else:
-        runner = make_runner("ray", workers, None if ray_address == "local" else ray_address)
+        runner = make_runner("ray", workers, None if ray_address == LOCAL_CLUSTER else ray_address)
     with BatchProgress(len(recordings)) as progress:
         report = run_batch(recordings, out, get_settings(), runner, retries, progress.update)
     print_summary(report)
@@ -577,10 +582,11 @@ export_app = typer.Typer(help="Write a task model in a robot-side format.", no_a
 app.add_typer(export_app, name="export")
 
 
-@export_app.command("bt")
+@export_app.command("bt", cls=_WordsHelp)
 def export_bt(
     model_file: Annotated[Path, typer.Argument(help="A task model (JSON).", metavar="TASKMODEL")],
-    output: Annotated[Path, typer.Option("--output", "-o", help="The tree (XML).")],
+    output: Annotated[Path, typer.Option("--output", "-o", help="The tree (XML).",
+                                         metavar="FILE")],
 ) -> None:
     """A BehaviorTree.CPP v4 tree: one action per task, its skill parameters as ports."""
     from ites_agent import taskmodel
@@ -609,6 +615,10 @@ def main() -> None:
         from ites_agent.native_logs import filter_native_stderr
 
         filter_native_stderr()
+    if len(sys.argv) > 1 and sys.argv[1] == "batch":
+        from ites_agent.batch.runners import normalize_ray_flag
+
+        sys.argv[2:] = normalize_ray_flag(sys.argv[2:])  # `--ray` with its address left out
     try:
         code = app(standalone_mode=False)
     except click.NoArgsIsHelpError as exc:  # `ites` alone: the help, as before

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import logging
+import warnings
 from collections.abc import Iterator
 from dataclasses import asdict
 from typing import Any
@@ -30,6 +31,8 @@ log = logging.getLogger(__name__)
 #: Heap memory an encoder actor reserves (whisper base, MediaPipe hands and pose, MiniLM and a
 #: recording's frames fit in it with room to spare; measured peak is about 1.2 GiB).
 WORKER_MEMORY = 1.5 * 1024**3
+#: Times Ray runs a recording again whose actor died under it (within one round).
+CRASH_RETRIES = 2
 
 
 class EncoderActor:
@@ -69,10 +72,12 @@ class RayRunner:
 
         if ray.is_initialized():
             return
+        quiet = {"log_to_driver": False, "logging_level": logging.WARNING}  # stderr is ours
         if self.address:
-            ray.init(address=self.address, log_to_driver=False)
+            ray.init(address=self.address, **quiet)
         else:
-            ray.init(num_cpus=self._workers or None, log_to_driver=False)
+            ray.init(num_cpus=self._workers or None, **quiet)
+        logging.getLogger("ray.data").setLevel(logging.WARNING)
 
     def run(self, jobs: list[Job], settings: Settings) -> Iterator[JobResult]:
         """Stream the jobs through the actor pool; yield results as rows come back."""
@@ -87,15 +92,19 @@ class RayRunner:
         context.execution_options.preserve_order = False
         size = min(self.workers, len(jobs))
         rows = [{"job": json.dumps(asdict(job))} for job in jobs]
-        dataset = ray.data.from_items(rows, override_num_blocks=len(rows)).map(
-            EncoderActor,
-            fn_constructor_args=(settings,),
-            compute=ray.data.ActorPoolStrategy(size=size),
-            num_cpus=1,
-            memory=WORKER_MEMORY,
-            max_restarts=-1,
-            max_task_retries=2,
-        )
+        with warnings.catch_warnings():
+            # max_restarts/max_task_retries have no named parameter in map() yet; Ray warns
+            # that its remote-args passthrough will change in 2.64
+            warnings.simplefilter("ignore", DeprecationWarning)
+            dataset = ray.data.from_items(rows, override_num_blocks=len(rows)).map(
+                EncoderActor,
+                fn_constructor_args=(settings,),
+                compute=ray.data.ActorPoolStrategy(size=size),
+                num_cpus=1,
+                memory=WORKER_MEMORY,
+                max_restarts=-1,  # a dead actor is replaced
+                max_task_retries=CRASH_RETRIES,  # and the recording it held is run again
+            )
         returned: set[str] = set()
         try:
             for row in dataset.iter_rows():

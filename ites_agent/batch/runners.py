@@ -8,6 +8,7 @@ comes back as a failed result naming that, or not at all; the batch retries it e
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterator
 from typing import Protocol
 
@@ -60,3 +61,24 @@ def make_runner(name: str, workers: int | None = None, address: str | None = Non
     except KeyError:
         raise ItesError(f"unknown batch runner {name!r} (one of {', '.join(RUNNERS)})") from None
     return factory(workers, address)
+
+
+RAY_FLAG = "--ray"
+#: A bare `--ray` means a local cluster; this is the value the command line then carries.
+LOCAL_CLUSTER = "local"
+_ADDRESS = re.compile(r"^(auto|local|[a-z][a-z0-9+.-]*://\S+|[\w.-]+:\d+)$")
+
+
+def normalize_ray_flag(args: list[str]) -> list[str]:
+    """`--ray` with an optional address: `--ray` alone (last, or before an option or an input
+    that is no address) becomes `--ray=local`. Why here: the command-line parser has no
+    options whose value may be left out, and the rule that tells an address (auto,
+    ray://host:10001, host:6379) from a recording's name belongs with the runners."""
+    out = list(args)
+    for i, arg in enumerate(out):
+        if arg != RAY_FLAG:
+            continue
+        following = out[i + 1] if i + 1 < len(out) else None
+        if following is None or not _ADDRESS.match(following):
+            out[i] = f"{RAY_FLAG}={LOCAL_CLUSTER}"
+    return out
