@@ -92,20 +92,43 @@ def demo(
     output_dir: Annotated[
         Optional[Path], typer.Option("--out", "-o", help="Folder for the demo's session.")
     ] = None,
+    speed: Annotated[float, typer.Option(help="Play the sample X times as fast.",
+                                         metavar="X")] = 2.0,
 ) -> None:
-    """Run the whole job offline on a bundled sample demonstration; print the task model's path."""
+    """Rehearse live teaching offline on a bundled sample: the conversation, then the tasks.
+
+    The sample is replayed as a live camera and microphone; its own voice says each step, a
+    scripted user corrects one and says yes to the rest. Prints the task model's path."""
     import datetime as dt
 
+    from ites_agent import taskmodel
+    from ites_agent.capture import open_source_or_fail
     from ites_agent.config import get_settings
-    from ites_agent.sample import ensure_sample
+    from ites_agent.drivers.rehearsal import rehearse
+    from ites_agent.drivers.script import Reply
+    from ites_agent.sample import DEMO_REPLIES, demo_lines, ensure_sample
+    from ites_agent.session import Session
 
     settings = get_settings()
     typer.echo("ites: rendering the sample demonstration (first run only)...", err=True)
     video = ensure_sample(settings.paths.cache_dir)
     stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     root = output_dir or settings.paths.sessions_dir / f"demo-{stamp}"
-    path, _ = _encode(video, None, None, None, True, None, root, None)
-    typer.echo(str(path))
+    source = open_source_or_fail(f"replay:{video}", settings, speed=speed)
+    session = Session.create(root)
+    typer.echo(f"ites: session {session.root}; the sample plays as a live camera "
+               f"({speed:g}x)", err=True)
+    try:
+        result = rehearse(source, session, [Reply(**r) for r in DEMO_REPLIES],
+                          output=session.path("taskmodel.json"), settings=settings,
+                          show=_conversation_line)
+    finally:
+        source.close()
+    if result.review.taskmodel is None:
+        _script_exit(result.review, session)
+    for line in demo_lines(taskmodel.read(result.review.taskmodel)):
+        typer.echo(line, err=True)
+    typer.echo(str(result.review.taskmodel))
 
 
 @app.command()
@@ -320,6 +343,10 @@ def teach(
         Optional[Path], typer.Option(help="JSON-lines script of replies (for tests).")
     ] = None,
     headless: Annotated[bool, typer.Option(help="No screen: drive by --replies.")] = False,
+    speed: Annotated[float, typer.Option(help="replay: play X times as fast (2 = twice).",
+                                         metavar="X")] = 1.0,
+    session_dir: Annotated[Optional[Path], typer.Option(
+        "--session", help="replay: the session folder to create, or to resume.")] = None,
     speed: Annotated[float, typer.Option(help="replay: play X times as fast (2 = twice).",
                                          metavar="X")] = 1.0,
     session_dir: Annotated[Optional[Path], typer.Option(

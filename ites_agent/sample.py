@@ -178,3 +178,43 @@ def ensure_sample(cache_dir: Path) -> Path:
     if not out.exists():
         render(out)
     return out
+
+
+# ------------------------------------------------------------------------ `ites demo`
+
+#: What the scripted user answers in `ites demo`'s rehearsal, after the demonstrator's own
+#: voice (on the sample) has said each step: one correction of a step's words, then yes to
+#: every question. In the format of a --replies file (`drivers.script.Reply` fields).
+DEMO_REPLIES: tuple[dict, ...] = (
+    {"say": "The text of four is bring the cup to the tray."},
+    {"say": "yes", "repeat": True},
+)
+
+
+def demo_lines(model) -> list[str]:
+    """The task table `ites demo` prints: one row per step, then ONE line for the parameters
+    the sample cannot give.
+
+    Why one line: the sample's hand is drawn, and MediaPipe finds no hand and no person in a
+    drawing, so every step misses the same hand and body parameters; a list of them per step
+    buries the table. Each parameter's reason stays in the task model (`reason`), for a robot-
+    side decoder to read.
+    """
+    lines = []
+    empty: dict[str, int] = {}
+    for number, task in enumerate(model.tasks, start=1):
+        span = (f"{task.segment.start_s:6.2f}-{task.segment.end_s:6.2f}s"
+                if task.segment is not None else " " * 14)
+        said = f'"{task.verbal_input}"' if task.verbal_input else "(no speech)"
+        obj = next((p.value for n, p in task.parameters.items()
+                    if n == "target_object_name" and p.value), None)
+        lines.append(f"{number:2d} {span} {said} -> {task.task} object={obj or '-'}")
+        for name, param in task.parameters.items():
+            if param.value is None and name != "target_object_attribute":
+                empty[name] = empty.get(name, 0) + 1
+    if empty:
+        n = len(model.tasks)
+        names = ", ".join(name if k == n else f"{name} ({k}/{n})" for name, k in empty.items())
+        lines.append(f"not in the sample (its drawn hand is invisible to MediaPipe; each reason "
+                     f"is in the task model): {names}")
+    return lines

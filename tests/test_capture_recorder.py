@@ -255,3 +255,21 @@ def test_real_demo_recording_segments_like_the_original(demos_dir, tmp_path):
     for a, b in zip(after.pauses, before.pauses):
         assert abs(a.start - b.start) <= 6 and abs(a.end - b.end) <= 6  # 0.2 s
         assert b.start <= a.stop <= b.end and a.start <= b.stop <= a.end
+
+
+def test_a_recording_is_private_from_its_first_frame(tmp_path):
+    """A recording shows a person: its folder is 700 and its files 600 while it is written."""
+    import stat
+
+    rec = Recorder(tmp_path / "rec", fps=30, frame_size=SIZE, intrinsics=intrinsics(),
+                   has_depth=True, lossless=True)
+    rec.start()
+    try:
+        for p in packets_with_audio(3):
+            rec.write(p)
+        modes = {f.name: stat.S_IMODE(f.stat().st_mode) for f in (tmp_path / "rec").iterdir()}
+        assert stat.S_IMODE((tmp_path / "rec").stat().st_mode) == 0o700
+    finally:
+        rec.close()
+    assert {"color.mkv", "audio.wav", "depth.npy", "frames.csv"} <= set(modes)
+    assert all(mode & 0o077 == 0 for mode in modes.values()), modes

@@ -31,6 +31,7 @@ import csv
 import io
 import json
 import logging
+import os
 import threading
 import time
 import wave
@@ -42,8 +43,15 @@ import numpy as np
 
 from ites_agent.capture.base import AudioChunk, FramePacket, Intrinsics, Packet, PacketBuffer
 from ites_agent.errors import MediaError
+from ites_agent.private_files import FILE_MODE, ensure_dir
 
 log = logging.getLogger(__name__)
+
+
+def _private_open(path: Path, mode: str, **kwargs):
+    """`open(path, mode)` of a new file readable by its owner only (600), whatever the umask."""
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, FILE_MODE)
+    return os.fdopen(fd, mode, **kwargs)
 
 RECORDING_DIR = "recording"
 VIDEO_FILE = "color.mkv"
@@ -71,7 +79,7 @@ class NpyAppender:
         self.frame_shape = tuple(int(x) for x in frame_shape)
         self.dtype = np.dtype(dtype)
         self.count = 0
-        self._file = open(self.path, "wb")
+        self._file = _private_open(self.path, "wb")
         self._write_header()
 
     def _header(self) -> bytes:
@@ -239,7 +247,7 @@ class Recorder:
         """Create the files and start the writer thread."""
         if self._started:
             return self
-        self.folder.mkdir(parents=True, exist_ok=True)
+        ensure_dir(self.folder)  # private (700) from the start: a recording shows a person
         if (self.folder / VIDEO_FILE).exists():
             raise MediaError(self.folder, "already holds a recording (color.mkv); use another folder")
         self._open_files()
@@ -295,6 +303,7 @@ class Recorder:
         cap = self.settings.capture
         width, height = self.frame_size
         rate = Fraction(self.fps).limit_denominator(1001)
+        _private_open(self.video_path, "wb").close()  # PyAV writes into it, keeping its 600
         try:
             # Matroska keeps a cluster in memory until it is full: close one every half second
             # (and write each packet through at once) so a crash loses at most that much.
@@ -321,7 +330,7 @@ class Recorder:
         self._wav_file = None
         self._wav = None
         if self.has_audio:
-            self._wav_file = open(self.folder / AUDIO_FILE, "wb")
+            self._wav_file = _private_open(self.folder / AUDIO_FILE, "wb")
             self._wav = wave.open(self._wav_file, "wb")
             self._wav.setnchannels(1)
             self._wav.setsampwidth(2)
@@ -332,7 +341,8 @@ class Recorder:
         atomic_write_text(
             self.folder / INTRINSICS_FILE, json.dumps(self.intrinsics.to_json(), indent=2) + "\n"
         )
-        self._csv_file = open(self.folder / FRAMES_FILE, "w", newline="", encoding="utf-8")
+        self._csv_file = _private_open(self.folder / FRAMES_FILE, "w", newline="",
+                                       encoding="utf-8")
         self._csv = csv.writer(self._csv_file)
         self._csv.writerow(["index", "source_index", "t_s", "host_s", "repeated"])
         self._last_flush = time.monotonic()
