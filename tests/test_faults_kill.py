@@ -67,16 +67,14 @@ def kill(proc: subprocess.Popen) -> None:
     assert proc.returncode == -signal.SIGKILL
 
 
-@pytest.fixture(scope="module")
-def stage1(demos_dir, tmp_path_factory) -> Path:
-    """Stage 1 of throw.webm (segments, clips, transcripts), made in a process of its own."""
-    root = tmp_path_factory.mktemp("kill") / "throw-stage1"
+def make_stage1(video: Path, root: Path) -> Path:
+    """Stage 1 of `video` (segments, clips, transcripts) in `root`, in a process of its own."""
     code = textwrap.dedent(f"""
         from pathlib import Path
         from ites_agent import pipeline
         from ites_agent.config import load_settings
         settings = load_settings()
-        s = pipeline.open_or_create_session(Path({str(demos_dir / "throw.webm")!r}),
+        s = pipeline.open_or_create_session(Path({str(video)!r}),
                                             session_dir=Path({str(root)!r}), settings=settings)
         pipeline.run_stage1(s, settings)
     """)
@@ -85,6 +83,11 @@ def stage1(demos_dir, tmp_path_factory) -> Path:
                        text=True, timeout=DEADLINE_S)
     assert r.returncode == 0, r.stderr[-2000:]
     return root
+
+
+@pytest.fixture(scope="module")
+def stage1(demos_dir, tmp_path_factory) -> Path:
+    return make_stage1(demos_dir / "throw.webm", tmp_path_factory.mktemp("kill") / "throw-stage1")
 
 
 def review_copy(stage1: Path, dest: Path) -> Path:
@@ -161,40 +164,54 @@ WRITER = textwrap.dedent("""
     from ites_agent.session import Inputs, SegmentRecord, Session
     root = sys.argv[1]
     s = Session.create(root, Inputs(video="/x/v.webm"), lock=True)
-    s.state.fps, s.state.n_frames = 30.0, 30 * 100
+    s.state.fps, s.state.n_frames = 30.0, 30 * 300
     s.state.segments = [SegmentRecord(index=i + 1, start_frame=30 * i, end_frame=30 * i + 29,
                                       start_s=float(i), end_s=i + 0.97,
-                                      transcript="Grasp the cup and bring it. " * 4)
-                        for i in range(100)]  # each decision keeps a copy: saves grow to ~0.5 MB
+                                      transcript="Grasp the cup and bring it. " * 8)
+                        for i in range(300)]  # each decision keeps a copy: saves grow to ~2 MB
     s.save()
     n = 0
     while True:
-        i = n % 100 + 1
+        i = n % 300 + 1
         (editing.keep if s.segment(i).state == "ignored" else editing.ignore)(s, i)
         n += 1
         print(n, flush=True)  # acknowledged: the decision is saved
 """)
 
 
+def kill_writer(root: Path, target: int) -> tuple[int, int, bool]:
+    """Run WRITER on `root`, kill it once `target` decisions are acknowledged.
+
+    Returns (acknowledged, decisions in the session file after the kill, whether a temp file
+    showed that the kill came in the middle of a write).
+    """
+    proc = subprocess.Popen([sys.executable, "-c", WRITER, str(root)], cwd=REPO,
+                            stdout=subprocess.PIPE, text=True)
+    acknowledged = 0
+    while acknowledged < target:
+        line = proc.stdout.readline()
+        assert line, "the writer ended early"
+        acknowledged = int(line)
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:  # the next save's temp file: the kill lands mid-write
+        with os.scandir(root) as entries:
+            if any(e.name.endswith(".tmp") for e in entries):
+                break
+    kill(proc)
+    mid_write = bool(list(root.glob(".*.tmp")))
+    return acknowledged, len(state(root)["decisions"]), mid_write
+
+
 def test_kill_during_writes_leaves_a_whole_file_with_every_acknowledged_decision(tmp_path):
-    kills = 0
+    mid_writes = 0
     for round_ in range(6):
         root = tmp_path / f"w{round_}"
-        proc = subprocess.Popen([sys.executable, "-c", WRITER, str(root)], cwd=REPO,
-                                stdout=subprocess.PIPE, text=True)
-        target = 3 + 2 * round_  # kill while the decision after the target is being written
-        acknowledged = 0
-        while acknowledged < target:
-            line = proc.stdout.readline()
-            assert line, "the writer ended early"
-            acknowledged = int(line)
-        kill(proc)
-        kills += 1
-        data = state(root)  # parses: never half a file
-        assert len(data["decisions"]) >= acknowledged
+        acknowledged, saved, mid_write = kill_writer(root, target=3 + 2 * round_)
+        mid_writes += mid_write
+        assert saved >= acknowledged  # state() parsed it: never half a file
         lines = (root / "log.jsonl").read_text(encoding="utf-8").splitlines()
         assert all(json.loads(x) for x in lines)  # every log line whole
         again = Session.open(root, lock=True)  # takes the dead writer's lock, clears its temp
-        assert len(again.state.decisions) == len(data["decisions"])
+        assert len(again.state.decisions) == saved
         assert not list(root.glob(".*.tmp"))
-    assert kills == 6
+    assert mid_writes >= 1, "no kill landed while a temp file was being written"
