@@ -347,10 +347,6 @@ def teach(
                                          metavar="X")] = 1.0,
     session_dir: Annotated[Optional[Path], typer.Option(
         "--session", help="replay: the session folder to create, or to resume.")] = None,
-    speed: Annotated[float, typer.Option(help="replay: play X times as fast (2 = twice).",
-                                         metavar="X")] = 1.0,
-    session_dir: Annotated[Optional[Path], typer.Option(
-        "--session", help="replay: the session folder to create, or to resume.")] = None,
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Task model file.")] = None,
 ) -> None:
     """Teach interactively: demonstrate, talk it through, review."""
