@@ -47,7 +47,7 @@ from ites_agent.config import load_settings  # noqa: E402
 from ites_agent.dialogue.actions import Listen, Say  # noqa: E402
 from ites_agent.dialogue.events import Started  # noqa: E402
 from ites_agent.dialogue.manager import DialogueManager  # noqa: E402
-from ites_agent.dialogue.voice import Recognizers  # noqa: E402
+from ites_agent.voice.hearing import Hearing as Recognizers  # noqa: E402
 from ites_agent.speech.listening import TurnListener, chunked, listen  # noqa: E402
 
 RATE = 16000

@@ -403,7 +403,7 @@ def teach(
         return
     if replies is None:
         raise ItesError("ites teach --headless needs --replies FILE (JSON lines)")
-    from ites_agent.dialogue.script import dialogue_log_path, load_replies, run_script
+    from ites_agent.drivers.script import dialogue_log_path, load_replies, run_script
 
     script = load_replies(replies)
     session = open_source()

@@ -12,7 +12,7 @@ from pathlib import Path
 from dialogue_support import make_session, make_video
 
 from ites_agent import taskmodel
-from ites_agent.dialogue.script import read_dialogue_log
+from ites_agent.drivers.script import read_dialogue_log
 from ites_agent.session import Session
 
 REPO = Path(__file__).resolve().parent.parent

@@ -20,7 +20,7 @@ from dialogue_support import Demos, shared_demos
 
 from ites_agent import media, taskmodel
 from ites_agent.config import load_settings
-from ites_agent.dialogue.script import Reply, read_dialogue_log, run_script
+from ites_agent.drivers.script import Reply, read_dialogue_log, run_script
 from ites_agent.session import Session
 
 pytestmark = [pytest.mark.demos, pytest.mark.slow]

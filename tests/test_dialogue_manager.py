@@ -31,7 +31,7 @@ from ites_agent.dialogue.manager import (
     task_from_words,
     without_short_tail,
 )
-from ites_agent.dialogue.script import (
+from ites_agent.drivers.script import (
     EXIT_NO_END,
     EXIT_REPLIES_RAN_OUT,
     RepliesError,

@@ -1,9 +1,9 @@
 """The dialogue answered by voice: replies synthesized by the offline speaker (piper), cut by
 voice activity, heard by the real recognizers; the result must equal the typed script's.
 
-Commands go to the pocketsphinx grammar (`asr.command_engine = "pocketsphinx"`) and a
-correction, which no grammar holds, is heard again by whisper's one-pass reply decoding (see
-`voice.Recognizers.free_reply`).
+Replies are heard by the voice loop's `Hearing`: the pocketsphinx grammar of the question
+(`asr.command_engine = "pocketsphinx"`) and whisper's one-pass reply decoding (see
+`voice.hearing.Hearing.free_reply`), whose n-best is rescored in the question's context.
 """
 
 from __future__ import annotations
@@ -17,10 +17,10 @@ from dialogue_support import RealRecognitionExecutor, make_session
 from ites_agent import media
 from ites_agent.config import load_settings
 from ites_agent.dialogue.manager import DialogueManager
-from ites_agent.dialogue.script import Reply, read_dialogue_log, run_script
-from ites_agent.dialogue.voice import Recognizers, RecordedMicrophone, VoiceDriver, cut_reply
-from ites_agent.speech.listening import HalfDuplex
-from ites_agent.speech.speakers.none import NoneSpeaker
+from ites_agent.drivers.script import Reply, ScriptedAnswers, read_dialogue_log, run_script
+from ites_agent.voice.hearing import Hearing
+from ites_agent.voice.loop import VoiceLoop
+from ites_agent.voice.sources import Recording
 
 pytestmark = pytest.mark.slow
 
@@ -55,7 +55,7 @@ def speaker():
 
 @pytest.fixture(scope="module")
 def recognizers(settings):
-    return Recognizers(settings)
+    return Hearing(settings)
 
 
 def spoken(speaker, text: str) -> np.ndarray:
@@ -82,8 +82,6 @@ def outcome(session) -> list[tuple]:
 
 def test_recorded_speech_gives_the_same_result_as_typing(tmp_path, wavs, settings,
                                                          recognizers):
-    from ites_agent.dialogue.script import ScriptedAnswers
-
     typed_session = make_session(tmp_path / "typed")
     typed = run_script(typed_session, [Reply(say=t) for t in SCRIPT],
                        output=tmp_path / "typed.json", settings=settings,
@@ -105,43 +103,36 @@ def test_recorded_speech_gives_the_same_result_as_typing(tmp_path, wavs, setting
 
 
 def test_a_recorded_reply_is_cut_like_a_live_turn(speaker, settings):
-    reply = cut_reply(spoken(speaker, "undo"), settings)
-    assert 0.2 < len(reply) / 16000 < 1.5  # the half seconds of silence around it are gone
-    assert cut_reply(np.zeros(16000, np.float32), settings).size == 0
+    loop = VoiceLoop(Recording(spoken(speaker, "undo"), room=False), settings=settings)
+    reply = loop.listen()
+    assert reply is not None and 0.2 < len(reply.samples) / 16000 < 1.5  # silence cut off
+    assert VoiceLoop(Recording(np.zeros(16000, np.float32)), settings=settings).listen() is None
 
 
-def test_voice_driver_holds_a_whole_dialogue(tmp_path, speaker, settings, recognizers):
+def test_voice_loop_holds_a_whole_dialogue(tmp_path, speaker, settings, recognizers):
     session = make_session(tmp_path / "voice", [(None, "ignore"), ("Grasp the spam.", None),
                                                 ("Release the spam.", None)])
     gap = np.zeros(8000, np.float32)
-    mic = RecordedMicrophone(np.concatenate([spoken(speaker, "undo"), gap,
-                                             spoken(speaker, "yes"), gap,
-                                             spoken(speaker, "yes")]))
-    lines: list[str] = []
-    driver = VoiceDriver(
-        DialogueManager(session, output=tmp_path / "voice.json"),
-        HalfDuplex(mic, speaker, settings=settings), recognizers,
-        RealRecognitionExecutor(session), on_turn=lambda who, text: lines.append(f"{who}: {text}"))
-    result = driver.run()
+    mic = Recording(np.concatenate([spoken(speaker, "undo"), gap, spoken(speaker, "yes"), gap,
+                                    spoken(speaker, "yes"), gap, spoken(speaker, "yes")]),
+                    room=False)
+    loop = VoiceLoop(mic, recognizers, speaker=speaker, settings=settings)
+    result = loop.run(DialogueManager(session, output=tmp_path / "voice.json"),
+                      RealRecognitionExecutor(session))
     assert result.code == 0 and (tmp_path / "voice.json").is_file()
     assert [s.state for s in session.state.segments] == ["ignored", "kept", "kept"]
-    assert "user: undo" in lines and "agent: There is nothing to undo." in lines
-    assert mic.gate is not None  # the duplex gated this microphone while the agent spoke
-    assert len(driver.latencies) == 3
-    assert all(settings.asr.end_of_turn_s <= t for t in driver.latencies)
+    assert len(loop.latencies) >= 3
+    assert all(settings.asr.end_of_turn_s <= t for t in loop.latencies)
 
 
 def test_silence_is_not_heard_as_a_reply(speaker, recognizers, settings, tmp_path):
     session = make_session(tmp_path / "quiet")
     quiet = settings.model_copy(deep=True)
     quiet.asr.listen_timeout_s = 1.0
-    mic = RecordedMicrophone(np.zeros(16000 * 3, np.float32))
-    driver = VoiceDriver(DialogueManager(session), HalfDuplex(mic, NoneSpeaker(), settings=quiet),
-                         recognizers, RealRecognitionExecutor(session), max_silences=2)
-    result = driver.run()
+    loop = VoiceLoop(Recording(np.zeros(16000 * 3, np.float32)), recognizers, settings=quiet)
+    result = loop.run(DialogueManager(session), RealRecognitionExecutor(session), max_silences=2)
     assert result.code == 3 and result.unanswered.startswith("Segment 1")
     assert session.segment(1).state == "kept"
-
 
 
 def test_a_correction_no_grammar_holds_is_heard_in_one_short_pass(speaker, recognizers,

@@ -1,4 +1,4 @@
-"""End of a live turn with voice activity, and the microphone gated while the agent speaks.
+"""End of a live turn with voice activity.
 
 The audio is piper speech with silence and a little room noise around it, fed in the 32 ms
 chunks a microphone delivers, through the real silero model.
@@ -11,7 +11,7 @@ import pytest
 from speech_support import RATE, quiet_room, spoken
 
 from ites_agent.config import Settings
-from ites_agent.speech.listening import Gate, HalfDuplex, TurnListener, chunked, listen
+from ites_agent.speech.listening import TurnListener, chunked, listen
 
 SENTENCES = ["Grasp the cup.", "Pick up the red box and bring it here.", "Yes."]
 
@@ -47,82 +47,14 @@ def test_stream_ending_mid_speech_keeps_what_was_said() -> None:
     assert u is not None and u.ended_by == "end_of_stream"
 
 
-class LoopbackMicrophone:
-    """A 'room' in which the agent's own voice reaches the microphone, as it would.
-
-    `chunks()` plays out the queued room audio; `speak` puts the agent's voice into the room.
-    Like `Microphone`, it drops audio while its gate is closed (at capture time).
-    """
-
-    def __init__(self) -> None:
-        self.gate: Gate | None = None
-        self.room: list[np.ndarray] = []
-
-    def capture(self, samples: np.ndarray) -> None:
-        if self.gate is None or self.gate.is_open():
-            self.room.append(samples)
-
-    def chunks(self):
-        audio = np.concatenate(self.room) if self.room else np.zeros(0, np.float32)
-        self.room = []
-        yield from chunked(audio)
-
-    def drain(self) -> None:
-        self.room = []
-
-
-class EchoingSpeaker:
-    """Piper whose output is captured by the loopback microphone while it plays."""
-
-    name = "piper-echo"
-
-    def __init__(self, mic: LoopbackMicrophone) -> None:
-        from speech_support import speaker
-
-        self.mic = mic
-        self.voice = speaker()
-
-    def synthesize(self, text: str):
-        return self.voice.synthesize(text)
-
-    def speak(self, text: str) -> None:
-        self.mic.capture(spoken(text, before_s=0.0, after_s=0.0).samples)
-
-
-def test_agent_voice_is_not_heard_as_the_user() -> None:
-    s = Settings()
-    s.asr.echo_tail_s = 0.0
-    mic = LoopbackMicrophone()
-    duplex = HalfDuplex(mic, EchoingSpeaker(mic), settings=s)
-    duplex.say("Tell me the next step.")  # its voice is in the room, but the gate is closed
-    user = spoken("Grasp the cup.")
-    mic.capture(user.samples)
-    u = duplex.hear()
-    assert u is not None
-    # the turn heard is the user's sentence, not the agent's longer prompt before it
-    assert u.start_s == pytest.approx(user.speech_start_s, abs=0.2)
-    assert u.end_s - u.start_s < 1.3
-
-
-def test_without_the_gate_the_agent_would_hear_itself() -> None:
-    """The same room with the gate left open: the first turn is the agent's own voice."""
-    mic = LoopbackMicrophone()
-    EchoingSpeaker(mic).speak("Tell me the next step.")
-    mic.capture(spoken("Grasp the cup.").samples)
-    u = listen(mic.chunks())
+def test_without_gating_the_agent_would_hear_itself() -> None:
+    """A room where the agent's prompt reaches the microphone before the user speaks: a
+    listener that is not echo-gated takes the agent's own voice as the first turn (the voice
+    loop's gating is tested in test_voice_loop.py)."""
+    prompt = spoken("Tell me the next step.", before_s=0.0, after_s=0.0).samples
+    room = np.concatenate([prompt, spoken("Grasp the cup.").samples])
+    u = listen(chunked(room))
     assert u is not None and u.start_s < 0.3  # starts at the agent's prompt
-
-
-def test_gate_reopens_after_the_echo_tail() -> None:
-    now = [0.0]
-    gate = Gate(clock=lambda: now[0])
-    gate.close()
-    assert not gate.is_open()
-    gate.open(after_s=0.3)
-    now[0] = 0.2
-    assert not gate.is_open()
-    now[0] = 0.31
-    assert gate.is_open()
 
 
 def test_listener_resets_between_turns() -> None:
@@ -158,7 +90,7 @@ def test_one_end_of_turn_setting_for_every_listener(tmp_path) -> None:
     """Replies, push-to-talk and the live teacher's instructions end a turn by the same
     detector and the same `asr.end_of_turn_s`: on piper speech a longer setting decides the
     end that much later."""
-    from ites_agent.capture.live import LiveTeaching
+    from ites_agent.drivers.live import LiveTeaching
     from ites_agent.speech.listening import turn_vad
 
     clip = spoken("Pick up the red box and bring it here.")

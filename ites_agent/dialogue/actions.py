@@ -39,17 +39,38 @@ class Show(Action):
 
 
 @dataclass(frozen=True)
+class Expect:
+    """What the answer to a question may hold: the context the recognizers hear it in.
+
+    Data only (the dialogue knows no recognizer): the voice loop rebuilds the command grammar
+    from it for each question and rescores a free reply's hypotheses against it, so a segment
+    number that does not exist, or a word foreign to the scene, loses to one that fits.
+    """
+
+    segments: int = 0
+    """Segment numbers 1..`segments` may be said (0: not known)."""
+    answers: tuple[str, ...] = ()
+    """What the question asks for: `yesno`, `task`, `instruction`, `command`."""
+    tasks: tuple[str, ...] = ()
+    """Task names as the user says them ("grasping", "picking up")."""
+    words: tuple[str, ...] = ()
+    """The scene's words: its objects and the words of its transcripts."""
+
+
+@dataclass(frozen=True)
 class Listen(Action):
     """Wait for the user's answer to the question `question` (the text last said).
 
     `purpose` picks the recognizer (`command` for short replies, `instruction` for steps);
-    `hints` are the scene's object names the recognizer should expect (domain biasing).
+    `hints` are the scene's object names the recognizer should expect (domain biasing);
+    `expect` is what the answer may hold (hearing in context).
     """
 
     purpose: Purpose
     question: str
     key: str = ""
     hints: tuple[str, ...] = ()
+    expect: Expect = field(default_factory=Expect)
 
 
 @dataclass(frozen=True)

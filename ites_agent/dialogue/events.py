@@ -54,6 +54,8 @@ class UtteranceHeard(Event):
     engine: str | None = None
     source: str | None = None
     """Where the reply came from (a WAV path of a script), for the dialogue log."""
+    alternatives: tuple[str, ...] = ()
+    """What else the recognizer may have heard (its other hypotheses), for the log."""
 
 
 @dataclass(frozen=True)

@@ -7,35 +7,49 @@ app, but each time the agent listens it takes the next line of REPLIES, a JSON-l
     {"wav": "replies/ignore_1.wav"}     recorded speech, through the configured recognizer
     {"say": "yes", "repeat": true}      this answer to every further question
 
-Relative WAV paths are read from the REPLIES file's folder. The run writes the task model and a
-dialogue log next to it (`OUT.dialogue.jsonl`: one JSON line per utterance, the agent's and the
-user's). When the replies run out before the dialogue ends it stops with exit code 3, the
-session saved (every decision already is), naming the unanswered question.
+    {"at": 12.3, "say": "yes"}          a timed reply (live replay: seconds of the recording)
 
-`drive()` is the synchronous event loop shared with the voice driver: jobs run inline.
+Relative WAV paths are read from the REPLIES file's folder. A WAV reply is heard as the
+microphone would hear it: played through the voice loop (`voice.loop.VoiceLoop` over a
+`voice.sources.Recording`), cut by voice activity, recognized in the question's context. The
+run writes the task model and a dialogue log next to it (`OUT.dialogue.jsonl`: one JSON line
+per utterance, the agent's and the user's; a hearing with its engine, confidence,
+alternatives and whether it was confirmed). When the replies run out before the dialogue ends
+it stops with exit code 3, the session saved (every decision already is), naming the
+unanswered question.
+
+The event loop itself is `voice.dispatch.drive` (jobs inline), the one the voice loop uses.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import json
-from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 from ites_agent.config import Settings, get_settings, redact
-from ites_agent.dialogue.actions import Action, Emit, Finish, Listen, Run, Say
-from ites_agent.dialogue.events import Event, Started, UtteranceHeard
+from ites_agent.dialogue.actions import Action, Listen
+from ites_agent.dialogue.events import Event, UtteranceHeard
 from ites_agent.dialogue.jobs import run_job
 from ites_agent.dialogue.manager import DialogueManager, Turn
 from ites_agent.errors import ItesError
 from ites_agent.session import Session
+from ites_agent.voice.dispatch import (
+    EXIT_FAILED,
+    EXIT_NO_END,
+    EXIT_OK,
+    EXIT_REPLIES_RAN_OUT,
+    MAX_QUESTIONS,
+    RunResult,
+    drive,
+)
+from ites_agent.voice.hearing import Hearing
+from ites_agent.voice.loop import VoiceLoop
+from ites_agent.voice.sources import Recording
 
-#: Exit codes of a scripted run.
-EXIT_OK, EXIT_FAILED, EXIT_REPLIES_RAN_OUT, EXIT_NO_END = 0, 1, 3, 4
-#: A dialogue that asks more than this many questions is taken to be going round in circles.
-MAX_QUESTIONS = 400
+Executor = Callable[[Action], Event]
 
 
 class RepliesError(ItesError):
@@ -50,6 +64,8 @@ class Reply:
     wav: Path | None = None
     repeat: bool = False
     line: int = 0
+    at: float | None = None
+    """When to answer, in seconds of the recording (timed replies of a live replay)."""
 
 
 def load_replies(path: str | Path) -> list[Reply]:
@@ -71,10 +87,14 @@ def load_replies(path: str | Path) -> list[Reply]:
             raise RepliesError(f"{path}:{number}: not valid JSON ({exc.msg})") from None
         if not isinstance(raw, dict):
             raise RepliesError(f"{path}:{number}: expected an object like {{\"say\": \"yes\"}}")
-        unknown = set(raw) - {"say", "wav", "repeat"}
+        unknown = set(raw) - {"say", "wav", "repeat", "at"}
         if unknown:
             raise RepliesError(f"{path}:{number}: unknown key {sorted(unknown)[0]!r}"
-                               " (use say, wav, repeat)")
+                               " (use say, wav, repeat, at)")
+        at = raw.get("at")
+        if at is not None and (isinstance(at, bool) or not isinstance(at, (int, float))
+                               or at < 0):
+            raise RepliesError(f"{path}:{number}: \"at\" must be a number of seconds >= 0")
         if ("say" in raw) == ("wav" in raw):
             raise RepliesError(f"{path}:{number}: give exactly one of \"say\" or \"wav\"")
         if "say" in raw and not isinstance(raw["say"], str):
@@ -87,7 +107,8 @@ def load_replies(path: str | Path) -> list[Reply]:
             wav = wav if wav.is_absolute() else path.parent / wav
             if not wav.is_file():
                 raise RepliesError(f"{path}:{number}: {wav}: WAV file not found")
-        replies.append(Reply(raw.get("say"), wav, bool(raw.get("repeat", False)), number))
+        replies.append(Reply(raw.get("say"), wav, bool(raw.get("repeat", False)), number,
+                             None if at is None else float(at)))
     return replies
 
 
@@ -128,73 +149,16 @@ def dialogue_log_path(output: Path | None, session: Session) -> Path:
     return Path(output).with_name(Path(output).stem + ".dialogue.jsonl")
 
 
-@dataclass
-class RunResult:
-    """How a synchronous dialogue ended."""
-
-    code: int
-    taskmodel: Path | None = None
-    unanswered: str | None = None
-    messages: list[str] = field(default_factory=list)
-
-
-Answerer = Callable[[Listen], "UtteranceHeard | None"]
-Executor = Callable[[Action], Event]
-
-
-def drive(
-    manager: DialogueManager,
-    answer: Answerer,
-    execute: Executor,
-    on_say: Callable[[Say], None] | None = None,
-    after_each: Callable[[], None] | None = None,
-    start: Event | None = None,
-    max_questions: int = MAX_QUESTIONS,
-) -> RunResult:
-    """Run the manager until it finishes or `answer` has no reply (returns None).
-
-    Jobs (`Run`, `Emit`) are executed inline by `execute`; `on_say` speaks or prints.
-    """
-    queue: deque[Action] = deque(manager.handle(start or Started()))
-    asked = 0
-    while True:
-        if after_each:
-            after_each()
-        if not queue:
-            return RunResult(EXIT_NO_END, messages=["the dialogue stopped without a question"])
-        action = queue.popleft()
-        if isinstance(action, Say):
-            if on_say:
-                on_say(action)
-        elif isinstance(action, (Run, Emit)):
-            queue.extend(manager.handle(execute(action)))
-        elif isinstance(action, Listen):
-            asked += 1
-            if asked > max_questions:
-                return RunResult(EXIT_NO_END, unanswered=action.question, messages=[
-                    f"the dialogue did not end after {max_questions} questions"])
-            event = answer(action)
-            if event is None:
-                return RunResult(EXIT_REPLIES_RAN_OUT, unanswered=action.question)
-            queue.extend(manager.handle(event))
-        elif isinstance(action, Finish):
-            if after_each:
-                after_each()
-            return RunResult(action.code, action.path, messages=list(action.messages))
-
-
 class ScriptedAnswers:
-    """Answers each `Listen` with the next reply; a WAV goes through the recognizer."""
+    """Answers each `Listen` with the next reply; a WAV is heard through the voice loop."""
 
     def __init__(self, replies: list[Reply], settings: Settings | None = None,
-                 recognizers=None) -> None:
-        from ites_agent.dialogue.voice import Recognizers
-
+                 hearing: Hearing | None = None) -> None:
         self.replies = list(replies)
         self.settings = settings or get_settings()
         self._next = 0
         self._repeat: Reply | None = None
-        self.recognizers = recognizers or Recognizers(self.settings)
+        self.hearing = hearing or Hearing(self.settings)
 
     def __call__(self, listen: Listen) -> UtteranceHeard | None:
         """Answer one `Listen` with the next reply (None when they have run out)."""
@@ -212,17 +176,14 @@ class ScriptedAnswers:
         return self.transcribe(reply.wav, listen)
 
     def transcribe(self, wav: Path, listen: Listen) -> UtteranceHeard:
-        """Recognize a recorded reply as the live app would: cut by voice activity, then
-        heard by the recognizer the question's purpose calls for."""
-        from dataclasses import replace
-
-        from ites_agent import media
-        from ites_agent.dialogue.voice import cut_reply
-
-        speech = cut_reply(media.read_audio(wav, 16000), self.settings)
-        if not speech.size:
+        """Hear a recorded reply as the live app would: the recording as the microphone of
+        the voice loop, cut by voice activity, recognized in the question's context."""
+        loop = VoiceLoop(Recording.from_wav(wav, room=False), self.hearing,
+                         settings=self.settings)
+        heard = loop.hear(listen)
+        if heard is None:
             return UtteranceHeard("", confidence=0.0, via="speech", source=str(wav))
-        return replace(self.recognizers.hear(speech, listen), source=str(wav))
+        return replace(heard, source=str(wav))
 
 
 def run_script(
@@ -248,3 +209,8 @@ def run_script(
     session.save()
     session.log("dialogue_ended", code=result.code, unanswered=result.unanswered)
     return result
+
+
+__all__ = ["EXIT_FAILED", "EXIT_NO_END", "EXIT_OK", "EXIT_REPLIES_RAN_OUT", "MAX_QUESTIONS",
+           "DialogueLog", "RepliesError", "Reply", "RunResult", "ScriptedAnswers",
+           "dialogue_log_path", "load_replies", "read_dialogue_log", "run_script"]

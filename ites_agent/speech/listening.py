@@ -10,15 +10,12 @@ none of the 21 instructions was split at 0.25 s. A start
 needs 0.15 s of speech, so a click or a cough does not open a turn; 0.5 s of audio from before
 the start is kept, so the first syllable is not cut.
 
-Half duplex: while the agent speaks, its voice must not be heard as the user. `Gate` closes
-the microphone while `HalfDuplex.say` plays and for `asr.echo_tail_s` after it, the microphone
-drops audio while the gate is closed, and the voice detector is reset when it reopens.
+Turn-taking around the agent's own voice (echo gating, barge-in) is the voice loop's
+(`ites_agent.voice.loop`); this module only cuts turns out of a stream.
 """
 
 from __future__ import annotations
 
-import threading
-import time
 from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
@@ -30,41 +27,11 @@ from ites_agent.speech.vad import VAD_RATE, SpeechStarted, SpeechStopped, Stream
 
 if TYPE_CHECKING:
     from ites_agent.config import Settings
-    from ites_agent.speech.speakers.base import Speaker
 
 #: Speech must last this long before a turn starts.
 START_S = 0.15
 #: Audio kept from before the detected start.
 PREROLL_S = 0.5
-
-
-class Gate:
-    """Open when the microphone may be heard; thread-safe (the audio callback reads it)."""
-
-    def __init__(self, clock=time.monotonic) -> None:
-        self._clock = clock
-        self._lock = threading.Lock()
-        self._closed = False
-        self._reopen_at = 0.0
-        self.generation = 0
-        """Bumped on every close, so a listener can tell that it missed audio."""
-
-    def close(self) -> None:
-        """Mute the microphone (the agent starts speaking)."""
-        with self._lock:
-            self._closed = True
-            self.generation += 1
-
-    def open(self, after_s: float = 0.0) -> None:
-        """Unmute `after_s` from now (the echo tail)."""
-        with self._lock:
-            self._closed = False
-            self._reopen_at = self._clock() + max(0.0, after_s)
-
-    def is_open(self) -> bool:
-        """Whether audio captured now belongs to the user."""
-        with self._lock:
-            return not self._closed and self._clock() >= self._reopen_at
 
 
 @dataclass
@@ -165,6 +132,11 @@ class TurnListener:
             return self._cut(self._start, now, now, "max_length")
         return None
 
+    @property
+    def started_s(self) -> float | None:
+        """When the turn being heard started (stream seconds), None before anyone spoke."""
+        return self._start
+
     def finish(self) -> Utterance | None:
         """The stream ended: the speech so far, if a turn had started."""
         if self._start is None:
@@ -188,7 +160,7 @@ def listen(
         utterance = turn.feed(chunk)
         if utterance is not None:
             return utterance
-        if timeout_s is not None and turn._start is None and turn._consumed / VAD_RATE >= timeout_s:
+        if timeout_s is not None and turn.started_s is None and turn._consumed / VAD_RATE >= timeout_s:
             return None
     return turn.finish()
 
@@ -198,40 +170,3 @@ def chunked(samples: np.ndarray, chunk_s: float = 0.032) -> Iterator[np.ndarray]
     n = max(1, int(chunk_s * VAD_RATE))
     for i in range(0, len(samples), n):
         yield samples[i : i + n]
-
-
-class HalfDuplex:
-    """The agent's turn-taking: say something with the microphone gated, then listen.
-
-    `microphone` is a `Microphone` opened with this object's `gate`; `speaker` any Speaker.
-    """
-
-    def __init__(self, microphone, speaker: Speaker, *, settings: Settings | None = None) -> None:
-        from ites_agent.config import get_settings
-
-        self.settings = settings or get_settings()
-        self.microphone = microphone
-        self.speaker = speaker
-        self.gate: Gate = getattr(microphone, "gate", None) or Gate()
-        if getattr(microphone, "gate", None) is None:
-            microphone.gate = self.gate
-        self.listener = TurnListener.from_settings(self.settings)
-
-    def say(self, text: str) -> None:
-        """Speak with the microphone closed, reopening it `echo_tail_s` after the voice ends."""
-        self.gate.close()
-        try:
-            self.speaker.speak(text)
-        finally:
-            self.gate.open(after_s=self.settings.asr.echo_tail_s)
-            if hasattr(self.microphone, "drain"):
-                self.microphone.drain()
-
-    def hear(self) -> Utterance | None:
-        """The user's next utterance (None after `listen_timeout_s` of no speech)."""
-        asr = self.settings.asr
-        return listen(
-            self.microphone.chunks(),
-            timeout_s=asr.listen_timeout_s,
-            listener=self.listener,
-        )

@@ -23,9 +23,11 @@ from pathlib import Path
 import numpy as np
 
 from ites_agent.errors import EngineUnavailable, ModelFileError
+from ites_agent.speech.audio import RATE, resample
 
-#: The model's native rate and frame: 512 samples (32 ms) at 16 kHz, with 64 samples of context.
-VAD_RATE = 16000
+#: The model's native rate (the audio room's speech rate) and frame: 512 samples (32 ms) at
+#: 16 kHz, with 64 samples of context.
+VAD_RATE = RATE
 FRAME = 512
 CONTEXT = 64
 FRAME_S = FRAME / VAD_RATE
@@ -43,21 +45,8 @@ def model_path(name: str = "silero_vad.onnx") -> Path:
 
 
 def to_vad_rate(samples: np.ndarray, sample_rate: int) -> np.ndarray:
-    """Mono float32 at 16 kHz (polyphase resampling; channels, if any, are averaged)."""
-    x = np.asarray(samples, dtype=np.float32)
-    if x.ndim == 2:
-        # (n, channels) or (channels, n): average the shorter axis.
-        x = x.mean(axis=0 if x.shape[0] < x.shape[1] else 1)
-    if sample_rate == VAD_RATE:
-        return np.ascontiguousarray(x, dtype=np.float32)
-    if sample_rate <= 0:
-        raise ValueError(f"sample rate {sample_rate} is not positive")
-    from math import gcd
-
-    from scipy.signal import resample_poly
-
-    g = gcd(int(sample_rate), VAD_RATE)
-    return resample_poly(x, VAD_RATE // g, int(sample_rate) // g).astype(np.float32)
+    """Mono float32 at 16 kHz (the audio room's `resample`; channels, if any, are averaged)."""
+    return resample(samples, sample_rate, VAD_RATE)
 
 
 class SileroVad:

@@ -13,6 +13,7 @@ letters on the review and task screens, ctrl+letter keys everywhere (never ctrl+
 from __future__ import annotations
 
 import gc
+import queue
 import threading
 import time
 from collections.abc import Callable
@@ -25,6 +26,8 @@ from textual.app import App
 from textual.binding import Binding
 from textual.css.query import NoMatches
 from textual.message import Message
+from textual.reactive import reactive
+from textual.worker import get_current_worker
 
 from ites_agent.config import Settings, get_settings
 from ites_agent.dialogue.actions import (
@@ -50,13 +53,20 @@ from ites_agent.dialogue.manager import DialogueManager, Turn
 from ites_agent.dialogue.prompts import Prompts
 from ites_agent.errors import ItesError
 from ites_agent.session import Session
-from ites_agent.speech.listening import Gate
 from ites_agent.tui.formatting import short_path
+from ites_agent.tui.screens.help_screen import HelpScreen
 from ites_agent.tui.screens.review_screen import ReviewScreen
 from ites_agent.tui.screens.task_screen import TaskScreen
 from ites_agent.tui.screens.teach_screen import TeachScreen
+from ites_agent.tui.view import AppView, build_view, now_text, taskmodel_path
+from ites_agent.tui.widgets.key_bar import shown_keys
 
 Executor = Callable[..., JobDone]
+
+
+class JobCancelled(Exception):
+    """The app is ending: a job stops at its next progress report (its session stays as saved
+    so far, resumable), so quitting does not wait for a whole stage to finish."""
 
 
 class JobFinished(Message):
@@ -89,12 +99,23 @@ class FramesLoaded(Message):
 
 
 class Heard(Message):
-    """Push-to-talk: a reply was recognized (or `error` says why not)."""
+    """A spoken reply was recognized (or `error` says why not); `listen` is the question it
+    answers (a reply to a question answered meanwhile is dropped)."""
 
-    def __init__(self, event: UtteranceHeard | None, error: str | None = None) -> None:
+    def __init__(self, event: UtteranceHeard | None, error: str | None = None,
+                 listen: Listen | None = None) -> None:
         super().__init__()
         self.event = event
         self.error = error
+        self.listen = listen
+
+
+class VoiceState(Message):
+    """The voice loop listens, asks again, waits for a key, or has heard something."""
+
+    def __init__(self, state: str) -> None:
+        super().__init__()
+        self.state = state
 
 
 class MotionSample(Message):
@@ -145,6 +166,10 @@ class ItesApp(App):
     TITLE = "ITES"
     ENABLE_COMMAND_PALETTE = False
     MODES = {"teach": TeachScreen, "review": ReviewScreen, "tasks": TaskScreen}
+
+    view: reactive[AppView | None] = reactive(None, init=False)
+    """What the screens show, derived from the session and the dialogue (`tui.view`) after
+    every event; each screen draws it when it changes (`screens.base.ViewScreen`)."""
     BINDINGS = [
         Binding("ctrl+o", "show_view('teach')", "teach"),
         Binding("ctrl+r", "show_view('review')", "review"),
@@ -152,6 +177,8 @@ class ItesApp(App):
         Binding("ctrl+g", "talk", "talk"),
         Binding("ctrl+f", "finish", "finish"),
         Binding("ctrl+q", "quit", "quit"),
+        # ctrl+c quits too (Textual's default only tells how to quit): the same shutdown
+        Binding("ctrl+c", "quit", "quit", show=False, priority=True),
     ]
 
     def __init__(
@@ -171,6 +198,8 @@ class ItesApp(App):
         live: bool = False,
         on_instruction: Callable[[str, float | None], None] | None = None,
         live_source: Any = None,
+        voice_source: Any = None,
+        hands_free: bool = True,
     ) -> None:
         super().__init__()
         self.session = session
@@ -187,7 +216,7 @@ class ItesApp(App):
         self.session_dir = Path(session_dir) if session_dir else None
         self.live = live or live_source is not None
         self.live_source = live_source
-        """An opened `capture` source (camera, Kinect): `capture.live.LiveTeaching` then runs
+        """An opened `capture` source (camera, Kinect, replay): `drivers.live.LiveTeaching` runs
         the stop-and-go demonstration in a worker, and the review follows in this app."""
         self._teaching: Any = None
         self._manager_lock = threading.RLock()
@@ -205,10 +234,18 @@ class ItesApp(App):
         self._thumbs: dict[int, np.ndarray] = {}
         self._model_cache: tuple[str, float, Any] | None = None
         self._speaker: Any = None
-        self._speaking = threading.Lock()
-        self._recognizers: Any = None
-        self.gate = Gate()
-        """Closed while the agent speaks: push-to-talk audio of that time is dropped."""
+        self.voice_source = voice_source
+        """Where voice replies come from: None for the microphone (`asr.microphone`), or an
+        `voice.sources.AudioSource` (a recording, in tests and demos)."""
+        self.hands_free = hands_free
+        """With voice on, listen after each question without a key (push-to-talk stays)."""
+        self.voice_state = ""
+        """What the voice loop does now: listening, reasking, waiting, heard, or nothing."""
+        self._voice: Any = None
+        self._voice_error: str | None = None
+        self._voice_jobs: queue.Queue[tuple[str, Any, int]] = queue.Queue()
+        self._voice_running = False
+        self._microphone: Any = None
         self._log = None
 
     # -- start -----------------------------------------------------------------------------
@@ -223,6 +260,7 @@ class ItesApp(App):
             self.open_video(self.video)
         else:
             self.status = "no session"
+        self.sync_screen()
         self.call_after_refresh(_freeze_long_lived)
 
     def on_unmount(self) -> None:
@@ -250,10 +288,11 @@ class ItesApp(App):
             self.sync_screen()
             return
         self.session = message.session
+        self.status = ""  # "opening FILE..." is over
         self._begin()
 
     def _begin(self) -> None:
-        from ites_agent.dialogue.script import DialogueLog
+        from ites_agent.drivers.script import DialogueLog
 
         assert self.session is not None
         self.manager = DialogueManager(self.session, prompts=self.prompts, output=self.output,
@@ -295,8 +334,8 @@ class ItesApp(App):
     @work(thread=True, exclusive=True, group="live")
     def run_live(self) -> None:
         """The stop-and-go demonstration from the live source; the review follows here."""
-        from ites_agent.capture.live import LiveTeaching
-        from ites_agent.dialogue.voice import make_speaker_or_none
+        from ites_agent.drivers.live import LiveTeaching
+        from ites_agent.voice.loop import make_speaker_or_none
 
         try:
             speaker = make_speaker_or_none(self.settings) if self.speak_enabled else None
@@ -351,6 +390,8 @@ class ItesApp(App):
             if isinstance(action, Say):
                 if self.speak_enabled:
                     self.say_aloud(action.text)
+                if action.key == "help":
+                    self.show_help(action.text)
             elif isinstance(action, Show):
                 self.focus_segment = action.segment
                 if action.view != self._view:
@@ -358,6 +399,7 @@ class ItesApp(App):
                     self.switch_mode(action.view)
             elif isinstance(action, Listen):
                 self.listening = action
+                self.listen_hands_free(action)
             elif isinstance(action, (Run, Emit)):
                 self.progress = ("working", 0, 0)
                 self.run_job(action)
@@ -406,12 +448,17 @@ class ItesApp(App):
     def run_job(self, action: Action) -> None:
         """Pipeline work off the UI thread; the result comes back as a message."""
         assert self.session is not None
+        worker = get_current_worker()
 
         def progress(stage: str, done: int, total: int) -> None:
+            if worker.is_cancelled:
+                raise JobCancelled(stage)
             self.post_message(ProgressUpdate(stage, done, total))
 
         try:
             event = self.executor(action, self.session, self.settings, progress=progress)
+        except JobCancelled:
+            return
         except ItesError as exc:  # an executor that raises instead of reporting
             job = action.job if isinstance(action, Run) else "stage2"
             event = JobDone(job=job, error=str(exc))
@@ -452,69 +499,159 @@ class ItesApp(App):
         self.post_message(FramesLoaded())
 
     def on_frames_loaded(self, message: FramesLoaded) -> None:
-        """Handle the frames loaded message."""
-        if isinstance(self.screen, ReviewScreen):
-            self.screen.update_preview()
+        """The pictures are decoded: the review's preview shows them (also under a modal)."""
+        for screen in self.screen_stack:
+            if isinstance(screen, ReviewScreen):
+                screen.update_preview()
 
-    @work(thread=True, group="speak")
+    # -- voice: the agent speaks and hears through the one voice loop (ites_agent.voice) ------
+
     def say_aloud(self, text: str) -> None:
-        """Speak with the configured voice (one utterance at a time)."""
-        from ites_agent.dialogue.voice import make_speaker_or_none
+        """Speak `text` with the configured voice, in turn with the other voice jobs."""
+        self._voice_job(("say", text, 0))
 
-        try:
-            if self._speaker is None:
-                self._speaker = make_speaker_or_none(self.settings) or False
-            if self._speaker:
-                with self._speaking:  # one utterance at a time, the microphone closed
-                    self.gate.close()
-                    try:
-                        self._speaker.speak(text)
-                    finally:
-                        self.gate.open(after_s=self.settings.asr.echo_tail_s)
-        except ItesError as exc:
-            self.speak_enabled = False
-            self.call_from_thread(self.notify, f"voice off: {exc}", severity="warning")
+    def listen_hands_free(self, listen: Listen) -> None:
+        """Voice on: after the question the agent listens without a key; after a silence it
+        asks once more and listens again, then waits (ctrl+g or typing still answer)."""
+        if self.speak_enabled and self.hands_free:
+            self._voice_job(("listen", listen, 0))
 
     def action_talk(self) -> None:
         """Push-to-talk: listen for one reply through the microphone."""
         if self.manager is None or self.listening is None:
             return
+        self.voice_state = "listening"
         self.status = "listening..."
         self.sync_screen()
         self.listen_once(self.listening)
 
-    @work(thread=True, exclusive=True, group="talk")
     def listen_once(self, listen: Listen) -> None:
-        """One spoken reply: the microphone (gated while the agent speaks), the end of the
-        turn by voice activity, the recognizer for the question's purpose."""
-        from ites_agent.dialogue.voice import Recognizers
-        from ites_agent.speech.listening import TurnListener
-        from ites_agent.speech.listening import listen as listen_turn
-        from ites_agent.speech.microphone import Microphone
+        """One spoken reply (push-to-talk): the voice loop hears one turn for `listen`."""
+        self._voice_job(("listen", listen, -1))
 
+    def _voice_job(self, job: tuple[str, Any, int]) -> None:
+        self._voice_jobs.put(job)
+        if not self._voice_running:
+            self._voice_running = True
+            self.voice_worker()
+
+    def _voice_loop(self) -> Any:
+        """The voice loop over the microphone (or `voice_source`), built on first use; None
+        when there is no microphone (then the agent only speaks, and says so once)."""
+        from ites_agent.voice.hearing import Hearing
+        from ites_agent.voice.loop import VoiceLoop, make_speaker_or_none
+        from ites_agent.voice.output import SilentPlayer, make_player
+
+        if self._voice is None and self._voice_error is None:
+            if self._speaker is None:
+                self._speaker = make_speaker_or_none(self.settings) or False
+            source = self.voice_source
+            try:
+                if source is None:
+                    from ites_agent.speech.microphone import Microphone
+
+                    self._microphone = Microphone.from_settings(self.settings).__enter__()
+                    source = self._microphone
+                player = (make_player(self.settings.tts.output_device)
+                          if self._speaker and self.voice_source is None else SilentPlayer())
+            except ItesError as exc:
+                self._voice_error = str(exc)
+                self.call_from_thread(self.notify, f"voice replies off: {exc}",
+                                      severity="warning", timeout=10)
+                return None
+            self._voice = VoiceLoop(source, Hearing(self.settings, parse=self.parse),
+                                    speaker=self._speaker or None, player=player,
+                                    settings=self.settings, on_event=self._voice_event)
+        return self._voice
+
+    def _voice_event(self, event: Any) -> None:
+        """What the voice loop reports (its thread): the screen says when it listens."""
+        from ites_agent.voice.events import HeardSpeech, Listening
+
+        if isinstance(event, Listening):
+            self.post_message(VoiceState("listening"))
+        elif isinstance(event, HeardSpeech):
+            self.post_message(VoiceState("heard"))
+
+    @work(thread=True, group="voice")
+    def voice_worker(self) -> None:
+        """The voice jobs in order (say, listen), one at a time, until the app ends."""
+        worker = get_current_worker()
         try:
-            with Microphone.from_settings(self.settings, gate=self.gate) as mic:
-                turn = listen_turn(mic.chunks(), timeout_s=self.settings.asr.listen_timeout_s,
-                                   listener=TurnListener.from_settings(self.settings))
-            if turn is None:
-                self.post_message(Heard(None, "I did not hear anything"))
+            while not worker.is_cancelled:
+                try:
+                    job = self._voice_jobs.get(timeout=0.2)
+                except queue.Empty:
+                    continue
+                try:
+                    self._voice_do(job, worker)
+                except ItesError as exc:
+                    self.speak_enabled = self.speak_enabled and job[0] != "say"
+                    self.post_message(Heard(None, f"voice: {exc}"))
+        finally:
+            self._voice_running = False
+            if self._microphone is not None:
+                self._microphone.__exit__(None, None, None)
+                self._microphone = None
+
+    def _voice_do(self, job: tuple[str, Any, int], worker: Any) -> None:
+        kind, what, attempt = job
+        loop = self._voice_loop()
+        if kind == "say":
+            if loop is None:
+                if self._speaker:
+                    self._speaker.speak(what)
                 return
-            if self._recognizers is None:
-                self._recognizers = Recognizers(self.settings)
-            event = self._recognizers.hear(turn.samples, listen)
-        except ItesError as exc:
-            self.post_message(Heard(None, str(exc)))
+            barged = loop.say(what)
+            if barged is not None:  # the user cut the read-back short with a command
+                while not self._voice_jobs.empty():
+                    self._voice_jobs.get_nowait()
+                self.post_message(Heard(barged, listen=self.listening))
             return
-        self.post_message(Heard(event))
+        listen: Listen = what
+        if listen is not self.listening:
+            return  # answered meanwhile (typed, a key)
+        if loop is None:
+            if attempt < 0:
+                self.post_message(Heard(None, self._voice_error or "no microphone"))
+            return
+
+        def moved_on() -> bool:
+            return (worker.is_cancelled or self.listening is not listen
+                    or not self._voice_jobs.empty())
+
+        event = loop.hear(listen, stop=moved_on)
+        if event is not None and event.text.strip():
+            self.post_message(Heard(event, listen=listen))
+        elif moved_on():
+            self.post_message(VoiceState(""))
+        elif attempt == 0:  # hands-free: ask once more, then wait
+            self.post_message(VoiceState("reasking"))
+            self._voice_jobs.put(("say", listen.question, 0))
+            self._voice_jobs.put(("listen", listen, 1))
+        else:
+            self.post_message(VoiceState("waiting"))
+
+    def on_voice_state(self, message: VoiceState) -> None:
+        """Show what the voice loop does now (listening, waiting for a key)."""
+        self.voice_state = message.state
+        self.status = {"listening": "listening...",
+                       "waiting": "I did not hear an answer: press ctrl+g to talk, or type it",
+                       }.get(message.state, "")
+        self.sync_screen()
 
     def on_heard(self, message: Heard) -> None:
-        """Handle the heard message."""
+        """A spoken reply (or why there is none) from the voice loop."""
         self.status = ""
+        self.voice_state = ""
         if message.error:
             self.notify(message.error, severity="warning")
             self.sync_screen()
             return
         assert message.event is not None
+        if message.listen is not None and message.listen is not self.listening:
+            self.sync_screen()
+            return  # the question was answered another way meanwhile
         self.dispatch(message.event)
 
     def on_motion_sample(self, message: MotionSample) -> None:
@@ -527,15 +664,31 @@ class ItesApp(App):
     # -- what screens read -----------------------------------------------------------------
 
     def sync_screen(self) -> None:
-        """Redraw the screen in front from the app's state."""
+        """Derive the view from the session and the dialogue; the screens follow it."""
         started = time.perf_counter()
-        screen = self.screen
-        if hasattr(screen, "sync"):
-            try:
-                screen.sync()
-            except NoMatches:  # a screen still composing draws itself when mounted
-                pass
+        self.view = build_view(self)
+        focus = self.focus_segment
+        if focus is not None:
+            for screen in self.screen_stack:
+                if isinstance(screen, ReviewScreen) and screen.is_mounted:
+                    try:
+                        screen.select(self.take_focus_segment())
+                    except NoMatches:  # a screen still composing selects it when mounted
+                        self.focus_segment = focus
         self.last_latency_s = time.perf_counter() - started
+
+    refresh_view = sync_screen
+
+    def take_focus_segment(self) -> int | None:
+        """The segment the dialogue just talked about (a row to highlight), once."""
+        focus, self.focus_segment = self.focus_segment, None
+        return focus
+
+    def show_help(self, said: str) -> None:
+        """The help as a screen over the one in front (not twice)."""
+        if isinstance(self.screen, HelpScreen):
+            return
+        self.push_screen(HelpScreen(said, shown_keys(self.screen)))
 
     def action_show_view(self, view: str) -> None:
         """Bring a screen forward (ctrl+o teach, ctrl+r review, ctrl+t tasks)."""
@@ -549,39 +702,15 @@ class ItesApp(App):
 
     def now_text(self) -> str:
         """What the user should do now: the open question, or what the agent is doing."""
-        if self.status:
-            return self.status
-        m = self.manager
-        if m is None:
-            return "Starting..."
-        if m.job is not None:
-            stage = self.progress[0] if self.progress else m.job
-            if self.progress and self.progress[2]:
-                stage += f" {self.progress[1]}/{self.progress[2]}"
-            return f"Working ({m.job}): {stage}..."
-        if m.question is not None:
-            return m.question.text
-        agent = [t for t in m.turns if t.speaker == "agent"]
-        return agent[-1].text if agent else ""
-
-    def title_line(self) -> str:
-        """Session, video and segment count for the top line."""
-        if self.session is None:
-            return "ITES" + (f" · {self.video.name}" if self.video else "")
-        video = Path(self.session.state.inputs.video or "").name or "-"
-        n = len(self.session.state.segments)
-        kept = len(self.session.kept_segments())
-        return f"ITES · {video} · session {self.session.root.name} · {n} segments, {kept} kept"
+        return now_text(self)[0]
 
     def thumbnail(self, frame: int) -> np.ndarray | None:
         """The preview picture of `frame`, when loaded."""
         return self._thumbs.get(frame)
 
     def taskmodel_path(self) -> Path | None:
-        """The task model written for this session, if any."""
-        if self.session is None or not self.session.state.taskmodel_file:
-            return None
-        return Path(self.session.state.taskmodel_file)
+        """The task model written for this session, if any (a copied session's own)."""
+        return taskmodel_path(self.session) if self.session is not None else None
 
     def task_model(self):
         """The written task model (read once per change of the file), or None."""

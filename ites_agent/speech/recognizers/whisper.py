@@ -105,6 +105,8 @@ class Decoding:
     words: list[Word]
     avg_logprob: float
     no_speech_prob: float
+    alternatives: tuple[tuple[str, float], ...] = ()
+    """A reply's n-best hypotheses, best first: (text, mean log-probability per token)."""
 
 
 @dataclass
@@ -116,6 +118,8 @@ class WhisperDetails:
     unprompted_text: str | None
     dropped: list[tuple[str, str]]
     passes: int
+    alternatives: tuple[tuple[str, float], ...] = ()
+    """A reply's n-best hypotheses (text, confidence), best first (`purpose="command"`)."""
 
 
 class WhisperRecognizer:
@@ -137,6 +141,7 @@ class WhisperRecognizer:
         cache_dir: Path | None = None,
         purpose: str = "instruction",
         prompt_fn: Callable[[Sequence[str]], str] | None = None,
+        hypotheses: int = 1,
     ) -> None:
         if model_dir is None:
             from ites_agent.speech.weights import whisper_base_dir
@@ -152,6 +157,9 @@ class WhisperRecognizer:
         self.purpose = purpose
         self.prompt_fn = prompt_fn
         """Builds the prompt from the hints; None: the teaching (or command) prompt."""
+        self.hypotheses = hypotheses
+        """A reply's n-best hypotheses to keep (`last.alternatives`), for rescoring in the
+        dialogue's context; the beam search makes them anyway, so they cost nothing."""
         self.last: WhisperDetails | None = None
 
     @classmethod
@@ -205,17 +213,26 @@ class WhisperRecognizer:
                  for w in alignment if w["word"]]
         return Decoding(words, _avg_logprob(result, ids), float(result.no_speech_prob))
 
-    def decode_reply(self, clip: np.ndarray, prompt: str | None, speech_s: float) -> Decoding:
-        """One pass over a short reply, without timings: its text as one "word"."""
-        got = self._search(clip, prompt, speech_s, timestamps=False)
+    def decode_reply(self, clip: np.ndarray, prompt: str | None, speech_s: float,
+                     hypotheses: int = 1) -> Decoding:
+        """One pass over a short reply, without timings: its text as one "word", and with
+        `hypotheses` > 1 the beam's n-best texts (for rescoring in the dialogue's context)."""
+        got = self._search(clip, prompt, speech_s, timestamps=False, hypotheses=hypotheses)
         if got is None:  # no short reply: whisper's way
             return self._decode_long(clip, prompt, speech_s)
         result, ids, tokenizer, _encoded, _frames = got
         text = tokenizer.decode(ids)
         words = [Word(text, 0.0, len(clip) / ASR_RATE, 1.0)] if text.strip() else []
-        return Decoding(words, _avg_logprob(result, ids), float(result.no_speech_prob))
+        alternatives = []
+        for seq, score in zip(result.sequences_ids, result.scores, strict=False):
+            seq = [t for t in seq if t < tokenizer.eot]
+            alternatives.append((tokenizer.decode(seq).strip(),
+                                 float(score) * len(seq) / (len(seq) + 1)))
+        return Decoding(words, _avg_logprob(result, ids), float(result.no_speech_prob),
+                        tuple(alternatives))
 
-    def _search(self, clip: np.ndarray, prompt: str | None, speech_s: float, timestamps: bool):
+    def _search(self, clip: np.ndarray, prompt: str | None, speech_s: float, timestamps: bool,
+                hypotheses: int = 1):
         """Encode a clip in a `WINDOW_S` window and beam-search it, or None when it is longer.
 
         Returns (CTranslate2 result, text token ids, tokenizer, encoder output, the clip's own
@@ -239,6 +256,7 @@ class WhisperRecognizer:
             encoded, [tokens], beam_size=self.beam_size,
             max_length=len(tokens) + _token_budget(speech_s), suppress_blank=True,
             suppress_tokens=suppress, return_scores=True, return_no_speech_prob=True,
+            num_hypotheses=max(1, min(int(hypotheses), self.beam_size)),
         )[0]
         ids = [t for t in result.sequences_ids[0] if t < tokenizer.eot]  # no timestamps
         return result, ids, tokenizer, encoded, frames
@@ -320,7 +338,7 @@ class WhisperRecognizer:
         speech_end = clip_speech[-1][1]
         reply = self.purpose == "command"
         if reply:
-            first = self.decode_reply(clip, prompt, speech_s)
+            first = self.decode_reply(clip, prompt, speech_s, hypotheses=self.hypotheses)
         else:
             first = self.decode(clip, prompt, speech_s, speech_end)
         words, dropped = first.words, []
@@ -344,11 +362,13 @@ class WhisperRecognizer:
             else (None if prompt else words_text(first.words)),
             dropped=dropped,
             passes=passes,
+            alternatives=tuple((t, _confidence(lp, first.no_speech_prob))
+                               for t, lp in first.alternatives),
         )
         text = words_text(words)
         if not text:
             return empty_transcript(self.name, duration)
-        confidence = math.exp(first.avg_logprob) * (1.0 - first.no_speech_prob)
+        confidence = _confidence(first.avg_logprob, first.no_speech_prob)
         shifted = [Word(w.text.strip(), w.start_s + lo, w.end_s + lo, w.probability) for w in words]
         return Transcript(
             text=text,
@@ -358,6 +378,12 @@ class WhisperRecognizer:
             engine=self.name,
             words=shifted,
         )
+
+
+def _confidence(avg_logprob: float, no_speech_prob: float) -> float:
+    """A hypothesis's confidence in [0, 1]: its mean token probability, discounted by the
+    probability that the clip holds no speech at all."""
+    return float(min(1.0, max(0.0, math.exp(avg_logprob) * (1.0 - no_speech_prob))))
 
 
 def _token_budget(speech_s: float) -> int:

@@ -1,0 +1,303 @@
+"""The one voice loop: audio in -> voice activity -> end of turn -> recognizer -> the dialogue
+-> the agent's voice, with echo gating and barge-in.
+
+Why one loop: the app (hands-free review, push-to-talk), the headless runner (a script's WAV
+replies) and the live driver all speak and listen, and each used to do its own turn-taking.
+`VoiceLoop` does it once, over any `AudioSource`:
+
+- `listen()` cuts one turn: speech for 0.15 s opens it, voice activity below 0.5 for
+  `asr.end_of_turn_s` ends it (`speech.listening.TurnListener`); None after
+  `asr.listen_timeout_s` with nobody speaking.
+- `say(text)` is half-duplex: while the agent's voice plays, and for `asr.echo_tail_s` after,
+  no audio reaches the reply listener, so the agent never hears itself as the user (echo
+  gating, on the stream clock of the source: a room recording's audio of that time is
+  skipped, a microphone's is read and dropped).
+- Barge-in (`asr.barge_in`, on unless set off): meanwhile a second listener hears the room.
+  A turn of at least `BARGE_START_S` of speech is recognized in the current question's
+  context; it cuts the read-back short only when it is a command (ignore, merge, undo, help,
+  a correction...). A backchannel ("mhm", "ok", "yeah"), a cough or noise (no words, or words
+  the parser does not understand), or the agent's own words coming back through the room
+  (echo) do not interrupt. The command then answers the question the read-back led to.
+- `hear(listen)` is `listen` + `Hearing.hear` (the recognizer in context), and `run` holds a
+  whole dialogue with `dispatch.drive`.
+
+Events (`voice.events`) go to `on_event` for screens, logs and the benchmark.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+from typing import Any
+
+import numpy as np
+
+from ites_agent.config import Settings, get_settings
+from ites_agent.dialogue.actions import Listen, Say
+from ites_agent.dialogue.events import UtteranceHeard
+from ites_agent.speech.audio import RATE
+from ites_agent.speech.listening import TurnListener, Utterance
+from ites_agent.voice.dispatch import Executor, RunResult, drive
+from ites_agent.voice.events import (
+    Answered,
+    BargedIn,
+    HeardSpeech,
+    Listening,
+    NotABargeIn,
+    Silence,
+    Spoke,
+    VoiceEvent,
+)
+from ites_agent.voice.hearing import Hearing
+from ites_agent.voice.output import Player, SilentPlayer
+from ites_agent.voice.sources import AudioSource, is_room
+
+#: Speech must last this long during the agent's voice before it is heard as a barge-in
+#: (longer than a reply's 0.15 s: a cough or a click is shorter).
+BARGE_START_S = 0.3
+#: Intents that cut a read-back short; yes/no and what the parser does not understand don't.
+BARGE_INTENTS = frozenset({"IGNORE", "KEEP", "MERGE", "CORRECT", "UNDO", "REDO", "HELP",
+                           "SPLIT", "SAVE", "REPEAT", "FINISH"})
+#: Backchannels: a listener's "I follow", never a command.
+BACKCHANNELS = frozenset({"mhm", "mm", "hmm", "hm", "uh huh", "uh-huh", "ok", "okay", "yeah",
+                          "yes", "yep", "right", "sure", "uh", "um", "ah", "oh", "i see",
+                          "alright", "all right", "good", "fine"})
+
+
+def _words(text: str) -> list[str]:
+    return "".join(c if c.isalnum() or c in " '" else " " for c in text.lower()).split()
+
+
+def is_echo(heard: str, said: str) -> bool:
+    """Whether `heard` is the agent's own `said` coming back (most of its words are said's)."""
+    words = _words(heard)
+    if not words:
+        return False
+    own = set(_words(said))
+    return sum(w in own for w in words) / len(words) >= 0.8
+
+
+class VoiceLoop:
+    """Speak and listen over one audio source (see the module docstring).
+
+    `speaker`: a `speech.speakers` Speaker (None: the agent's words are only shown);
+    `player`: where its samples play (`voice.output.make_player()`; default silent).
+    """
+
+    def __init__(
+        self,
+        source: AudioSource,
+        hearing: Hearing | None = None,
+        *,
+        speaker: Any = None,
+        player: Player | None = None,
+        settings: Settings | None = None,
+        on_event: Callable[[VoiceEvent], None] | None = None,
+        barge_in: bool | None = None,
+    ) -> None:
+        self.settings = settings or get_settings()
+        self.source = source
+        self.hearing = hearing or Hearing(self.settings)
+        self.speaker = speaker
+        self.player = player or SilentPlayer()
+        self.on_event = on_event
+        asr = self.settings.asr
+        self.barge_in = bool(getattr(asr, "barge_in", True)) if barge_in is None else barge_in
+        self.listener = TurnListener.from_settings(self.settings)
+        self.samples_seen = 0
+        self.ended = False
+        self.context = Listen("command", "")
+        """The question being answered: the context a barge-in is heard in."""
+        self.latencies: list[float] = []
+        """Seconds from the end of each reply's speech to the agent's answer starting to
+        play: the end-of-turn wait (stream time) plus recognizing, deciding and synthesizing
+        the answer's audio."""
+        self._pending: tuple[float, float] | None = None
+        self._chunks: Iterator[np.ndarray] | None = None
+        self._barge: TurnListener | None = None
+
+    # -- the stream ------------------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        """Stream time: seconds of the source's audio read so far."""
+        return self.samples_seen / RATE
+
+    def _next_chunk(self) -> np.ndarray | None:
+        if self.ended:
+            return None
+        if self._chunks is None:
+            self._chunks = iter(self.source.chunks())
+        try:
+            chunk = next(self._chunks)
+        except StopIteration:
+            self.ended = True
+            return None
+        self.samples_seen += len(chunk)
+        return chunk
+
+    def _emit(self, event: VoiceEvent) -> None:
+        if self.on_event is not None:
+            self.on_event(event)
+
+    # -- listening -------------------------------------------------------------------------
+
+    def listen(self, timeout_s: float | None = None,
+               stop: Callable[[], bool] | None = None) -> Utterance | None:
+        """The user's next turn; None after `timeout_s` (`asr.listen_timeout_s`) of no speech,
+        when the source has ended, or when `stop()` says the answer is no longer wanted (the
+        user typed it) before anyone spoke."""
+        timeout = self.settings.asr.listen_timeout_s if timeout_s is None else timeout_s
+        self.listener.reset()
+        opened = self.time_s
+        while True:
+            chunk = self._next_chunk()
+            if chunk is None:
+                return self.listener.finish()
+            turn = self.listener.feed(chunk)
+            if turn is not None:
+                return turn
+            if self.listener.started_s is None and (
+                    self.time_s - opened >= timeout or (stop is not None and stop())):
+                return None
+
+    def hear(self, listen: Listen,
+             stop: Callable[[], bool] | None = None) -> UtteranceHeard | None:
+        """One reply to `listen`, recognized in its context; None when nobody spoke."""
+        self.context = listen
+        self._emit(Listening(self.time_s, listen.question))
+        turn = self.listen(stop=stop)
+        if turn is None or not len(turn.samples):
+            return None
+        return self._recognize(turn, listen)
+
+    def _recognize(self, turn: Utterance, listen: Listen) -> UtteranceHeard:
+        started = time.perf_counter()
+        event = self.hearing.hear(turn.samples, listen)
+        wait = max(0.0, turn.detected_s - turn.end_s)
+        self._pending = (wait, started)
+        self._emit(HeardSpeech(self.time_s, event.text, event.confidence, event.engine, wait,
+                               time.perf_counter() - started))
+        return event
+
+    # -- speaking --------------------------------------------------------------------------
+
+    def say(self, text: str) -> UtteranceHeard | None:
+        """Say `text` half-duplex; returns the user's command when it barged in."""
+        if self.speaker is not None:
+            samples, rate = self.speaker.synthesize(text)
+        else:
+            samples, rate = np.zeros(0, np.float32), RATE
+        duration = len(samples) / rate if rate else 0.0
+        if self._pending is not None:
+            wait, started = self._pending
+            self._pending = None
+            latency = wait + (time.perf_counter() - started)
+            self.latencies.append(latency)
+            self._emit(Answered(self.time_s, latency))
+        self._emit(Spoke(self.time_s, text, duration))
+        if not duration:
+            return None
+        self.player.start(samples, rate)
+        if not is_room(self.source):
+            return None  # a recording of replies waits for the question: nothing to gate
+        barged = self._play(text, duration)
+        if barged is not None:
+            self.player.stop()
+            return barged
+        self._skip(self.settings.asr.echo_tail_s)
+        return None
+
+    def _play(self, text: str, duration: float) -> UtteranceHeard | None:
+        """Read the room while the voice plays: echo-gated, listening for a barge-in."""
+        end = self.time_s + duration
+        barge = self._barge_listener() if self.barge_in else None
+        if barge is not None:
+            barge.reset()
+        while self.time_s < end:
+            chunk = self._next_chunk()
+            if chunk is None:
+                return None
+            if barge is None:
+                continue
+            turn = barge.feed(chunk)
+            if turn is not None:
+                event = self._barge_in(turn, text)
+                if event is not None:
+                    return event
+                barge.reset()
+        return None
+
+    def _barge_listener(self) -> TurnListener:
+        """The listener of the room while the agent speaks (its own voice detector: a
+        detector's state is one stream's)."""
+        if self._barge is None:
+            asr = self.settings.asr
+            self._barge = TurnListener(end_of_turn_s=asr.end_of_turn_s, start_s=BARGE_START_S,
+                                       max_turn_s=asr.max_turn_s)
+        return self._barge
+
+    def _barge_in(self, turn: Utterance, said: str) -> UtteranceHeard | None:
+        """The turn heard during the agent's voice, when it is a command (else None)."""
+        event = self.hearing.hear(turn.samples, self.context)
+        text = event.text.strip()
+        words = " ".join(_words(text))
+        if not words:
+            why = "no words"
+        elif words in BACKCHANNELS or all(w in BACKCHANNELS for w in words.split()):
+            why = "backchannel"
+        elif is_echo(text, said):
+            why = "echo"
+        elif getattr(self.hearing.parse(text), "intent", "UNKNOWN") not in BARGE_INTENTS:
+            why = "not a command"
+        else:
+            self._pending = (max(0.0, turn.detected_s - turn.end_s), time.perf_counter())
+            self._emit(BargedIn(self.time_s, text, said))
+            return event
+        self._emit(NotABargeIn(self.time_s, text, why))
+        return None
+
+    def _skip(self, seconds: float) -> None:
+        """Drop `seconds` of the room (the echo tail after the agent's voice)."""
+        end = self.time_s + max(0.0, seconds)
+        while self.time_s < end and self._next_chunk() is not None:
+            pass
+
+    # -- a whole dialogue ------------------------------------------------------------------
+
+    def run(self, manager: Any, execute: Executor, *, max_silences: int = 3,
+            after_each: Callable[[], None] | None = None) -> RunResult:
+        """Hold the whole conversation by voice; jobs run inline. After `max_silences`
+        questions in a row that nobody answered (or the source ended) it stops, the session
+        saved, naming the unanswered question."""
+        silences = 0
+
+        def answer(listen: Listen) -> UtteranceHeard | None:
+            nonlocal silences
+            event = self.hear(listen)
+            if event is None or not event.text.strip():
+                silences += 1
+                self._emit(Silence(self.time_s, listen.question, silences))
+                if silences >= max_silences or self.ended:
+                    return None
+                return UtteranceHeard("", via="speech")
+            silences = 0
+            return event
+
+        def on_say(action: Say) -> UtteranceHeard | None:
+            return self.say(action.text)
+
+        return drive(manager, answer, execute, on_say=on_say, after_each=after_each)
+
+
+def make_speaker_or_none(settings: Settings | None = None) -> Any:
+    """The configured speaker, or None when the engine is `none`."""
+    settings = settings or get_settings()
+    if settings.tts.engine == "none":
+        return None
+    from ites_agent.speech.speakers import make_speaker
+
+    return make_speaker(settings)
+
+
+__all__ = ["BACKCHANNELS", "BARGE_INTENTS", "VoiceLoop", "is_echo", "make_speaker_or_none"]
