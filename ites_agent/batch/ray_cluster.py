@@ -8,6 +8,12 @@ never packs more encoders on a node than its memory holds. An actor that dies is
 Ray and the recording it held is run again (`max_task_retries`); a recording that fails on its
 own (bad media) comes back as a failed row and the batch retries it. No scheduler of ours.
 
+One step per recording, not one per stage: the encode path already runs a recording's
+perception beside its speech (stage 2's hands and poses are found while whisper transcribes),
+and it is one public function (`pipeline.encode.encode_recording`) that `ites encode` shares;
+cutting it into Ray stages would need a second copy of it and would ship each recording's
+frames and clips between nodes instead of reading them where they lie.
+
 On one machine `ray.init()` starts a local cluster with the cores given (`--workers`); with an
 address (`--ray ray://head:10001`, `--ray auto`) it joins a running cluster, whose nodes must
 have this package installed and see `--out` and the recordings at the same paths (a shared
@@ -28,9 +34,9 @@ from ites_agent.config import Settings
 
 log = logging.getLogger(__name__)
 
-#: Heap memory an encoder actor reserves (whisper base, MediaPipe hands and pose, MiniLM and a
-#: recording's frames fit in it with room to spare; measured peak is about 1.2 GiB).
-WORKER_MEMORY = 1.5 * 1024**3
+#: Heap memory an encoder actor reserves: whisper base, MediaPipe hands and pose, MiniLM and a
+#: recording's frames (peak RSS 1.8 GiB encoding the 33 s place demonstration, 640x360).
+WORKER_MEMORY = 2.5 * 1024**3
 #: Times Ray runs a recording again whose actor died under it (within one round).
 CRASH_RETRIES = 2
 
