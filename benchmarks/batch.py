@@ -6,7 +6,8 @@ speed-up over the same runner with one worker, and whether every mode wrote the 
 models. The recordings are the three real demonstrations plus `--copies` byte copies under other
 names (so two workers have an even share), encoded in full.
 
-    .venv/bin/python benchmarks/batch.py [--demos DIR] [--copies 1] [--modes local:1,local:2,ray:1,ray:2]
+    .venv/bin/python benchmarks/batch.py [--demos DIR] [--copies 1]
+        [--modes local:1,local:2,ray:1,ray:2]
     .venv/bin/python benchmarks/batch.py --ray-address auto --modes ray:2,ray:8,ray:32
 
 On a real cluster (`ray start --head` on one node, `ray start --address HEAD:6379` on the

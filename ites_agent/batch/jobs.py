@@ -28,6 +28,7 @@ from typing import Any, Literal
 from ites_agent import __version__
 from ites_agent.batch.inputs import Recording
 from ites_agent.config import Settings
+from ites_agent.errors import ItesError
 from ites_agent.private_files import append_line, atomic_write_text, ensure_dir
 
 log = logging.getLogger(__name__)
@@ -151,7 +152,6 @@ def attempts(job: Job) -> int:
 def one_line(exc: BaseException) -> str:
     """An error as one line: our errors already are; others get their type in front."""
     from ites_agent.config import redact
-    from ites_agent.errors import ItesError
 
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
     line = text if isinstance(exc, ItesError) else f"{type(exc).__name__}: {text}".rstrip(": ")
@@ -180,7 +180,7 @@ def _encode(job: Job, settings: Settings) -> Path:
                         settings=settings)
     if result.code or result.taskmodel is None:
         why = "; ".join(result.messages) or f"unanswered question: {result.unanswered}"
-        raise RuntimeError(f"{job.replies}: the reply script did not finish ({why})")
+        raise ItesError(f"{job.replies}: the reply script did not finish ({why})")
     return Path(result.taskmodel)
 
 
