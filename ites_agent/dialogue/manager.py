@@ -32,6 +32,7 @@ from ites_agent import editing
 from ites_agent.dialogue.actions import (
     Action,
     Emit,
+    Expect,
     Finish,
     Listen,
     NoteInstruction,
@@ -114,14 +115,23 @@ class Turn:
     via: str | None = None
     confidence: float | None = None
     source: str | None = None
+    engine: str | None = None
+    alternatives: tuple[str, ...] = ()
+    """What else the recognizer may have heard."""
+    confirmation: str | None = None
+    """For a spoken reply: `sure` (carried out as heard), `asked` (read back as a question),
+    `confirmed` (this "yes" confirmed the read-back), `cancelled` (this "no" dropped it),
+    `replaced` (another command was given instead)."""
 
     def to_json(self) -> dict[str, Any]:
         """The log line, without empty fields."""
         out: dict[str, Any] = {"speaker": self.speaker, "text": self.text}
-        for name in ("key", "via", "confidence", "source"):
+        for name in ("key", "via", "confidence", "source", "engine", "confirmation"):
             value = getattr(self, name)
             if value not in (None, ""):
                 out[name] = value
+        if self.alternatives:
+            out["alternatives"] = list(self.alternatives)
         return out
 
 
@@ -134,6 +144,21 @@ class _Mark:
     which: int | None
     what_change: bool
     what: str
+
+
+@dataclass(frozen=True)
+class _Pending:
+    """A command heard by voice below the confirm threshold, read back as a question."""
+
+    cmd: Command
+    question: Question | None
+    what: str
+    asked: int = 1
+
+
+#: Intents heard by voice that are read back when unsure: everything that does something.
+_CONFIRMABLE = frozenset({"CONFIRM", "REJECT", "IGNORE", "KEEP", "MERGE", "CORRECT", "REDO",
+                          "UNDO", "SAVE", "SPLIT", "FINISH"})
 
 
 def sentence(text: str) -> str:
@@ -232,6 +257,9 @@ class DialogueManager:
         self._live_step = 0
         self._acknowledged: set[str] = set()
         """Live instructions already said back ("Got it: ..."), not to be read back twice."""
+        self._pending: _Pending | None = None
+        """A spoken command read back ("Did you mean: ...?"), done only on yes."""
+        self._parse_takes_segments: bool | None = None
 
     # -- the one entry point ---------------------------------------------------------------
 
@@ -252,7 +280,8 @@ class DialogueManager:
         if isinstance(event, UtteranceHeard):
             self.turns.append(Turn("user", event.text, key=self.question.key if self.question
                                    else "", via=event.via, confidence=event.confidence,
-                                   source=event.source))
+                                   source=event.source, engine=event.engine,
+                                   alternatives=tuple(event.alternatives)))
             return self._utterance(event)
         if isinstance(event, KeyPressed):
             return self._key(event)
@@ -279,7 +308,22 @@ class DialogueManager:
         return Say(text, key)
 
     def _listen(self, q: Question, purpose: str = "command") -> Listen:
-        return Listen(purpose, q.text, q.key, self.object_hints())  # type: ignore[arg-type]
+        return Listen(purpose, q.text, q.key, self.object_hints(),  # type: ignore[arg-type]
+                      expect=self.expect(q.kind))
+
+    def expect(self, kind: str) -> Expect:
+        """What the answer to a question of `kind` may hold (hearing in context): the segment
+        numbers that exist, the task names, the scene's words, the kind of answer."""
+        answers = {"instruction": ("instruction",), "what_change": ("command",),
+                   "task_unknown": ("yesno", "task"), "task_which": ("yesno", "task")
+                   }.get(kind, ("yesno",))
+        words: dict[str, None] = dict.fromkeys(self.object_hints(most=8))
+        for seg in self.session.state.segments:
+            for word in re.findall(r"[a-z]+", (seg.transcript or "").lower()):
+                if len(word) > 2:
+                    words[word] = None
+        tasks = tuple(dict.fromkeys(self.prompts.task_name(label) for label in TASKS))
+        return Expect(len(self.session.state.segments), answers, tasks, tuple(words)[:60])
 
     def object_hints(self, most: int = 3) -> tuple[str, ...]:
         """The scene's object names, for the recognizer's domain biasing ("the spam").
@@ -463,12 +507,20 @@ class DialogueManager:
         text = event.text.strip()
         if self.job is not None:
             return [self._say("busy")]
+        if not text and self._pending is not None:  # silence after "Did you mean ...?"
+            pending = self._pending
+            if pending.asked < 2:
+                return [self._say("not_understood_silence"),
+                        *self._read_back(pending.cmd, asked=pending.asked + 1)]
+            self._pending = None
+            self.question = pending.question
+            return [self._say("confirm_cancelled"), *self._reask()]
         if not text:
             return [self._say("not_understood_silence"), *self._reask()]
         if self.phase == "live" or (self.question and self.question.kind == "instruction"):
             if _norm(text) in {_norm(f) for f in self.prompts.finish_phrases}:
                 return self._command(Command("FINISH", text=text))
-        intent = self._parser()(text)
+        intent = self._parse_reply(text)
         cmd = Command(
             getattr(intent, "intent", "UNKNOWN"), getattr(intent, "segment", None),
             getattr(intent, "segment2", None), getattr(intent, "new_text", None),
@@ -476,11 +528,19 @@ class DialogueManager:
         )
         if event.via == "speech" and cmd.new_text:
             cmd = replace(cmd, new_text=without_short_tail(cmd.new_text))
+        # typed replies are trusted; a spoken one is as sure as its hearing and its reading
+        sure = 1.0 if event.via != "speech" else (
+            (1.0 if event.confidence is None else float(event.confidence))
+            * float(getattr(intent, "confidence", 1.0) or 0.0))
+        if self._pending is not None:
+            answered = self._answer_readback(cmd, sure)
+            if answered is not None:
+                return answered
         if self.phase == "live":
             # while teaching live, what is said is the next step's instruction, unless it is
             # one of the few commands that make sense mid-demonstration
             if cmd.intent in ("UNDO", "REDO", "HELP"):
-                return self._command(cmd)
+                return self._checked(cmd, event, sure)
             return self._live_instruction(event)
         if cmd.intent == "UNKNOWN" and cmd.segment is not None and _KEEP.search(text.lower()):
             cmd = Command("KEEP", cmd.segment, text=text)  # "keep segment 2", "bring back 2"
@@ -488,9 +548,139 @@ class DialogueManager:
                 "task_which", "task_unknown"):
             label = cmd.task or task_from_words(text)
             if label:
-                return self._command(Command("CORRECT", self.question.segment, task=label,
-                                             text=text))
+                cmd = Command("CORRECT", self.question.segment, task=label, text=text)
+        return self._checked(cmd, event, sure)
+
+    def _checked(self, cmd: Command, event: UtteranceHeard, sure: float) -> list[Action]:
+        """Carry out a reply only when it can be: a segment it names must exist, and a
+        command heard by voice below the confirm threshold is read back first."""
+        missing = self._missing_segment(cmd)
+        if missing is not None:
+            self._mark_hearing("not done")
+            return [self._say("no_such_segment", n=missing,
+                              count=len(self.session.state.segments)), *self._reask()]
+        if event.via == "speech":
+            if sure < self.confirm_below and cmd.intent in _CONFIRMABLE:
+                return self._read_back(cmd)
+            self._mark_hearing("sure")
         return self._command(cmd)
+
+    def _parse_reply(self, text: str) -> Any:
+        """The reply parser's reading, told how many segments there are when it can use it."""
+        parse = self._parser()
+        if self._parse_takes_segments is not False:
+            try:
+                intent = parse(text, segments=len(self.session.state.segments))
+                self._parse_takes_segments = True
+                return intent
+            except TypeError:
+                self._parse_takes_segments = False
+        return parse(text)
+
+    def _missing_segment(self, cmd: Command) -> int | None:
+        """A segment number the command names that does not exist (never carried out)."""
+        indices = {s.index for s in self.session.state.segments}
+        for n in (cmd.segment, cmd.segment2):
+            if n is not None and n not in indices:
+                return n
+        return None
+
+    def _mark_hearing(self, how: str) -> None:
+        """Record in the log line of the reply just heard what became of it."""
+        if self.turns and self.turns[-1].speaker == "user":
+            self.turns[-1] = replace(self.turns[-1], confirmation=how)
+
+    def _read_back(self, cmd: Command, asked: int = 1) -> list[Action]:
+        """Ask "Did you mean: ...?" instead of doing a command heard without certainty."""
+        original = self._pending.question if self._pending is not None else self.question
+        what = self._what(cmd, original)
+        self._pending = _Pending(cmd, original, what, asked)
+        self._mark_hearing("asked")
+        say = self._say("confirm_heard" if asked == 1 else "confirm_again", what=what)
+        self.question = Question("confirm", say.key, say.text,
+                                 self._target(cmd) if cmd.intent not in ("UNDO", "SAVE") else None)
+        return [say, Listen("command", say.text, say.key, self.object_hints(),
+                            expect=self.expect("confirm"))]
+
+    def _answer_readback(self, cmd: Command, sure: float) -> list[Action] | None:
+        """The answer to "Did you mean ...?": yes does the command, no drops it, another
+        command replaces it (None: go on with it as a new command)."""
+        pending = self._pending
+        assert pending is not None
+        plain = cmd.segment is None and not cmd.new_text and not cmd.task
+        if cmd.intent == "CONFIRM" and plain:
+            if sure < self.confirm_below / 2 and pending.asked < 2:
+                return self._read_back(pending.cmd, asked=pending.asked + 1)
+            self._pending = None
+            self._mark_hearing("confirmed")
+            self.question = pending.question
+            return self._command(pending.cmd)
+        if cmd.intent == "REJECT" and plain:
+            self._pending = None
+            self._mark_hearing("cancelled")
+            self.question = pending.question
+            return [self._say("confirm_cancelled"), *self._reask()]
+        if cmd.intent in ("REPEAT", "HELP", "UNKNOWN") and not cmd.segment:
+            if cmd.intent == "HELP" or pending.asked >= 2:
+                self._pending = None
+                self.question = pending.question
+                self._mark_hearing("cancelled")
+                return [self._say("help"), *self._reask()] if cmd.intent == "HELP" else [
+                    self._say("confirm_cancelled"), *self._reask()]
+            return self._read_back(pending.cmd, asked=pending.asked + 1)
+        self._pending = None  # another command instead: it replaces the one read back
+        self.question = pending.question
+        self._mark_hearing("replaced")
+        return None
+
+    def _what(self, cmd: Command, q: Question | None) -> str:
+        """A command as a read-back says it: "ignore segment 1", "yes, join segments 3 and 4"."""
+        n = cmd.segment if cmd.segment is not None else (q.segment if q else None)
+        seg = f"segment {n}" if n is not None else "this segment"
+        intent = cmd.intent
+        if intent == "IGNORE":
+            return f"leave {seg} out"
+        if intent == "KEEP":
+            return f"bring {seg} back"
+        if intent == "MERGE":
+            if cmd.segment2 is not None and n is not None:
+                a, b = sorted((n, cmd.segment2))
+                return f"join segments {a} and {b}"
+            if cmd.direction:
+                return f"join {seg} with the {cmd.direction} one"
+            if q is not None and q.kind == "merge" and q.other is not None:
+                return f"join segments {q.segment} and {q.other}"
+            return f"join {seg} with the next one"
+        if intent == "CORRECT":
+            parts = []
+            if cmd.new_text:
+                parts.append(f"{seg} says \"{_mid(sentence(cmd.new_text))}\"")
+            if cmd.task:
+                parts.append(f"{seg} is {self.prompts.task_name(cmd.task)}")
+            return " and ".join(parts) or cmd.text
+        if intent == "REDO":
+            return f"show {seg} again"
+        if intent == "UNDO":
+            return "undo " + (self._history[-1].what if self._history else "the last change")
+        if intent == "SAVE":
+            return "write the task model now"
+        if intent == "SPLIT":
+            return f"split {seg} in two"
+        if intent == "FINISH":
+            return "end the demonstration"
+        if intent in ("CONFIRM", "REJECT") and q is not None:
+            yes = intent == "CONFIRM"
+            m = q.other
+            effect = {
+                "ignore": (f"leave {seg} out", f"keep {seg}"),
+                "merge": (f"join segments {n} and {m}", f"keep segments {n} and {m} apart"),
+                "split": (f"keep {seg} as one step", f"{seg} holds two steps"),
+                "warning": ("keep the steps as they are", "change the steps"),
+                "save": ("write the task model", "change something first"),
+                "what_change": ("write the task model as it is", "change something first"),
+            }.get(q.kind, (f"the task of {seg} is right", f"the task of {seg} is wrong"))
+            return ("yes, " if yes else "no, ") + effect[0 if yes else 1]
+        return _mid(cmd.text) or intent.lower()
 
     def _key(self, event: KeyPressed) -> list[Action]:
         key = event.key.lower()
@@ -529,6 +719,8 @@ class DialogueManager:
         intent = cmd.intent
         if intent == "HELP":
             return [self._say("help"), *self._reask()]
+        if intent == "REPEAT":  # "say again": the open question, once more
+            return self._reask()
         if intent == "UNDO":
             return self._undo()
         if intent == "FINISH":

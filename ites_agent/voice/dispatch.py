@@ -82,14 +82,18 @@ def drive(
     start: Event | None = None,
     max_questions: int = MAX_QUESTIONS,
     on_action: Callable[[Action], None] | None = None,
+    actions: list[Action] | None = None,
 ) -> RunResult:
     """Run `manager` (anything with `handle(event) -> list[Action]`) until it finishes or
     `answer` has no reply (returns None).
 
     Jobs (`Run`, `Emit`) are executed inline by `execute`; `on_say` speaks or prints (and may
-    return a barge-in answer); `on_action` sees every action (a screen, a log).
+    return a barge-in answer); `on_action` sees every action (a screen, a log). `actions`
+    continues a dialogue from actions already answered (the review after live teaching)
+    instead of starting it with `start`.
     """
-    queue: deque[Action] = deque(manager.handle(start or Started()))
+    queue: deque[Action] = deque(actions if actions is not None
+                                 else manager.handle(start or Started()))
     asked = 0
 
     def feed(event: Event) -> None:
