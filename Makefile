@@ -23,6 +23,7 @@ demo: $(STAMP)
 	$(BIN)/ites demo
 
 test: $(STAMP)
+	$(BIN)/lint-imports
 	$(BIN)/python -m pytest
 
 bench: $(STAMP)

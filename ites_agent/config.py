@@ -36,8 +36,9 @@ _config_file: ContextVar[Path | None] = ContextVar("ites_config_file", default=N
 class AsrSettings(BaseModel):
     """Speech to text."""
 
-    engine: Literal["whisper", "azure", "pocketsphinx", "scripted"] = "whisper"
-    """Recognizer for instructions and replies; `azure` falls back to `whisper` when it fails."""
+    engine: Literal["whisper", "azure", "pocketsphinx"] = "whisper"
+    """Recognizer for instructions and replies (`speech.recognizers.registry.RECOGNIZERS`);
+    `azure` falls back to `whisper` when it fails. An Azure key alone switches nothing."""
     language: str = "en"
     """Spoken language (ISO 639-1)."""
     whisper_model_dir: Path | None = None
@@ -162,8 +163,6 @@ class SegmentationSettings(BaseModel):
 class PerceptionSettings(BaseModel):
     """Hands, pose and objects."""
 
-    hand_detector: Literal["mediapipe"] = "mediapipe"
-    """Hand landmark engine."""
     hand_model_complexity: Literal[0, 1] = 1
     """MediaPipe Hands complexity (0 lite, 1 full); both ship offline."""
     trajectory_step: int = 5

@@ -13,12 +13,18 @@ vectors), `labanotation` (an object mapping the four arm segments `left_upper`, 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from ites_agent.catalogue import (
+    COMMON_PARAMETERS,
+    TASK_LABELS,
+    TASKS,
+    ParamTemplate,
+    TaskSpec,
+)
 from ites_agent.errors import TaskModelError
 
 FORMAT_VERSION = "2.0"
@@ -56,130 +62,8 @@ GRASP_TYPES = {
 family the detector may also report for hooked fingers)."""
 
 
-@dataclass(frozen=True)
-class ParamTemplate:
-    """What a skill parameter is: its type, default, frame and meaning."""
-
-    type: str
-    description: str
-    default: Any = None
-    coordinate_system: str | None = None
-    unit: str | None = None
-    filled_by_daemon: bool = True
-
-
-def _vec(description: str, unit: str = "m") -> ParamTemplate:
-    return ParamTemplate("vector", description, [0.0, 0.0, 0.0], "camera", unit)
-
-
-def _dir(description: str) -> ParamTemplate:
-    return ParamTemplate("vector", description, [0.0, 0.0, 0.0], "camera", None)
-
-
-TRAJECTORY = ParamTemplate(
-    "vector list", "the hand positions along the segment (smoothed, outliers removed)", [],
-    "camera", "m",
-)
-
-COMMON_PARAMETERS: dict[str, ParamTemplate] = {
-    "hand_laterality": ParamTemplate(
-        "string", "the laterality of the manipulating hand (left or right)", "unknown"
-    ),
-    "start_position": _vec("the hand position at the start"),
-    "end_position": _vec("the hand position at the end"),
-    "start_laban": ParamTemplate(
-        "labanotation", "arm pose at the start as Labanotation directions", None
-    ),
-    "end_laban": ParamTemplate(
-        "labanotation", "arm pose at the end as Labanotation directions", None
-    ),
-    "target_object_name": ParamTemplate(
-        "string", "the name of the manipulated object, from the instruction", "unknown",
-        filled_by_daemon=False,
-    ),
-    "target_object_attribute": ParamTemplate(
-        "string", "an attribute of the object (colour, size...), from the instruction", "",
-        filled_by_daemon=False,
-    ),
-}
-
-
-@dataclass(frozen=True)
-class TaskSpec:
-    """One entry of the task catalogue."""
-
-    label: str
-    name: str
-    words: tuple[str, ...]
-    specific: dict[str, ParamTemplate] = field(default_factory=dict)
-
-    @property
-    def parameters(self) -> dict[str, ParamTemplate]:
-        """Common parameters first, then the task's own, in a fixed order."""
-        return {**COMMON_PARAMETERS, **self.specific}
-
-
-_HINGE = {
-    "hand_trajectory": TRAJECTORY,
-    "rotation_axis": _dir("unit normal of the plane the hand turns in (the hinge axis)"),
-    "rotation_center_position": _vec("centre of the circle the hand follows"),
-    "rotation_radius": ParamTemplate("float", "radius of the fitted circle", 0.0, None, "m"),
-    "rotation_angle": ParamTemplate("float", "angle swept about the axis", 0.0, None, "deg"),
-}
-_SLIDE = {
-    "hand_trajectory": TRAJECTORY,
-    "slide_direction": _dir("unit direction of the slide (line fit)"),
-    "slide_distance": ParamTemplate("float", "length of the slide", 0.0, None, "m"),
-}
-
-TASKS: dict[str, TaskSpec] = {
-    t.label: t
-    for t in (
-        TaskSpec("GRASP", "grasping", ("grasp", "grab", "take hold"), {
-            "approach_direction": _dir("direction of the hand's approach to the object"),
-            "prepre_grasp_position": _vec("hand position before the approach"),
-            "grasp_type": ParamTemplate(
-                "string", "grasp type, one of the 12 (its family and confidence ride along)",
-                "unknown",
-            ),
-            "target_object_position": _vec("the object's position at the grasp"),
-            "object_upright_direction": _dir("the object's upright axis"),
-        }),
-        TaskSpec("RELEASE", "releasing", ("release", "let go"), {
-            "depart_direction": _dir("direction of the hand leaving the object"),
-        }),
-        TaskSpec("PTG11", "picking", ("pick up", "lift"), {
-            "detach_direction": _dir("direction the object leaves its support"),
-        }),
-        TaskSpec("PTG12", "bringing", ("bring", "carry", "move"), {
-            "hand_trajectory": TRAJECTORY,
-        }),
-        TaskSpec("PTG13", "placing", ("place", "put down", "set"), {
-            "attach_direction": _dir("direction the object meets its support"),
-        }),
-        TaskSpec("PTG31", "sliding to open", ("open the drawer", "slide open"), dict(_SLIDE)),
-        TaskSpec("PTG33", "sliding to close", ("close the drawer", "slide shut"), dict(_SLIDE)),
-        TaskSpec("PTG51", "rotating a hinge to open", ("open the door", "open the lid"),
-                 dict(_HINGE)),
-        TaskSpec("PTG53", "rotating a hinge to close", ("close the door",), dict(_HINGE)),
-        TaskSpec("STG2", "wiping", ("wipe", "clean", "scrub"), {
-            "hand_trajectory": TRAJECTORY,
-            "surface_normal": _dir("unit normal of the wiped surface"),
-        }),
-        TaskSpec("STG3", "peeling", ("peel",), {"hand_trajectory": TRAJECTORY}),
-        TaskSpec("STG5", "pouring", ("pour", "empty into"), {
-            "hand_trajectory": TRAJECTORY,
-            "pour_tilt_angle": ParamTemplate("float", "tilt of the hand while pouring", 0.0,
-                                             None, "deg"),
-        }),
-        TaskSpec("STG6", "holding", ("hold",), {}),
-        TaskSpec("MTG1", "cutting", ("cut", "slice", "chop"), {
-            "hand_trajectory": TRAJECTORY,
-            "cut_direction": _dir("unit direction of the cutting stroke"),
-        }),
-    )
-}
-TASK_LABELS: tuple[str, ...] = tuple(TASKS)
+# The catalogue itself (tasks, their parameters and what finds them) is ites_agent/catalogue.toml,
+# read by ites_agent/catalogue.py; TASKS, TASK_LABELS, TaskSpec... are imported from there.
 #: Labels that are not tasks: talk that is no step, and a step that could not be recognized.
 NON_TASK_LABELS = ("NONE", "UNKNOWN")
 END = "END"
@@ -366,7 +250,7 @@ def inherit_parameters(tasks: list[Task]) -> None:
     A task's start_position, when its own daemon found none, is the previous task's
     end_position; a GRASP's prepre_grasp_position is where the approach (PTG12) before it began.
     """
-    for prev, task in zip(tasks, tasks[1:]):
+    for prev, task in zip(tasks, tasks[1:], strict=False):
         start, end = task.parameters["start_position"], prev.parameters["end_position"]
         if start.value is None and end.value is not None:
             start.value, start.coordinate_system = end.value, end.coordinate_system

@@ -15,10 +15,11 @@ import pytest
 from pydantic import SecretStr
 from speech_support import RATE, quiet_room, spoken
 
-from ites_agent.config import Settings
-from ites_agent.errors import EngineUnavailable, ItesError, MediaError
+from ites_agent.config import Settings, load_settings
+from ites_agent.errors import ConfigError, EngineUnavailable, ItesError, MediaError
 from ites_agent.media import read_audio, write_wav
 from ites_agent.speech.recognizers import (
+    RECOGNIZERS,
     FallbackRecognizer,
     Recognizer,
     ScriptedRecognizer,
@@ -46,6 +47,7 @@ def whisper(settings: Settings):
 
 def azure_settings(base: Settings) -> Settings:
     s = base.model_copy(deep=True)
+    s.asr.engine = "azure"
     s.azure.key = SecretStr(FAKE_KEY)
     s.azure.region = "westus2"
     s.azure.timeout_s = 5.0
@@ -173,11 +175,20 @@ def test_scripted_returns_texts_in_order_then_fails() -> None:
         r.transcribe(samples, RATE)
 
 
-def test_scripted_cannot_be_built_from_settings(settings: Settings) -> None:
-    s = settings.model_copy(deep=True)
-    s.asr.engine = "scripted"
-    with pytest.raises(EngineUnavailable, match="ScriptedRecognizer"):
-        make_recognizer(s)
+def test_scripted_is_no_engine_of_the_settings(tmp_path) -> None:
+    """ScriptedRecognizer needs its texts: the settings refuse to name it, in one line."""
+    f = tmp_path / "config.toml"
+    f.write_text('[asr]\nengine = "scripted"\n')
+    with pytest.raises(ConfigError, match="config.toml"):
+        load_settings(f)
+    assert set(RECOGNIZERS) == {"whisper", "azure", "pocketsphinx"}
+
+
+def test_an_azure_key_alone_does_not_switch_the_engine(settings: Settings) -> None:
+    s = azure_settings(settings)
+    s.asr.engine = "whisper"
+    r = make_recognizer(s)
+    assert not isinstance(r, FallbackRecognizer) and r.name == "whisper"
 
 
 # ----------------------------------------------------------------------------- Azure

@@ -19,7 +19,7 @@ import shutil
 import tempfile
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from importlib.util import find_spec
 from pathlib import Path
 
@@ -27,13 +27,12 @@ import numpy as np
 
 from ites_agent.cache_folders import publish_folder
 from ites_agent.errors import ModelFileError
-from ites_agent.language.embedding import (
+from ites_agent.language.encoder_files import (
     ENCODER_FILE,
     MARKER,
     MAX_TOKENS,
     PROBE_TEXTS,
     REPAIR,
-    Embedder,
     file_sha256,
     model_dir,
     source_stamp,
@@ -54,7 +53,7 @@ def torch_encoder(source: Path):
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
     os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
-    import torch
+    import torch  # deferred here and below: torch + transformers take 3.7 s to import
     from transformers import AutoModel, AutoTokenizer
     from transformers.utils import logging as hf_logging
 
@@ -107,8 +106,13 @@ def torch_embed(
     return np.concatenate(out, axis=0)
 
 
-def export_onnx(folder: Path, source: Path | None = None) -> Path:
+def export_onnx(
+    folder: Path, source: Path | None = None, verify: Callable[[Path], object] | None = None
+) -> Path:
     """Export the torch encoder to `folder/model.onnx` and verify it; returns the file.
+
+    `verify(file)` raises unless the run-time encoder loads the new export and matches torch on
+    the probe sentences (`embedding.ensure_encoder` passes ONNX Runtime's `Embedder`).
 
     Atomic like the whisper weights: written and checked in a temporary sibling folder, then
     renamed into place, so a crash never leaves a half-written export that a later start loads.
@@ -158,7 +162,8 @@ def export_onnx(folder: Path, source: Path | None = None) -> Path:
             "exported_with": f"torch {torch.__version__}, opset {OPSET}",
         }
         (tmp / MARKER).write_text(json.dumps(record), encoding="utf-8")
-        Embedder(source, encoder_file=target)  # raises unless ONNX Runtime matches torch
+        if verify is not None:
+            verify(target)  # raises unless ONNX Runtime matches torch
         publish_folder(tmp, folder, lambda d: verified_marker(d, source, deep=True))
     finally:
         if tmp.exists():

@@ -2,7 +2,7 @@
 
 Why: an instruction alone can be unclear ("the juice." when a caption split "Grasp | the
 juice.", "open it" with no object named, "move it back"), and people misspeak or the segmenter
-misses a step. The grasp-manipulation-release (GMR) grammar of DESIGN.md section 3 says what can
+misses a step. The grasp-manipulation-release (GMR) grammar (docs/ARCHITECTURE.md) says what can
 come next: with an empty hand only a hand approach (PTG12) or a GRASP; while holding, a
 manipulation or a RELEASE; after a RELEASE a PTG12 is a retreat. So:
 
@@ -24,43 +24,25 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
-from ites_agent.language.tasks import NONE, TASK_LABELS, UNKNOWN, Recognition
+from ites_agent.catalogue import GRASP, MOVE, RELEASE, TASK_LABELS, TASKS, label_of
+from ites_agent.language.tasks import NONE, UNKNOWN, Recognition
 
 if TYPE_CHECKING:
     from ites_agent.language.tasks import TaskRecognizer
 
-TASK_NAMES: dict[str, str] = {
-    "GRASP": "grasping",
-    "RELEASE": "releasing",
-    "PTG11": "picking",
-    "PTG12": "bringing",
-    "PTG13": "placing",
-    "PTG31": "sliding open",
-    "PTG33": "sliding shut",
-    "PTG51": "opening a hinge",
-    "PTG53": "closing a hinge",
-    "STG2": "wiping",
-    "STG3": "peeling",
-    "STG5": "pouring",
-    "STG6": "holding",
-    "MTG1": "cutting",
-}
+TASK_NAMES: dict[str, str] = {t.label: t.spoken_name for t in TASKS.values()}
+"""How the agent names each task in a sentence (the catalogue's `spoken_name`)."""
 
-EMPTY_HAND_TASKS = frozenset({"GRASP", "PTG12"})
+EMPTY_HAND_TASKS = frozenset(t.label for t in TASKS.values() if t.role in ("grasp", "move"))
 """What a hand that holds nothing can do: approach something (PTG12) or grasp it."""
-HOLDING_TASKS = frozenset(TASK_LABELS) - {"GRASP"}
+HOLDING_TASKS = frozenset(TASK_LABELS) - {GRASP}
 """What a holding hand can do: every manipulation, carrying (PTG12), or letting go."""
 
+_STATES = ("start", "approach", GRASP, label_of("pick"), "carry", label_of("place"),
+           "manipulation", RELEASE)
 TRANSITIONS: dict[str, dict[str, float]] = {
-    "start": {"PTG12": 3.0, "GRASP": 3.0},
-    "approach": {"GRASP": 8.0, "PTG12": 1.0},
-    "GRASP": {"PTG11": 6.0, "PTG31": 2.0, "PTG33": 2.0, "PTG51": 2.0, "PTG53": 2.0,
-              "STG2": 2.0, "STG3": 2.0, "STG6": 2.0, "MTG1": 2.0, "STG5": 1.0, "PTG12": 1.5},
-    "PTG11": {"PTG12": 5.0, "PTG13": 2.0, "STG5": 2.0, "STG6": 2.0, "RELEASE": 1.0},
-    "carry": {"PTG12": 3.0, "PTG13": 4.0, "STG5": 2.0, "RELEASE": 2.0, "STG6": 1.5},
-    "PTG13": {"RELEASE": 8.0, "PTG12": 1.0},
-    "manipulation": {"RELEASE": 4.0, "PTG12": 1.5, "PTG13": 1.5},
-    "RELEASE": {"PTG12": 6.0, "GRASP": 2.0},
+    state: {t.label: t.after[state] for t in TASKS.values() if state in t.after}
+    for state in _STATES
 }
 """Prior weight of each task after the previous step (1 for any other allowed task): where the
 recognizer is unsure, what usually comes next decides. Keys: the previous step's role."""
@@ -89,9 +71,8 @@ HAND_MOTION_WORDS = frozenset(
      "back", "away", "yourself"}
 )
 """Words that make a PTG12 a movement of the hand (approach, retreat), not carrying an object."""
-_OPEN_CLOSE = {"PTG31": "open", "PTG51": "open", "PTG33": "close", "PTG53": "close"}
-_BY_KIND = {("open", "slide"): "PTG31", ("open", "hinge"): "PTG51",
-            ("close", "slide"): "PTG33", ("close", "hinge"): "PTG53"}
+_OPEN_CLOSE = {t.label: t.motion[0] for t in TASKS.values() if t.motion}
+_BY_KIND = {t.motion: t.label for t in TASKS.values() if t.motion}
 
 
 @dataclass(frozen=True)
@@ -220,17 +201,17 @@ def recognize_sequence(
                     task, decided_by = wanted, "context"
                     conf = max(conf, float(scores.get(wanted, 0.0)))
 
-        if task == "GRASP" and obj is None:
+        if task == GRASP and obj is None:
             obj, attr = last  # "move your hand to the cup" ... "grasp": the cup
 
         role: str | None = None
         carries_unheld = False
-        if task == "PTG12":
-            role = "carry" if holding else ("retreat" if previous == "RELEASE" else "approach")
+        if task == MOVE:
+            role = "carry" if holding else ("retreat" if previous == RELEASE else "approach")
             words = {t.text.lower() for t in doc}
             if not holding and obj is not None and not words & HAND_MOTION_WORDS:
                 role, carries_unheld = "carry", True  # "bring the spam" with an empty hand
-        elif holding and task not in (NONE, UNKNOWN, "GRASP") and obj is None:
+        elif holding and task not in (NONE, UNKNOWN, GRASP) and obj is None:
             obj, attr = held  # "lift it" / "pick up." act on what the hand holds
 
         # grammar checks
@@ -240,7 +221,7 @@ def recognize_sequence(
                 when = "before any grasp" if not any_grasp else "after the release"
                 warnings.append(SequenceWarning(
                     index, f"{name} ({text.strip()!r}) comes {when}: the hand holds nothing"))
-            if holding and task == "GRASP":
+            if holding and task == GRASP:
                 what = held[0] or "something"
                 warnings.append(SequenceWarning(
                     index, f"grasping while the hand still holds {what} "
@@ -254,18 +235,19 @@ def recognize_sequence(
         # state update
         if obj is not None:
             last = (obj, attr)
-        if task == "GRASP":
+        step_role = TASKS[task].role if task in TASKS else None
+        if step_role == "grasp":
             holding, held, grasped_at, any_grasp = True, (obj, attr), index, True
-            previous = "GRASP"
-        elif task == "RELEASE":
-            holding, previous = False, "RELEASE"
-        elif task == "PTG12":
+            previous = task
+        elif step_role == "release":
+            holding, previous = False, task
+        elif step_role == "move":
             holding = holding or carries_unheld  # carrying implies the grasp nobody said
             previous = "carry" if holding else "approach"
-        elif task in ("PTG11", "PTG13"):
+        elif step_role in ("pick", "place"):
             previous = task
             holding = True  # a pick or place implies the grasp someone forgot to say
-        elif task in TASK_LABELS:
+        elif step_role is not None:
             previous, holding = "manipulation", True
 
     if holding:
@@ -287,16 +269,16 @@ def operations(labels: Sequence[str]) -> list[list[int]]:
     current: list[int] = []
     released = False
     for i, label in enumerate(labels):
-        if label == "GRASP" and any(labels[j] == "GRASP" for j in current):
+        if label == GRASP and any(labels[j] == GRASP for j in current):
             groups.append(current)
             current = []
             released = False
-        elif released and label != "PTG12":
+        elif released and label != MOVE:
             groups.append(current)
             current = []
             released = False
         current.append(i)
-        if label == "RELEASE":
+        if label == RELEASE:
             released = True
     if current:
         groups.append(current)

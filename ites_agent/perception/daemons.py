@@ -42,8 +42,13 @@ from typing import Any
 
 import numpy as np
 
+from ites_agent.catalogue import GRASP, MOVE, TASKS
+from ites_agent.config import get_settings
+from ites_agent.errors import TaskModelError
+from ites_agent.media import read_frames
 from ites_agent.perception import geometry as G
 from ites_agent.perception.geometry import Intrinsics, WorldFrame, find_world_frame
+from ites_agent.perception.grasp import classify_grasp
 from ites_agent.perception.hands import (
     NOMINAL_BONES_M,
     PALM,
@@ -51,25 +56,38 @@ from ites_agent.perception.hands import (
     HandDetector,
     bone_total,
     default_hand_detector,
+    detect_zoomed,
 )
-from ites_agent.perception.laterality import determine_laterality
+from ites_agent.perception.laban import body_axes, laban_from_pose
+from ites_agent.perception.laterality import (
+    decide,
+    determine_laterality,
+    holder_at_grasp,
+    travel_by_side,
+    vote_side,
+)
+from ites_agent.perception.objects import (
+    contact_region,
+    hand_mask,
+    locate_object,
+    object_position,
+    support_normal,
+)
+from ites_agent.perception.params import ParamValue
+from ites_agent.perception.pose import (
+    default_pose_estimator,
+    estimate_poses,
+    oriented,
+    pose_problem,
+    wrist_confirmed,
+)
 
 __all__ = [
-    "Findings", "ParamValue", "SegmentContext", "SegmentPerception", "extract_skill_parameters",
+    "EXTRACTIONS", "Extraction", "Findings", "ParamValue", "SegmentContext", "SegmentPerception",
+    "extract_skill_parameters",
     "extract_with", "determine_laterality", "find_world_frame", "prefetch_findings",
     "task_parameter_names",
 ]
-
-
-@dataclass
-class ParamValue:
-    """A skill parameter's value, or None with the reason it could not be obtained."""
-
-    value: Any
-    reason: str | None = None
-    coordinate_system: str | None = None
-    extra: dict[str, Any] | None = None
-    """Small JSON-friendly facts that ride along (grasp family and confidence, fit residuals)."""
 
 
 @dataclass
@@ -97,11 +115,7 @@ class SegmentContext:
 
 def task_parameter_names(task: str) -> list[str]:
     """The skill parameters of `task`, in the catalogue's order."""
-    from ites_agent.taskmodel import TASKS
-
     if task not in TASKS:
-        from ites_agent.errors import TaskModelError
-
         raise TaskModelError(f"unknown task {task!r}")
     return list(TASKS[task].parameters)
 
@@ -162,8 +176,6 @@ class SegmentPerception:
 
     def __init__(self, ctx: SegmentContext, detector: HandDetector | None = None,
                  pose_estimator=None, findings: Findings | None = None) -> None:
-        from ites_agent.config import get_settings
-
         self.ctx = ctx
         self.settings = get_settings().perception
         self.detector = detector or default_hand_detector()
@@ -186,8 +198,6 @@ class SegmentPerception:
 
     def load(self, indices: Iterable[int]) -> None:
         """Decode the frames not yet held, in one sequential pass."""
-        from ites_agent.media import read_frames
-
         want = sorted({int(i) for i in indices if i >= 0} - set(self.frames) - self._missing)
         if not want:
             return
@@ -210,8 +220,6 @@ class SegmentPerception:
 
     def poses(self, indices: Iterable[int]) -> dict[int, Any]:
         """Poses of `indices` (None where no person), estimated together (shared seeds)."""
-        from ites_agent.perception.pose import default_pose_estimator, estimate_poses
-
         todo = [i for i in indices if i not in self._poses]
         self.load(todo)
         todo = [i for i in todo if i in self.frames]
@@ -223,8 +231,6 @@ class SegmentPerception:
                 return {i: self.rgb(i) for i in idx if i in self.frames}
 
             def plausible(i: int, pose) -> bool:
-                from ites_agent.perception.pose import pose_problem
-
                 problem = pose_problem(pose, self.hands(i))
                 if problem:
                     self.pose_problems.setdefault(i, problem)
@@ -263,8 +269,6 @@ class SegmentPerception:
 
     def zoomed_hands(self, i: int, near: np.ndarray | None = None) -> list[Hand]:
         """Hands found in enlarged crops of frame i (when the full frame showed none usable)."""
-        from ites_agent.perception.hands import detect_zoomed
-
         if i not in self._zoomed:
             rgb = self.rgb(i)
             self._zoomed[i] = detect_zoomed(self.detector, rgb, near) if rgb is not None else []
@@ -285,7 +289,7 @@ class SegmentPerception:
             return None
         d = np.asarray(depth[i])
         if d.shape[:2] != (self.size[1], self.size[0]):
-            import cv2
+            import cv2  # deferred: OpenCV loads only when depth needs resizing
 
             d = cv2.resize(d, self.size, interpolation=cv2.INTER_NEAREST)
         return d
@@ -325,8 +329,6 @@ class SegmentPerception:
         return Position(i, xyz, None, hand)
 
     def _body_position(self, i: int, hand: Hand) -> Position:
-        from ites_agent.perception.pose import oriented, pose_problem, wrist_confirmed
-
         pose = self.poses([i])[i]
         if pose is None:
             why = self.pose_problems.get(i, "no person found")
@@ -367,7 +369,7 @@ class SegmentPerception:
     def trajectory_frames(self) -> list[int]:
         """Every `trajectory_step`-th frame, or every `fit_step`-th for fitted paths."""
         s, e = self.ctx.start_frame, self.ctx.end_frame
-        fitted = self.ctx.task in _FITTED_TASKS
+        fitted = _fitted(self.ctx.task)
         step = max(1, self.settings.fit_step if fitted else self.settings.trajectory_step)
         frames = list(range(s, e + 1, step))
         if frames[-1] != e:
@@ -404,13 +406,6 @@ class SegmentPerception:
 
     def decide_side(self) -> ParamValue:
         """The manipulating hand when the operation's laterality was not given."""
-        from ites_agent.perception.laterality import (
-            decide,
-            holder_at_grasp,
-            travel_by_side,
-            vote_side,
-        )
-
         if self.side is not None:
             return ParamValue(self.side)
         frames = self.trajectory_frames()
@@ -418,7 +413,7 @@ class SegmentPerception:
         seen = [self.hands(f) for f in frames]
         votes = []
         end = self.ctx.end_frame
-        if self.ctx.task == "GRASP" and end in self.frames:
+        if self.ctx.task == GRASP and end in self.frames:
             holder, _ = holder_at_grasp(self.hands(end), self.frames[end], None, None, None)
             if holder is not None:
                 still = [self.hands(f) for f in self.boundary_frames("end")[1:]]
@@ -441,9 +436,6 @@ class SegmentPerception:
 
 
 def _laban(sp: SegmentPerception, at: str) -> ParamValue:
-    from ites_agent.perception.laban import laban_from_pose
-    from ites_agent.perception.pose import oriented, pose_problem
-
     # two frames at most: a pose lost at a stop stays lost a few frames on, and each failed
     # frame costs a detection and up to four tracking attempts
     frames = sp.boundary_frames(at)[:2]
@@ -519,9 +511,6 @@ def _down(cs: str) -> np.ndarray:
 
 
 def _grasp_params(sp: SegmentPerception, traj: Trajectory, out: dict[str, ParamValue]) -> None:
-    from ites_agent.perception.grasp import classify_grasp
-    from ites_agent.perception.objects import locate_object, object_position
-
     cs = traj.coordinate_system
     out["approach_direction"] = _direction_param(sp, traj, "end")
     if len(traj.points) >= 2:
@@ -583,8 +572,6 @@ def _after_grasp_frames(sp: SegmentPerception, frame: int, step: int = 15,
 def _frame_after_object_left(sp: SegmentPerception, hand: Hand, frame: int,
                              step: int = 15, horizon_s: float = 8.0):
     """The first frame after the grasp in which no hand is near the object's place."""
-    from ites_agent.perception.objects import contact_region
-
     x0, y0, x1, y1 = contact_region(hand)
     m = 1.0 * hand.size_px
     box = (x0 - m, y0 - m, x1 + m, y1 + m)
@@ -603,8 +590,6 @@ def _frame_after_object_left(sp: SegmentPerception, hand: Hand, frame: int,
 
 def _upright(sp: SegmentPerception, loc, depth: np.ndarray | None, frame: int,
              cs: str) -> ParamValue:
-    from ites_agent.perception.objects import support_normal
-
     if depth is not None:
         n = support_normal(loc, depth, sp.intr)
         if n is None:
@@ -619,12 +604,8 @@ def _upright(sp: SegmentPerception, loc, depth: np.ndarray | None, frame: int,
         return ParamValue([0.0, 0.0, 1.0], coordinate_system="world",
                           extra={"assumed": "the object stands upright on the marker's plane"})
     if cs == "body":
-        from ites_agent.perception.pose import pose_problem
-
         pose = sp.poses([frame])[frame]
         if pose is not None and pose_problem(pose, sp.hands(frame)) is None:
-            from ites_agent.perception.laban import body_axes
-
             axes = body_axes(pose.world)
             if axes is not None:
                 return ParamValue(_vec(axes[2]), coordinate_system="body",
@@ -690,8 +671,6 @@ def _surface_normal(sp: SegmentPerception, traj: Trajectory) -> ParamValue:
 
 
 def _depth_surface(sp: SegmentPerception, traj: Trajectory) -> np.ndarray | None:
-    from ites_agent.perception.objects import hand_mask
-
     pts = []
     for f in (sp.ctx.start_frame, sp.ctx.end_frame):
         d = sp._depth_frame(f)
@@ -768,9 +747,57 @@ def _cut_direction(traj: Trajectory) -> ParamValue:
     return ParamValue(_vec(d), coordinate_system=cs)
 
 
-_FITTED_TASKS = {"PTG31", "PTG33", "PTG51", "PTG53", "STG2"}
-_TRAJECTORY_TASKS = {"GRASP", "RELEASE", "PTG11", "PTG12", "PTG13", "PTG31", "PTG33", "PTG51",
-                     "PTG53", "STG2", "STG3", "STG5", "MTG1"}
+def _grasp(sp: SegmentPerception, traj: Trajectory) -> dict[str, ParamValue]:
+    out: dict[str, ParamValue] = {}
+    _grasp_params(sp, traj, out)
+    return out
+
+
+def _slide(sp: SegmentPerception, traj: Trajectory) -> dict[str, ParamValue]:
+    out: dict[str, ParamValue] = {}
+    _slide_params(traj, out)
+    return out
+
+
+def _hinge(sp: SegmentPerception, traj: Trajectory) -> dict[str, ParamValue]:
+    out: dict[str, ParamValue] = {}
+    _hinge_params(traj, out)
+    return out
+
+
+@dataclass(frozen=True)
+class Extraction:
+    """How a catalogue parameter's `extraction` is found in a segment.
+
+    `run(sp, trajectory)` returns the value, or for an extraction that finds several parameters
+    at once (a grasp, a line or circle fit) a dict of them by parameter name. `fitted`: the
+    path is sampled at every `fit_step`-th frame (a fit needs the points); `frames(sp)`: more
+    frames to decode with the segment's (a grasp looks past the segment's end).
+    """
+
+    run: Callable[[SegmentPerception, Trajectory], ParamValue | dict[str, ParamValue]]
+    fitted: bool = False
+    frames: Callable[[SegmentPerception], Iterable[int]] | None = None
+
+
+EXTRACTIONS: dict[str, Extraction] = {
+    "trajectory": Extraction(lambda sp, traj: _trajectory_param(traj)),
+    "direction_at_start": Extraction(lambda sp, traj: _direction_param(sp, traj, "start")),
+    "direction_at_end": Extraction(lambda sp, traj: _direction_param(sp, traj, "end")),
+    "grasp": Extraction(_grasp, frames=lambda sp: _after_grasp_frames(sp, sp.ctx.end_frame)),
+    "slide": Extraction(_slide, fitted=True),
+    "hinge": Extraction(_hinge, fitted=True),
+    "surface_normal": Extraction(_surface_normal, fitted=True),
+    "pour_tilt": Extraction(_pour_tilt),
+    "cut_direction": Extraction(lambda sp, traj: _cut_direction(traj)),
+}
+"""The extractions the catalogue's parameters may name (`extraction = "..."`)."""
+
+
+def _fitted(task: str) -> bool:
+    """Whether a task's path feeds a fit (line, circle, plane): sampled more densely."""
+    return task in TASKS and any(EXTRACTIONS[e].fitted for e in TASKS[task].extractions
+                                 if e in EXTRACTIONS)
 
 
 def extract_skill_parameters(ctx: SegmentContext, detector: HandDetector | None = None,
@@ -804,7 +831,7 @@ def prefetch_findings(
     """
     found = findings if findings is not None else Findings()
     for start, end in spans:
-        ctx = SegmentContext(video=Path(video), task="PTG12", start_frame=int(start),
+        ctx = SegmentContext(video=Path(video), task=MOVE, start_frame=int(start),
                              end_frame=int(end), fps=fps, frame_size=frame_size,
                              intrinsics=intrinsics)
         sp = SegmentPerception(ctx, findings=found)
@@ -828,12 +855,17 @@ def extract_with(sp: SegmentPerception) -> dict[str, ParamValue]:
     out: dict[str, ParamValue] = {}
     task = ctx.task
 
+    # what the catalogue says this task's own parameters need (none: STG6's holding)
+    extractions = [(e, EXTRACTIONS.get(e)) for e in TASKS[task].extractions]
+    needs_path = bool(extractions)
+
     # one decoding pass for everything this task will look at
     wanted = set(sp.boundary_frames("start")) | set(sp.boundary_frames("end"))
-    if task in _TRAJECTORY_TASKS or sp.side is None:
+    if needs_path or sp.side is None:
         wanted |= set(sp.trajectory_frames())
-    if task == "GRASP":
-        wanted |= set(_after_grasp_frames(sp, ctx.end_frame))
+    for _, how in extractions:
+        if how is not None and how.frames is not None:
+            wanted |= set(how.frames(sp))
     sp.load(wanted)
 
     out["hand_laterality"] = sp.decide_side()
@@ -848,27 +880,17 @@ def extract_with(sp: SegmentPerception) -> dict[str, ParamValue]:
         ctx.object_attribute,
         reason=None if ctx.object_attribute else "the instruction gives no attribute")
 
-    traj = sp.trajectory() if task in _TRAJECTORY_TASKS else None
-    if "hand_trajectory" in names and traj is not None:
-        out["hand_trajectory"] = _trajectory_param(traj)
-    if task == "GRASP":
-        _grasp_params(sp, traj, out)
-    elif task == "RELEASE":
-        out["depart_direction"] = _direction_param(sp, traj, "start")
-    elif task == "PTG11":
-        out["detach_direction"] = _direction_param(sp, traj, "start")
-    elif task == "PTG13":
-        out["attach_direction"] = _direction_param(sp, traj, "end")
-    elif task in ("PTG31", "PTG33"):
-        _slide_params(traj, out)
-    elif task in ("PTG51", "PTG53"):
-        _hinge_params(traj, out)
-    elif task == "STG2":
-        out["surface_normal"] = _surface_normal(sp, traj)
-    elif task == "STG5":
-        out["pour_tilt_angle"] = _pour_tilt(sp, traj)
-    elif task == "MTG1":
-        out["cut_direction"] = _cut_direction(traj)
+    traj = sp.trajectory() if needs_path else None
+    specific = TASKS[task].specific
+    for name_of_extraction, how in extractions:
+        if how is None:
+            continue  # no daemon knows it: answered below with the reason
+        found = how.run(sp, traj)
+        for n, template in specific.items():
+            if template.extraction == name_of_extraction:
+                value = found.get(n) if isinstance(found, dict) else found
+                if value is not None:
+                    out[n] = value
     for n in names:  # every catalogue parameter is answered, in the catalogue's order
         out.setdefault(n, ParamValue(None, reason="no daemon extracts this parameter"))
     return {n: out[n] for n in names}

@@ -25,8 +25,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ites_agent.media import probe_video, read_frames
 from ites_agent.perception.hands import Hand, HandDetector, default_hand_detector
 from ites_agent.perception.objects import contact_region, locate_object
+from ites_agent.perception.params import ParamValue
 
 
 @dataclass
@@ -160,16 +162,13 @@ def determine_laterality(
     motion_samples: int = 15,
     still_offsets: Sequence[int] = (-8, -4, 4, 8),
     known_hands: dict[int, list] | None = None,
-):
+) -> ParamValue:
     """The manipulating hand of one GMR operation, as a `ParamValue` ("left" / "right" / null).
 
     `grasp_end_frames`: the last frame of each GRASP segment in the operation; `operation_frames`:
     its first and last frame; `object_hint`: the object's pixel or box at the grasp, if known.
     `known_hands`: hands already found per frame of this video; it is used and added to.
     """
-    from ites_agent.media import probe_video, read_frames
-    from ites_agent.perception.daemons import ParamValue
-
     det = detector or default_hand_detector()
     info = probe_video(video)
     start = max(0, int(operation_frames[0]))

@@ -3,7 +3,7 @@
 The video is decoded once for the motion signal (OpenCV); its audio track (PyAV), or a separate
 audio file, gives the speech (silero-vad), the second signal of the `ites` method; the stops come
 from `stops.detect_stops`, and the segments are the parts between consecutive stops
-(DESIGN.md, "Segments and the camera"):
+(docs/ARCHITECTURE.md, "Segments"):
 - a still stretch before the first movement is no segment of its own: the first segment runs
   from frame 0 to the stop after the first movement, and its instruction is the speech in that
   opening stretch (its `pause`);
@@ -64,7 +64,7 @@ class SegmentationResult:
     """The filtered signal the detector decided on (for the plot)."""
 
     def to_json(self) -> dict:
-        """DESIGN.md section 5: fps, n_frames, stops, segments; plus pauses, speech, method."""
+        """`ites segment --json`: fps, n_frames, stops, segments; plus pauses, speech, method."""
         return {
             "fps": round(float(self.fps), 3),
             "n_frames": int(self.n_frames),

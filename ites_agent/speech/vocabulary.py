@@ -21,47 +21,17 @@ import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
-from ites_agent.speech.recognizers.base import Word
+from ites_agent.catalogue import TASKS
+from ites_agent.speech.transcript import Word
 
 #: The verbs of a grasp-manipulation-release demonstration, in the order a demonstration says them.
 CORE_VERBS: tuple[str, ...] = ("grasp", "pick up", "bring", "move", "place", "release")
 #: What the demonstrator says for a hand approach or retreat with no object.
 HAND_PHRASE = "move your hand here"
-#: Every task's typical words (DESIGN.md section 3); for phrase lists, which cannot leak.
+#: Every task's phrases (the catalogue's), then the hand phrase; for phrase lists, which cannot
+#: leak.
 TASK_PHRASES: tuple[str, ...] = (
-    "grasp",
-    "grab",
-    "take hold of",
-    "release",
-    "let go",
-    "pick up",
-    "lift",
-    "bring",
-    "carry",
-    "move",
-    "place",
-    "put down",
-    "set down",
-    "open the drawer",
-    "close the drawer",
-    "slide open",
-    "slide shut",
-    "open the door",
-    "close the door",
-    "open the fridge",
-    "close the fridge",
-    "open the lid",
-    "close the lid",
-    "wipe",
-    "clean",
-    "scrub",
-    "peel",
-    "pour",
-    "hold",
-    "cut",
-    "slice",
-    "chop",
-    HAND_PHRASE,
+    *dict.fromkeys(p for spec in TASKS.values() for p in spec.phrases), HAND_PHRASE,
 )
 #: The short replies the agent listens for while reviewing (see also prompts/ for the wording).
 COMMAND_PHRASES: tuple[str, ...] = (

@@ -1,6 +1,7 @@
-"""Recognizers: whisper (offline default), Azure (configured), pocketsphinx (commands), scripted.
+"""Recognizers: whisper (offline default), Azure, pocketsphinx (commands), scripted (in code).
 
-Import the interface from here; each engine's module imports its SDK only when it is built.
+Import the interface from here; engines are found by name in `registry.RECOGNIZERS`, and each
+engine's module imports its SDK only when it is built.
 """
 
 from ites_agent.speech.recognizers.base import (
@@ -9,14 +10,15 @@ from ites_agent.speech.recognizers.base import (
     Recognizer,
     Transcript,
     Word,
-    make_recognizer,
 )
 from ites_agent.speech.recognizers.media import transcribe_media
+from ites_agent.speech.recognizers.registry import RECOGNIZERS, make_recognizer
 from ites_agent.speech.recognizers.scripted import ScriptedRecognizer
 
 __all__ = [
     "ASR_RATE",
     "FallbackRecognizer",
+    "RECOGNIZERS",
     "Recognizer",
     "ScriptedRecognizer",
     "Transcript",

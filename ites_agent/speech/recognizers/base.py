@@ -1,26 +1,22 @@
 """The recognizer interface: audio in, text with a confidence and its timing out.
 
 Why one small protocol: the pipeline, the live listener and the scripted test runner all ask
-"what was said in these samples?" and must not care which engine answers. `make_recognizer`
-picks the engine from the settings: whisper offline by default; Azure when a key and region are
-configured, wrapped so that a failure (offline, bad key) falls back to whisper and says so;
-pocketsphinx for short command replies only when chosen for them. Engines import their SDKs and
-load their models inside their own constructors, so importing this module is cheap.
+"what was said in these samples?" and must not care which engine answers. This module knows no
+engine: the engines import it, and `registry.make_recognizer` finds them by name.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
+from math import gcd
+from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
+from ites_agent.config import redact
 from ites_agent.errors import EngineUnavailable
-
-if TYPE_CHECKING:
-    from ites_agent.config import Settings
+from ites_agent.speech.transcript import Transcript, Word
 
 log = logging.getLogger(__name__)
 
@@ -28,47 +24,6 @@ log = logging.getLogger(__name__)
 ASR_RATE = 16000
 
 Purpose = Literal["instruction", "command"]
-
-
-@dataclass(frozen=True)
-class Word:
-    """One recognized word and where it lies in the audio given to `transcribe`."""
-
-    text: str
-    start_s: float
-    end_s: float
-    probability: float
-
-
-@dataclass
-class Transcript:
-    """What a recognizer heard in one utterance.
-
-    `start_s`/`end_s` bound the speech inside the samples given (0..duration when the engine
-    gives no timing); `confidence` is in [0, 1]; `engine` names who produced the text, so a
-    session shows when the fallback answered instead of the configured engine.
-    """
-
-    text: str
-    confidence: float
-    start_s: float
-    end_s: float
-    engine: str
-    words: list[Word] = field(default_factory=list)
-
-    def shifted(self, offset_s: float) -> Transcript:
-        """The same transcript with its times moved by `offset_s` (a clip cut from a file)."""
-        return Transcript(
-            text=self.text,
-            confidence=self.confidence,
-            start_s=self.start_s + offset_s,
-            end_s=self.end_s + offset_s,
-            engine=self.engine,
-            words=[
-                Word(w.text, w.start_s + offset_s, w.end_s + offset_s, w.probability)
-                for w in self.words
-            ],
-        )
 
 
 @runtime_checkable
@@ -97,9 +52,7 @@ def to_asr_rate(samples: np.ndarray, sample_rate: int) -> np.ndarray:
         return np.ascontiguousarray(x)
     if sample_rate <= 0:
         raise ValueError(f"sample rate {sample_rate} is not positive")
-    from math import gcd
-
-    from scipy.signal import resample_poly
+    from scipy.signal import resample_poly  # deferred: scipy.signal takes ~2 s to import here
 
     g = gcd(int(sample_rate), ASR_RATE)
     return resample_poly(x, ASR_RATE // g, int(sample_rate) // g).astype(np.float32)
@@ -146,8 +99,6 @@ class FallbackRecognizer:
             try:
                 return self.primary.transcribe(samples, sample_rate, hints=hints)
             except EngineUnavailable as exc:
-                from ites_agent.config import redact
-
                 self.fallback_reason = redact(str(exc))
                 log.warning(
                     "%s failed (%s); using %s instead",
@@ -158,44 +109,7 @@ class FallbackRecognizer:
         return self.fallback.transcribe(samples, sample_rate, hints=hints)
 
 
-def make_recognizer(
-    settings: Settings | None = None, *, purpose: Purpose = "instruction"
-) -> Recognizer:
-    """The recognizer the settings ask for.
-
-    - `purpose="command"` with `asr.command_engine = "pocketsphinx"`: the JSGF grammar engine.
-    - `asr.engine = "azure"`, or a key and region configured while the engine is the default
-      whisper: Azure, falling back to whisper on failure.
-    - `scripted` cannot be built from settings (it needs its texts): use `ScriptedRecognizer`.
-    """
-    from ites_agent.config import get_settings
-
-    settings = settings or get_settings()
-    asr = settings.asr
-    if purpose == "command" and asr.command_engine == "pocketsphinx":
-        from ites_agent.speech.recognizers.pocketsphinx import PocketSphinxRecognizer
-
-        return PocketSphinxRecognizer()
-    engine = asr.engine
-    if engine == "pocketsphinx":
-        from ites_agent.speech.recognizers.pocketsphinx import PocketSphinxRecognizer
-
-        return PocketSphinxRecognizer()
-    if engine == "scripted":
-        raise EngineUnavailable(
-            "asr.engine = scripted needs its texts: build ScriptedRecognizer(texts) in code"
-        )
-
-    def whisper() -> Recognizer:
-        from ites_agent.speech.recognizers.whisper import WhisperRecognizer
-
-        return WhisperRecognizer.shared(settings, purpose=purpose)
-
-    if engine == "azure" or settings.azure.configured:
-        if not settings.azure.configured:
-            log.warning("asr.engine = azure but no Azure key and region are set; using whisper")
-            return whisper()
-        from ites_agent.speech.recognizers.azure import AzureRecognizer
-
-        return FallbackRecognizer(AzureRecognizer(settings, purpose=purpose), whisper)
-    return whisper()
+__all__ = [
+    "ASR_RATE", "FallbackRecognizer", "Purpose", "Recognizer", "Transcript", "Word",
+    "empty_transcript", "to_asr_rate",
+]

@@ -8,13 +8,12 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
 
+from ites_agent.config import Settings
 from ites_agent.errors import MediaError
-from ites_agent.speech.recognizers.base import ASR_RATE, Transcript, make_recognizer
-
-if TYPE_CHECKING:
-    from ites_agent.config import Settings
+from ites_agent.media import read_audio
+from ites_agent.speech.recognizers.base import ASR_RATE, Transcript
+from ites_agent.speech.recognizers.registry import make_recognizer
 
 
 def transcribe_media(
@@ -26,8 +25,6 @@ def transcribe_media(
     hints: Sequence[str] = (),
 ) -> Transcript:
     """What is said in `path` between `start_s` and `end_s` (seconds; None = file start/end)."""
-    from ites_agent.media import read_audio
-
     path = Path(path)
     samples = read_audio(path, ASR_RATE)
     duration = len(samples) / ASR_RATE
@@ -43,7 +40,7 @@ def transcribe_media(
 
 
 def transcript_json(transcript: Transcript) -> dict:
-    """The JSON object `ites transcribe --json` prints (DESIGN.md section 5, plus timing)."""
+    """The JSON object `ites transcribe --json` prints (docs/ARCHITECTURE.md, plus timing)."""
     return {
         "text": transcript.text,
         "engine": transcript.engine,

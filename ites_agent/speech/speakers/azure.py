@@ -11,7 +11,14 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ites_agent.config import redact
 from ites_agent.errors import EngineUnavailable
+from ites_agent.speech.recognizers.azure import (
+    cancellation_reason,
+    import_sdk,
+    run_with_timeout,
+    speech_config,
+)
 from ites_agent.speech.speakers.base import SpeakerBase
 
 if TYPE_CHECKING:
@@ -27,8 +34,6 @@ class AzureSpeaker(SpeakerBase):
     sample_rate = 16000
 
     def __init__(self, settings: Settings) -> None:
-        from ites_agent.speech.recognizers.azure import import_sdk, speech_config
-
         self._sdk = import_sdk()
         self.settings = settings
         self._config = speech_config(settings)
@@ -41,9 +46,6 @@ class AzureSpeaker(SpeakerBase):
 
     def synthesize(self, text: str) -> tuple[np.ndarray, int]:
         """16 kHz samples from Azure; `EngineUnavailable` when canceled or late."""
-        from ites_agent.config import redact
-        from ites_agent.speech.recognizers.azure import cancellation_reason, run_with_timeout
-
         sdk = self._sdk
         synth = sdk.SpeechSynthesizer(speech_config=self._config, audio_config=None)
         result = run_with_timeout(

@@ -3,21 +3,19 @@
 Why `synthesize` and `speak` are separate: tests, benchmarks and headless runs need the audio
 (to measure it, to feed it to a recognizer) without a sound card, and the listener needs to
 know exactly when the agent's voice is playing so that it does not hear it as the user
-(`listening.HalfDuplex` gates the microphone around `speak`). `make_speaker` picks the engine
-from the settings and falls back piper -> espeak-ng -> none when one cannot run here, saying so.
+(`listening.HalfDuplex` gates the microphone around `speak`). This module knows no engine:
+the engines import it, and `registry.make_speaker` finds them by name.
 """
 
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING, Protocol, runtime_checkable
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from ites_agent.config import redact
 from ites_agent.errors import DeviceNotFound, EngineUnavailable
-
-if TYPE_CHECKING:
-    from ites_agent.config import Settings
 
 log = logging.getLogger(__name__)
 
@@ -40,7 +38,7 @@ class Speaker(Protocol):
 def _sounddevice():
     """sounddevice, or None when PortAudio is missing (then nothing can play or record)."""
     try:
-        import sounddevice
+        import sounddevice  # deferred: optional, and loading PortAudio probes the sound system
     except (ImportError, OSError):  # OSError: libportaudio2 is not installed
         return None
     return sounddevice
@@ -140,8 +138,6 @@ class FallbackSpeaker(SpeakerBase):
             try:
                 return self.primary.synthesize(text)
             except EngineUnavailable as exc:
-                from ites_agent.config import redact
-
                 self.fallback_reason = redact(str(exc))
                 log.warning(
                     "%s failed (%s); speaking with %s instead",
@@ -157,50 +153,3 @@ class FallbackSpeaker(SpeakerBase):
         device = getattr(self.primary, "output_device", None)
         if not play(samples, rate, device):
             log.info("(no output device) %s would say: %s", self.name, text)
-
-
-def _offline_speaker(settings: Settings, first: str = "piper") -> Speaker:
-    """piper, else espeak-ng, else none: the first that can run here."""
-    chain = ["piper", "espeak", "none"]
-    chain = chain[chain.index(first) :]
-    for engine in chain:
-        try:
-            return _build(engine, settings)
-        except EngineUnavailable as exc:
-            log.warning("speaker %s cannot run here (%s)", engine, exc)
-    raise AssertionError("the none speaker always builds")  # pragma: no cover
-
-
-def _build(engine: str, settings: Settings) -> Speaker:
-    tts = settings.tts
-    if engine == "piper":
-        from ites_agent.speech.speakers.piper import PiperSpeaker
-
-        return PiperSpeaker(voice=tts.voice, output_device=tts.output_device)
-    if engine == "espeak":
-        from ites_agent.speech.speakers.espeak import EspeakSpeaker
-
-        return EspeakSpeaker(voice=tts.voice or "en-us", output_device=tts.output_device)
-    if engine == "azure":
-        from ites_agent.speech.speakers.azure import AzureSpeaker
-
-        return AzureSpeaker(settings)
-    from ites_agent.speech.speakers.none import NoneSpeaker
-
-    return NoneSpeaker()
-
-
-def make_speaker(settings: Settings | None = None) -> Speaker:
-    """The voice the settings ask for; Azure falls back to piper, piper to espeak-ng, to none."""
-    from ites_agent.config import get_settings
-
-    settings = settings or get_settings()
-    engine = settings.tts.engine
-    if engine == "none":
-        return _build("none", settings)
-    if engine == "azure":
-        if not settings.azure.configured:
-            log.warning("tts.engine = azure but no Azure key and region are set; using piper")
-            return _offline_speaker(settings)
-        return FallbackSpeaker(_build("azure", settings), lambda: _offline_speaker(settings))
-    return _offline_speaker(settings, first=engine)
