@@ -30,25 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ites_agent.catalogue import TASK_LABELS
 from ites_agent.errors import ItesError, ModelFileError
 
-TASK_LABELS: tuple[str, ...] = (
-    "GRASP",
-    "RELEASE",
-    "PTG11",
-    "PTG12",
-    "PTG13",
-    "PTG31",
-    "PTG33",
-    "PTG51",
-    "PTG53",
-    "STG2",
-    "STG3",
-    "STG5",
-    "STG6",
-    "MTG1",
-)
-"""The 14 tasks of the catalogue (DESIGN.md section 3)."""
+# TASK_LABELS: the tasks of the catalogue (ites_agent/catalogue.toml), in its order.
 NONE = "NONE"
 """Talk that announces no step ("okay", "is it recording?")."""
 UNKNOWN = "UNKNOWN"
