@@ -143,7 +143,7 @@ def drift(original_path: Path, recording, steps: list[dict]) -> dict:
 
 def live_demo(name: str, video: Path, truth: dict, settings: Settings, work: Path) -> dict:
     """One whole demonstration taught live in real time; the figures of (2) and (3)."""
-    from ites_agent.capture.live import Heard, LiveTeaching, Prompted
+    from ites_agent.drivers.live import Heard, LiveTeaching, Prompted
     from ites_agent.session import Session
 
     session = Session.create(work / f"live-{name}")

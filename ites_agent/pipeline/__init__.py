@@ -9,7 +9,8 @@ extracted per task, the task model written. The rooms:
 - `proposals`: the review proposals (ignore, merge, split);
 - `prefetch`: stage 2's perception started in the background during stage 1;
 - `stage2`: tasks in sequence, skill parameters, the task model;
-- `summary`: the lines a person reads.
+- `summary`: the lines a person reads;
+- `encode`: the whole encode path (stage 1, review, stage 2) `ites encode` and `ites batch` call.
 
 The rules the stages apply live where they belong: the scene's object in
 `language.scene`, sentence tests in `language.utterances`, the grasp-manipulation-release
@@ -20,6 +21,7 @@ segment in `perception.stops`, hearing a clip in variants in `speech.rehearing`.
 from __future__ import annotations
 
 from ites_agent.language.scene import scene_objects
+from ites_agent.pipeline.encode import encode_recording
 from ites_agent.pipeline.inputs import (
     AUDIO_RATE,
     Progress,
@@ -47,6 +49,7 @@ __all__ = [
     "Progress",
     "build_task_model",
     "default_session_dir",
+    "encode_recording",
     "load_depth",
     "load_intrinsics",
     "open_or_create_session",

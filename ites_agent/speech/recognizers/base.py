@@ -9,19 +9,19 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
-from math import gcd
 from typing import Literal, Protocol, runtime_checkable
 
 import numpy as np
 
 from ites_agent.config import redact
 from ites_agent.errors import EngineUnavailable
+from ites_agent.speech.audio import RATE, resample
 from ites_agent.speech.transcript import Transcript, Word
 
 log = logging.getLogger(__name__)
 
-#: The rate every engine here decodes at; other rates are resampled first.
-ASR_RATE = 16000
+#: The rate every engine here decodes at (the audio room's); other rates are resampled first.
+ASR_RATE = RATE
 
 Purpose = Literal["instruction", "command"]
 
@@ -41,21 +41,8 @@ class Recognizer(Protocol):
 
 
 def to_asr_rate(samples: np.ndarray, sample_rate: int) -> np.ndarray:
-    """Mono float32 at 16 kHz, whatever came in (int16 PCM, stereo, 48 kHz)."""
-    x = np.asarray(samples)
-    if x.dtype.kind in "iu":
-        x = x.astype(np.float32) / float(np.iinfo(x.dtype).max)
-    x = x.astype(np.float32, copy=False)
-    if x.ndim == 2:
-        x = x.mean(axis=0 if x.shape[0] < x.shape[1] else 1)
-    if sample_rate == ASR_RATE:
-        return np.ascontiguousarray(x)
-    if sample_rate <= 0:
-        raise ValueError(f"sample rate {sample_rate} is not positive")
-    from scipy.signal import resample_poly  # deferred: scipy.signal takes ~2 s to import here
-
-    g = gcd(int(sample_rate), ASR_RATE)
-    return resample_poly(x, ASR_RATE // g, int(sample_rate) // g).astype(np.float32)
+    """Mono float32 at 16 kHz, whatever came in (int16 PCM, stereo, 48 kHz): `audio.resample`."""
+    return resample(samples, sample_rate, ASR_RATE)
 
 
 def empty_transcript(engine: str, duration_s: float = 0.0) -> Transcript:
