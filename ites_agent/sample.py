@@ -183,10 +183,13 @@ def ensure_sample(cache_dir: Path) -> Path:
 # ------------------------------------------------------------------------ `ites demo`
 
 #: What the scripted user answers in `ites demo`'s rehearsal, after the demonstrator's own
-#: voice (on the sample) has said each step: one correction of a step's words, then yes to
-#: every question. In the format of a --replies file (`drivers.script.Reply` fields).
+#: voice (on the sample) has said each step: yes to leaving out the sample's opening moment
+#: (a still stretch with no words, as `ites encode` proposes too), one correction of a step's
+#: words (step 5 is "Bring the cup over the tray."), then yes to every question. In the
+#: format of a --replies file (`drivers.script.Reply` fields).
 DEMO_REPLIES: tuple[dict, ...] = (
-    {"say": "The text of four is bring the cup to the tray."},
+    {"say": "yes"},
+    {"say": "The text of five is bring the cup to the tray."},
     {"say": "yes", "repeat": True},
 )
 
