@@ -36,6 +36,7 @@ class VideoInfo:
 
     @property
     def duration_s(self) -> float:
+        """Decoded length in seconds (frames over the header's rate)."""
         return self.n_frames / self.fps if self.fps else 0.0
 
 

@@ -54,6 +54,7 @@ class InputReport:
     warnings: list[str] = field(default_factory=list)
 
     def warn(self, path: Path, problem: str) -> None:
+        """Keep (and log) one warning line naming `path`."""
         line = f"{path}: {problem}"
         log.warning(line)
         self.warnings.append(line)
@@ -127,8 +128,9 @@ def loudest_window_dbfs(samples: np.ndarray, rate: int) -> float:
     return 20.0 * np.log10(rms) if rms > 1e-10 else -200.0
 
 
-def open_depth(path: Path) -> np.ndarray:
-    """A depth file memory-mapped (frames x height x width); MediaError when it is not one."""
+def open_depth(path: Path, n_frames: int | None = None) -> np.ndarray:
+    """A depth file memory-mapped (frames x height x width); MediaError when it is not one,
+    or when it does not hold `n_frames` frames (one per video frame), when given."""
     try:
         depth = np.load(path, mmap_mode="r", allow_pickle=False)
     except FileNotFoundError:
@@ -138,15 +140,14 @@ def open_depth(path: Path) -> np.ndarray:
     if not isinstance(depth, np.ndarray) or depth.ndim != 3:
         shape = getattr(depth, "shape", None)
         raise MediaError(path, f"depth must be frames x height x width, got shape {shape}")
+    if n_frames is not None and depth.shape[0] != n_frames:
+        raise MediaError(path, f"{depth.shape[0]} depth frames, but the video has {n_frames}")
     return depth
 
 
 def check_depth(path: Path, info: media.VideoInfo, report: InputReport) -> None:
     """One depth frame per video frame, in millimetres, at the video's aspect ratio."""
-    depth = open_depth(path)
-    if depth.shape[0] != info.n_frames:
-        raise MediaError(path, f"{depth.shape[0]} depth frames, but the video has "
-                               f"{info.n_frames}")
+    depth = open_depth(path, info.n_frames)
     if not np.issubdtype(depth.dtype, np.number):
         raise MediaError(path, f"depth must be numbers, got {depth.dtype}")
     picks = np.unique(np.linspace(0, depth.shape[0] - 1, DEPTH_SAMPLE_FRAMES).astype(int))

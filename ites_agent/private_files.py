@@ -112,7 +112,7 @@ def make_private(root: str | Path) -> int:
 
 
 def not_private(root: str | Path) -> list[Path]:
-    """Files and folders under `root` that others can read, write or enter (for tests, benchmarks)."""
+    """Files and folders under `root` that others can read, write or enter (tests, benchmarks)."""
     found = []
     for folder, _dirs, files in os.walk(root):
         for p in [Path(folder), *(Path(folder) / f for f in files)]:

@@ -56,7 +56,7 @@ SegmentState = Literal["kept", "ignored", "merged"]
 
 
 def _now() -> str:
-    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+    return _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds")
 
 
 class Inputs(BaseModel):
@@ -274,7 +274,7 @@ class Session:
 
     # -- the lock: one process at a time ---------------------------------------------------
 
-    def lock(self) -> "Session":
+    def lock(self) -> Session:
         """Hold the session's lock until `close()`, this object's end or the process's.
 
         SessionBusy (one line, naming the other process) when another process holds it;
@@ -309,7 +309,7 @@ class Session:
 
     @classmethod
     def create(cls, root: str | Path, inputs: Inputs | None = None,
-               lock: bool = False) -> "Session":
+               lock: bool = False) -> Session:
         """A new session in `root` (created private; must be empty or absent).
 
         With `lock`, the new session's lock is held (see `lock()`).
@@ -332,7 +332,7 @@ class Session:
         return session
 
     @classmethod
-    def open(cls, root: str | Path, lock: bool = False) -> "Session":
+    def open(cls, root: str | Path, lock: bool = False) -> Session:
         """Load a saved session; a folder that is not one, or a damaged file, is a SessionError.
 
         Loading never writes: a damaged file stays as it is for the user to look at. With

@@ -17,7 +17,7 @@ from ites_agent.config import Settings, get_settings
 from ites_agent.errors import ItesError, MediaError
 from ites_agent.intrinsics import Intrinsics
 from ites_agent.language.tasks import TaskRecognizer, load_cached
-from ites_agent.media_checks import check_inputs
+from ites_agent.media_checks import check_inputs, open_depth
 from ites_agent.session import Inputs, Session
 
 #: progress(stage, done, total): called as long steps advance.
@@ -46,19 +46,7 @@ def session_intrinsics(session: Session, settings: Settings) -> Intrinsics:
 
 def load_depth(path: Path, n_frames: int) -> np.ndarray:
     """Depth frames (frames x H x W, millimetres), memory-mapped; the count must match the video."""
-    try:
-        depth = np.load(path, mmap_mode="r", allow_pickle=False)
-    except FileNotFoundError:
-        raise ItesError(f"{path}: depth file not found") from None
-    except (ValueError, OSError) as exc:
-        raise ItesError(f"{path}: not a numpy depth array ({exc})") from None
-    if depth.ndim != 3:
-        raise ItesError(f"{path}: depth must be frames x height x width, got shape {depth.shape}")
-    if depth.shape[0] != n_frames:
-        raise ItesError(
-            f"{path}: {depth.shape[0]} depth frames, but the video has {n_frames}"
-        )
-    return depth
+    return open_depth(path, n_frames)
 
 
 def default_session_dir(video: Path, settings: Settings) -> Path:
