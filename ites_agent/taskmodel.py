@@ -18,14 +18,15 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from ites_agent.catalogue import (
-    COMMON_PARAMETERS,
+from ites_agent.catalogue import (  # the catalogue's names, re-exported for the contract's users
+    COMMON_PARAMETERS,  # noqa: F401
     TASK_LABELS,
     TASKS,
-    ParamTemplate,
-    TaskSpec,
+    ParamTemplate,  # noqa: F401
+    TaskSpec,  # noqa: F401
 )
 from ites_agent.errors import TaskModelError
+from ites_agent.session import atomic_write_text
 
 FORMAT_VERSION = "2.0"
 PARAM_TYPES = ("string", "float", "vector", "vector list", "labanotation", "object")
@@ -208,8 +209,6 @@ class TaskModel(BaseModel):
 
     def write(self, path: str | Path) -> Path:
         """Write atomically (a reader never sees half a file)."""
-        from ites_agent.session import atomic_write_text
-
         self.validate_model()
         return atomic_write_text(Path(path), self.dumps())
 

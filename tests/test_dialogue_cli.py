@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from dialogue_support import make_session, make_video
+from param_checks import check_task_model
 
 from ites_agent import taskmodel
 from ites_agent.drivers.script import read_dialogue_log
@@ -65,9 +66,11 @@ def test_headless_teach_on_a_saved_session(tmp_path):
                       "unanswered": None}
     model = taskmodel.read(out)
     assert [t.task for t in model.tasks] == ["PTG11", "PTG13", "RELEASE"]
-    for task in model.tasks:  # no person in this video: every daemon says why it found nothing
-        for name, param in task.parameters.items():
-            assert param.value is not None or param.reason, name
+    check_task_model(model)  # values fit their types; a null says what was missing
+    for task in model.tasks:  # no person, no hand in this video: nothing is found from it
+        for name in ("start_position", "end_position", "start_laban", "end_laban"):
+            param = task.parameters[name]
+            assert param.value is None and not param.filled_by_daemon, (task.task, name)
     saved = Session.open(session.root)
     assert saved.segment(2).state == "ignored" and saved.reached("encoded")
     log = read_dialogue_log(tmp_path / "model.dialogue.jsonl")

@@ -18,6 +18,7 @@ import numpy as np
 import pytest
 
 from dialogue_support import shared_demos
+from param_checks import check_task_model
 
 from ites_agent import media, pipeline, taskmodel
 from ites_agent.config import load_settings
@@ -57,9 +58,13 @@ def test_task_model_follows_schema_and_nulls_have_reasons(encoded, name):
 
     model = encoded[name]
     jsonschema.validate(model.to_json(), taskmodel.json_schema())
-    for task in model.tasks:
-        for name_, p in task.parameters.items():
-            assert p.value is not None or p.reason, f"{task.task}.{name_} null without reason"
+    check_task_model(model)  # each value fits its type and meaning; each null says why
+    for task in model.tasks:  # the hand is in view at every stop of these demonstrations
+        for name_ in ("start_position", "end_position"):
+            assert task.parameters[name_].value is not None, f"{task.task}.{name_}"
+        if task.task == "GRASP":  # no depth in these videos: the object is seen, not placed
+            p = task.parameters["target_object_position"]
+            assert p.value is None and p.reason.startswith("no depth"), p.reason
 
 
 # place is left out: whisper-base never hears its "spam" from this speaker (in any of the

@@ -15,7 +15,7 @@ import pytest
 from ites_agent.config import get_settings
 from ites_agent.perception import daemons as D
 from ites_agent.perception import geometry as G
-from ites_agent.taskmodel import GRASP_TYPES, TASKS
+from ites_agent.taskmodel import GRASP_TYPES, LABAN_DIRECTIONS, LABAN_SEGMENTS, TASKS
 
 SIZE = (640, 360)
 
@@ -214,7 +214,11 @@ def test_real_grasp_in_place(demos_dir, perception):
     for key in ("start_laban", "end_laban"):
         v = out[key]
         assert v.coordinate_system == "body"
-        assert (v.value is not None) or v.reason
+        if v.value is None:  # the demonstrator's head is out of view: no plausible pose
+            assert "person" in v.reason or "pose" in v.reason, v.reason
+        else:
+            assert set(v.value) == set(LABAN_SEGMENTS)
+            assert all(d is None or d in LABAN_DIRECTIONS for d in v.value.values()), v.value
 
 
 def test_real_carry_on_the_shelf_is_in_the_marker_world(demos_dir, perception):

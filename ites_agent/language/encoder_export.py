@@ -94,7 +94,7 @@ def torch_embed(
     texts: Sequence[str], source: Path | None = None, batch_size: int = 64
 ) -> np.ndarray:
     """The reference embeddings: MiniLM on torch, as the task recognizer was trained on them."""
-    import torch
+    import torch  # deferred: torch takes seconds to import
 
     tokenizer, module = torch_encoder(source or model_dir())
     texts = list(texts)
@@ -125,7 +125,7 @@ def export_onnx(
             f"{folder / ENCODER_FILE}: cannot export MiniLM to ONNX here, {', '.join(missing)} "
             f"not installed; install the project's dependencies, then {REPAIR}"
         )
-    import torch
+    import torch  # deferred: torch takes seconds to import
 
     started = time.perf_counter()
     tokenizer, module = torch_encoder(source)

@@ -10,6 +10,7 @@ the caller passes in; "move your hand here" names no object at all. The English 
 
 from __future__ import annotations
 
+import sys
 import threading
 from collections.abc import Sequence
 
@@ -80,15 +81,13 @@ def _import_spacy():
     runs on thinc's numpy ops either way. A `None` in `sys.modules` makes that one optional
     import fail as if torch were absent; it is removed at once, so torch imports normally later.
     """
-    import sys
-
     if "torch" in sys.modules or "thinc" in sys.modules:
-        import spacy
+        import spacy  # deferred: spaCy is heavy to import (see above)
 
         return spacy
     sys.modules["torch"] = None  # type: ignore[assignment]
     try:
-        import spacy
+        import spacy  # deferred: spaCy is heavy to import (see above)
     finally:
         if sys.modules.get("torch", False) is None:
             del sys.modules["torch"]

@@ -25,7 +25,9 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from ites_agent.catalogue import GRASP, MOVE, RELEASE, TASK_LABELS, TASKS, label_of
-from ites_agent.language.tasks import NONE, UNKNOWN, Recognition
+from ites_agent.config import get_settings
+from ites_agent.language.objects import get_nlp, object_from_doc
+from ites_agent.language.tasks import NONE, UNKNOWN, Recognition, default_recognizer
 
 if TYPE_CHECKING:
     from ites_agent.language.tasks import TaskRecognizer
@@ -133,32 +135,30 @@ def _decide(scores: dict[str, float], allowed: frozenset[str], prior: dict[str, 
     return best, posterior[best] / total
 
 
-def _threshold(recognizer) -> float:
+def _threshold(recognizer, abstain_below: float | None) -> float:
+    """The recognizer's own threshold, else the caller's, else the process's settings'."""
     if getattr(recognizer, "abstain_below", None) is not None:
         return recognizer.abstain_below
-    from ites_agent.config import get_settings
-
-    return get_settings().language.abstain_below
+    return abstain_below if abstain_below is not None else get_settings().language.abstain_below
 
 
 def recognize_sequence(
     texts: Sequence[str],
     recognizer: TaskRecognizer | None = None,
     fixed: Mapping[int, str] | None = None,
+    abstain_below: float | None = None,
 ) -> SequenceResult:
     """Recognize a demonstration's instructions in order, applying the GMR sequence rules.
 
     `fixed`: step position -> the task the user set for it ("step 2 is grasping"). Such a step
     keeps its task (decided by "user"), and the sequence, its warnings included, follows it.
+    `abstain_below`: the command's `language.abstain_below` (None reads the process's).
     """
-    from ites_agent.language.objects import get_nlp, object_from_doc
-    from ites_agent.language.tasks import default_recognizer
-
     recognizer = recognizer or default_recognizer()
     texts = list(texts)
     classified = recognizer.classify(texts)
     docs = list(get_nlp().pipe(texts))
-    threshold = _threshold(recognizer)
+    threshold = _threshold(recognizer, abstain_below)
 
     steps: list[Recognition] = []
     warnings: list[SequenceWarning] = []

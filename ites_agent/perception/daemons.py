@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 
 from ites_agent.catalogue import GRASP, MOVE, TASKS
-from ites_agent.config import get_settings
+from ites_agent.config import PerceptionSettings, get_settings
 from ites_agent.errors import TaskModelError
 from ites_agent.media import read_frames
 from ites_agent.perception import geometry as G
@@ -175,9 +175,10 @@ class SegmentPerception:
     """
 
     def __init__(self, ctx: SegmentContext, detector: HandDetector | None = None,
-                 pose_estimator=None, findings: Findings | None = None) -> None:
+                 pose_estimator=None, findings: Findings | None = None,
+                 settings: PerceptionSettings | None = None) -> None:
         self.ctx = ctx
-        self.settings = get_settings().perception
+        self.settings = settings or get_settings().perception  # the caller's, else the global
         self.detector = detector or default_hand_detector()
         self._pose_estimator = pose_estimator
         w, h = int(ctx.frame_size[0]), int(ctx.frame_size[1])
@@ -801,14 +802,16 @@ def _fitted(task: str) -> bool:
 
 
 def extract_skill_parameters(ctx: SegmentContext, detector: HandDetector | None = None,
-                             pose_estimator=None,
-                             findings: Findings | None = None) -> dict[str, ParamValue]:
+                             pose_estimator=None, findings: Findings | None = None,
+                             settings: PerceptionSettings | None = None,
+                             ) -> dict[str, ParamValue]:
     """Every skill parameter of `ctx.task` for the segment (see the module docstring).
 
     `findings`: hands and poses already found in this video's frames (shared between the
-    segments of one demonstration; see `Findings`).
+    segments of one demonstration; see `Findings`). `settings`: the command's perception
+    settings (the pipeline passes them; None reads the process's).
     """
-    return extract_with(SegmentPerception(ctx, detector, pose_estimator, findings))
+    return extract_with(SegmentPerception(ctx, detector, pose_estimator, findings, settings))
 
 
 def prefetch_findings(
@@ -819,6 +822,7 @@ def prefetch_findings(
     intrinsics: Intrinsics | None = None,
     findings: Findings | None = None,
     stop: Callable[[], bool] = lambda: False,
+    settings: PerceptionSettings | None = None,
 ) -> Findings:
     """Hands and poses at the frames every task of these segments looks at, found ahead.
 
@@ -834,7 +838,7 @@ def prefetch_findings(
         ctx = SegmentContext(video=Path(video), task=MOVE, start_frame=int(start),
                              end_frame=int(end), fps=fps, frame_size=frame_size,
                              intrinsics=intrinsics)
-        sp = SegmentPerception(ctx, findings=found)
+        sp = SegmentPerception(ctx, findings=found, settings=settings)
         frames = sp.boundary_frames("start") + sp.boundary_frames("end") + sp.trajectory_frames()
         sp.load(frames)
         for f in frames:

@@ -28,7 +28,10 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ites_agent.config import get_settings
+from ites_agent.errors import ConfigError
 from ites_agent.intrinsics import Intrinsics
+from ites_agent.media import probe_video, read_frames
 
 if TYPE_CHECKING:
     from ites_agent.config import CameraSettings
@@ -136,11 +139,9 @@ class WorldFrame:
 
 
 def _aruco_detector(dictionary: str):
-    import cv2
+    import cv2  # deferred: OpenCV is slow to import and only frame work needs it
 
     if not hasattr(cv2.aruco, dictionary):
-        from ites_agent.errors import ConfigError
-
         raise ConfigError(f"camera.marker_dictionary: unknown ArUco dictionary {dictionary!r}")
     params = cv2.aruco.DetectorParameters()
     params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
@@ -162,7 +163,7 @@ def marker_pose(
     R, t map marker coordinates to camera coordinates. Corner order is OpenCV's (top-left,
     top-right, bottom-right, bottom-left), so the marker's x is right, y up, z out of the paper.
     """
-    import cv2
+    import cv2  # deferred: OpenCV is slow to import and only frame work needs it
 
     detector = detector or _aruco_detector(dictionary)
     gray = cv2.cvtColor(frame_bgr, cv2.COLOR_BGR2GRAY) if frame_bgr.ndim == 3 else frame_bgr
@@ -251,11 +252,7 @@ def find_world_frame(
     marker can be hidden (by an arm, a subtitle) in the few frames a caller names.
     Intrinsics are the camera settings' scaled to the video's frame size unless given.
     """
-    from ites_agent.media import probe_video, read_frames
-
     if camera is None:
-        from ites_agent.config import get_settings
-
         camera = get_settings().camera
     info = probe_video(video)
     intr = (intrinsics or Intrinsics.from_camera(camera)).scaled_to((info.width, info.height))
@@ -346,7 +343,7 @@ class CircleFit:
 
 def _circle_2d(q: np.ndarray) -> tuple[np.ndarray, float]:
     """Kasa's algebraic circle fit refined by geometric least squares."""
-    from scipy.optimize import least_squares
+    from scipy.optimize import least_squares  # deferred: scipy's submodules take seconds to import
 
     A = np.column_stack([q[:, 0], q[:, 1], np.ones(len(q))])
     b = -(q[:, 0] ** 2 + q[:, 1] ** 2)
@@ -367,7 +364,7 @@ def fit_circle_3d(points: np.ndarray) -> CircleFit:
     The 3D refinement minimises each point's true distance to the circle (out-of-plane and
     in-plane parts together), which on a short arc tilts the axis less than a plane fit alone.
     """
-    from scipy.optimize import least_squares
+    from scipy.optimize import least_squares  # deferred: scipy's submodules take seconds to import
 
     p = np.asarray(points, dtype=float)
     if len(p) < 4:
@@ -516,7 +513,7 @@ def reject_outliers(points: np.ndarray, window: int = 5, threshold: float = 3.5,
 
 def smooth_path(points: np.ndarray, window: int = 5) -> np.ndarray:
     """Savitzky-Golay (quadratic) smoothing of each coordinate; short paths are returned as is."""
-    from scipy.signal import savgol_filter
+    from scipy.signal import savgol_filter  # deferred: scipy's submodules take seconds to import
 
     p = np.asarray(points, dtype=float)
     w = min(window, len(p) if len(p) % 2 else len(p) - 1)

@@ -26,6 +26,9 @@ from typing import Protocol
 
 import numpy as np
 
+from ites_agent.config import get_settings
+from ites_agent.perception.graphs import GraphPool
+
 #: Landmark indices (MediaPipe's hand model).
 WRIST = 0
 THUMB = (1, 2, 3, 4)
@@ -136,8 +139,6 @@ class MediaPipeHands:
         min_confidence: float | None = None,
         max_hands: int = 2,
     ) -> None:
-        from ites_agent.config import get_settings
-
         settings = get_settings()
         self.model_complexity = (
             settings.perception.hand_model_complexity if model_complexity is None
@@ -148,7 +149,7 @@ class MediaPipeHands:
             settings.perception.min_hand_confidence if min_confidence is None else min_confidence
         )
         quiet_mediapipe()
-        import mediapipe as mp
+        import mediapipe as mp  # deferred: MediaPipe is heavy to import; only the detectors need it
 
         self._graph = mp.solutions.hands.Hands(
             static_image_mode=True,
@@ -195,7 +196,7 @@ def detect_zoomed(
     found. The crop is centred on `centre` (where the hand was in a neighbouring frame), or
     four overlapping crops cover the frame. Metric landmarks do not depend on the crop.
     """
-    import cv2
+    import cv2  # deferred: OpenCV is slow to import and only frame work needs it
 
     h, w = rgb.shape[:2]
     cw, ch = min(w, int(w / zoom * 1.2)), min(h, int(h / zoom * 1.2))
@@ -226,8 +227,6 @@ class PooledHands:
     name = "mediapipe"
 
     def __init__(self, size: int | None = None) -> None:
-        from ites_agent.perception.graphs import GraphPool
-
         self.pool: GraphPool[MediaPipeHands] = GraphPool(MediaPipeHands, size)
 
     def detect(self, rgb: np.ndarray) -> list[Hand]:

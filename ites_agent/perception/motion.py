@@ -40,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from ites_agent.errors import MediaError
+from ites_agent.media import iter_frames
 
 #: Rows of the working picture; 720 / 10.
 WORK_HEIGHT = 72
@@ -102,7 +103,7 @@ class MotionMeter:
 
     def smooth(self, frame: np.ndarray) -> np.ndarray:
         """Luminance of `frame` on the working grid, box-averaged, as float32."""
-        import cv2
+        import cv2  # deferred: OpenCV is slow to import and only frame work needs it
 
         if frame.ndim == 3:
             if frame.shape[2] == 4:
@@ -181,7 +182,7 @@ def align(values: np.ndarray, delay: int) -> np.ndarray:
 
 def video_fps(path: Path) -> float:
     """Frame rate from the container header (30 when the header has none)."""
-    import cv2
+    import cv2  # deferred: OpenCV is slow to import and only frame work needs it
 
     cap = cv2.VideoCapture(str(path))
     try:
@@ -199,8 +200,6 @@ def motion_signal(
     progress: Callable[[int], None] | None = None,
 ) -> MotionTrack:
     """Decode `video` once and compute its motion signal; `MediaError` if it has no frames."""
-    from ites_agent.media import iter_frames
-
     path = Path(video)
     meter: MotionMeter | None = None
     values: list[float] = []

@@ -65,7 +65,7 @@ def _expand(box: Box, by: float) -> Box:
 
 def hand_mask(hand: Hand, shape: tuple[int, int], margin_px: float | None = None) -> np.ndarray:
     """The hand's silhouette, roughly: the landmarks' convex hull, dilated by a finger width."""
-    import cv2
+    import cv2  # deferred: OpenCV is slow to import and only frame work needs it
 
     h, w = shape
     mask = np.zeros((h, w), np.uint8)
@@ -88,7 +88,7 @@ def behind_wrist(hand: Hand, shape: tuple[int, int]) -> np.ndarray:
 
 def change_mask(before: np.ndarray, after: np.ndarray, threshold: int = 30) -> np.ndarray:
     """Pixels whose colour changed between two BGR frames (signed difference, largest channel)."""
-    import cv2
+    import cv2  # deferred: OpenCV is slow to import and only frame work needs it
 
     a = cv2.GaussianBlur(before, (5, 5), 0).astype(np.int16)
     b = cv2.GaussianBlur(after, (5, 5), 0).astype(np.int16)
@@ -112,7 +112,7 @@ def locate_object(
     hands in it (masked out too). The change cue counts when at least `min_changed_fraction` of
     the search window changed outside the hands and the forearm.
     """
-    import cv2
+    import cv2  # deferred: OpenCV is slow to import and only frame work needs it
 
     h, w = grasp_bgr.shape[:2]
     contact = contact_region(hand)

@@ -19,10 +19,10 @@ def plot_segmentation(
     result: SegmentationResult, out: str | Path, *, title: str | None = None
 ) -> Path:
     """Write the picture to `out` (PNG, or any format matplotlib knows by the suffix)."""
-    import matplotlib
+    import matplotlib  # deferred: only plots need matplotlib
 
     matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # deferred: only plots need matplotlib
 
     out = Path(out)
     fps = result.fps or 30.0

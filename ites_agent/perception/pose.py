@@ -31,6 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ites_agent.config import get_settings
+from ites_agent.perception.graphs import GraphPool
 from ites_agent.perception.hands import Hand, quiet_mediapipe
 
 #: Landmark indices (MediaPipe Pose).
@@ -124,7 +126,7 @@ class MediaPipePose:
 
     def __init__(self, model_complexity: int = 1, min_confidence: float = 0.5) -> None:
         quiet_mediapipe()
-        import mediapipe as mp
+        import mediapipe as mp  # deferred: MediaPipe is heavy to import; only the detectors need it
 
         self._static = mp.solutions.pose.Pose(
             static_image_mode=True, model_complexity=model_complexity,
@@ -159,8 +161,6 @@ class PooledPose:
     """MediaPipe Pose for concurrent callers: each call borrows a graph pair from a pool."""
 
     def __init__(self, model_complexity: int = 1, size: int | None = None) -> None:
-        from ites_agent.perception.graphs import GraphPool
-
         self.pool: GraphPool[MediaPipePose] = GraphPool(
             lambda: MediaPipePose(model_complexity), size
         )
@@ -185,8 +185,6 @@ def default_pose_estimator() -> PooledPose:
     global _default
     with _default_lock:
         if _default is None:
-            from ites_agent.config import get_settings
-
             _default = PooledPose(get_settings().perception.pose_model_complexity)
         return _default
 
@@ -277,8 +275,6 @@ def estimate_poses(
     est = estimator or default_pose_estimator()
     ok = accept or (lambda _i, _p: True)
     if seed_attempts is None:
-        from ites_agent.config import get_settings
-
         seed_attempts = get_settings().perception.pose_seed_attempts
     out: dict[int, Pose | None] = {}
     seeds: dict[int, tuple[np.ndarray, bool]] = SEEDS.seeds(video)

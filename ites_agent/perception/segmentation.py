@@ -20,9 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ites_agent.config import SegmentationSettings
+from ites_agent.config import SegmentationSettings, get_settings
 from ites_agent.errors import MediaError
+from ites_agent.media import has_audio, read_audio
+from ites_agent.perception.motion import motion_signal
 from ites_agent.perception.stops import Pause, detect_stops
+from ites_agent.speech.vad import VAD_RATE, speech_intervals
 
 log = logging.getLogger(__name__)
 
@@ -105,9 +108,6 @@ def segments_from_pauses(pauses: list[Pause], n_frames: int, fps: float) -> list
 
 def _speech_of(video: Path, audio: Path | None, use: bool) -> list[tuple[float, float]] | None:
     """Speech intervals from `audio` (required to have sound) or the video's own track."""
-    from ites_agent.media import has_audio, read_audio
-    from ites_agent.speech.vad import VAD_RATE, speech_intervals
-
     if audio is not None:
         samples = read_audio(audio, VAD_RATE)  # MediaError when it has no audio track
         if len(samples) == 0:
@@ -134,11 +134,7 @@ def segment_video(
     video's own track is used when it has one. Raises `MediaError` for a file that is not a
     video, has no frames, or (when `audio` is given) has no audio.
     """
-    from ites_agent.perception.motion import motion_signal
-
     if settings is None:
-        from ites_agent.config import get_settings
-
         settings = get_settings().segmentation
     video = Path(video)
     track = motion_signal(

@@ -26,7 +26,7 @@ stretch after the last movement is never a stop. Each pause's stop is its frame 
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -73,7 +73,7 @@ class StopDetection:
 
 def hampel(signal: np.ndarray, window: int, n_sigmas: float = 3.0) -> np.ndarray:
     """Values more than `n_sigmas` scaled MADs from their window's median are replaced by it."""
-    from scipy.ndimage import median_filter
+    from scipy.ndimage import median_filter  # deferred: scipy's submodules take seconds to import
 
     x = np.asarray(signal, dtype=np.float64)
     window = max(3, window | 1)
@@ -87,7 +87,7 @@ def hampel(signal: np.ndarray, window: int, n_sigmas: float = 3.0) -> np.ndarray
 
 def lowpass(signal: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
     """Zero-phase 2nd-order Butterworth low-pass."""
-    from scipy.signal import butter, filtfilt
+    from scipy.signal import butter, filtfilt  # deferred: scipy's submodules take seconds to import
 
     x = np.asarray(signal, dtype=np.float64)
     nyquist = fps / 2.0
@@ -99,7 +99,7 @@ def lowpass(signal: np.ndarray, fps: float, cutoff_hz: float) -> np.ndarray:
 
 def paper_stops(signal: np.ndarray, fps: float, lowpass_hz: float = 0.5) -> StopDetection:
     """The published method: outliers out, 0.5 Hz low-pass, every local minimum a stop."""
-    from scipy.signal import argrelextrema
+    from scipy.signal import argrelextrema  # deferred: scipy's submodules take seconds to import
 
     curve = lowpass(hampel(signal, int(round(fps))), fps, lowpass_hz)
     minima = list(argrelextrema(curve, np.less)[0])
@@ -283,7 +283,7 @@ def least_motion(values: np.ndarray, fps: float, tolerance: float = 0.3) -> int:
     n = len(values)
     if n == 0:
         return 0
-    from scipy.ndimage import uniform_filter1d
+    from scipy.ndimage import uniform_filter1d  # deferred: heavy to import
 
     width = max(1, min(int(round(fps)), n))
     smooth = uniform_filter1d(np.asarray(values, dtype=np.float64), width, mode="nearest")
@@ -338,8 +338,6 @@ def judge(
     settings: SegmentationSettings,
 ) -> Pause:
     """Whether a closed pause (movement followed it) is an instruction pause."""
-    from dataclasses import replace
-
     if speech is None:
         ok = pause.frames >= settings.min_silent_pause_s * fps
         return replace(pause, speech=False, instruction=ok)
@@ -432,8 +430,6 @@ class PauseAssembler:
 
     def finish(self, tail: Pause | None, speech: list[tuple[float, float]] | None) -> list[Pause]:
         """End of stream: the pending pause judged, and the open tail (never an instruction)."""
-        from dataclasses import replace
-
         out: list[Pause] = []
         if self.pending is not None and tail is not None and self.restarted(tail.start):
             tail = replace(self._merge(self.pending, tail), instruction=False)

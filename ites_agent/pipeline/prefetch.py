@@ -39,6 +39,7 @@ class Prefetch:
                 daemons.prefetch_findings(
                     Path(session.state.inputs.video), spans, float(session.state.fps),
                     tuple(session.state.frame_size), intr, self.findings, self._stop.is_set,
+                    settings=settings.perception,
                 )
             except Exception as exc:  # noqa: BLE001 - stage 2 redoes the work and reports
                 self.error = exc
@@ -55,6 +56,7 @@ class Prefetch:
         return self.findings
 
     def stop(self, timeout: float = 5.0) -> None:
+        """Ask the thread to stop between frames and wait for it (at most `timeout` s)."""
         self._stop.set()
         self._thread.join(timeout)
 
@@ -82,6 +84,7 @@ class Prefetches:
         return job.result() if job is not None else daemons.Findings()
 
     def stop_all(self) -> None:
+        """Stop every prefetch held (a new session's start, the interpreter's exit)."""
         for key in list(self._jobs):
             self._jobs.pop(key).stop()
 

@@ -135,7 +135,8 @@ def rehear_out_of_sequence(
     segs = [s for s in session.state.segments if s.state == "kept"]
     texts = [s.transcript or "" for s in segs]
     tasks = task_recognizer(settings)
-    result = recognize_sequence(texts, recognizer=tasks)
+    below = settings.language.abstain_below
+    result = recognize_sequence(texts, recognizer=tasks, abstain_below=below)
     flagged = sorted({w.step_index for w in result.warnings})
     for i in flagged:
         seg = segs[i]
@@ -146,7 +147,8 @@ def rehear_out_of_sequence(
         def accepted(text: str, i: int = i, seg: SegmentRecord = seg) -> bool:
             if not has_words(text) or text == seg.transcript:
                 return False
-            trial = recognize_sequence(texts[:i] + [text] + texts[i + 1:], tasks)
+            trial = recognize_sequence(texts[:i] + [text] + texts[i + 1:], tasks,
+                                       abstain_below=below)
             return not any(w.step_index == i for w in trial.warnings)
 
         best, heard = hear_in_variants(recognizer, samples, AUDIO_RATE, hints, accepted)

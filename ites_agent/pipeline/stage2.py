@@ -36,7 +36,8 @@ def recognize_tasks(session: Session, settings: Settings | None = None) -> list[
     kept = session.kept_segments()
     texts = [s.transcript or "" for s in kept]
     fixed = {i: s.task for i, s in enumerate(kept) if s.task_from_user and s.task}
-    result = recognize_sequence(texts, recognizer=task_recognizer(settings), fixed=fixed)
+    result = recognize_sequence(texts, recognizer=task_recognizer(settings), fixed=fixed,
+                                abstain_below=settings.language.abstain_below)
     for seg, step in zip(kept, result.steps, strict=True):
         if not seg.task_from_user:
             seg.task = step.task
@@ -90,7 +91,8 @@ def skill_parameters(
             laterality=lat.value if lat is not None else None,
             depth=depth, intrinsics=intr, world=world,
         )
-        params = daemons.extract_skill_parameters(ctx, findings=findings)
+        params = daemons.extract_skill_parameters(ctx, findings=findings,
+                                                  settings=settings.perception)
         if lat is not None:
             params["hand_laterality"] = lat
         return seg, {name: param_json(v) for name, v in params.items()}

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ites_agent.config import redact
 from ites_agent.errors import EngineUnavailable
 from ites_agent.speech.recognizers.base import (
     ASR_RATE,
@@ -27,6 +28,7 @@ from ites_agent.speech.recognizers.base import (
     empty_transcript,
     to_asr_rate,
 )
+from ites_agent.speech.vocabulary import phrase_list
 
 if TYPE_CHECKING:
     from ites_agent.config import Settings
@@ -47,7 +49,7 @@ def locale_of(language: str) -> str:
 def import_sdk():
     """The Azure Speech SDK module, or a one-line `EngineUnavailable`."""
     try:
-        import azure.cognitiveservices.speech as speechsdk
+        import azure.cognitiveservices.speech as speechsdk  # deferred: heavy to import
     except ImportError:
         raise EngineUnavailable(
             "Azure Speech SDK is not installed (pip install azure-cognitiveservices-speech==1.53.0)"
@@ -115,9 +117,6 @@ class AzureRecognizer:
         self, samples: np.ndarray, sample_rate: int, *, hints: Sequence[str] = ()
     ) -> Transcript:
         """Send the utterance to Azure; `EngineUnavailable` when it is canceled or late."""
-        from ites_agent.config import redact
-        from ites_agent.speech.vocabulary import phrase_list
-
         sdk = self._sdk
         x = to_asr_rate(samples, sample_rate)
         duration = len(x) / ASR_RATE
