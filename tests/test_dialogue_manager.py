@@ -281,6 +281,18 @@ def test_sequence_warning_is_asked(tmp_path):
     assert h.question.kind in ("warning", "save")
 
 
+def test_no_at_a_sequence_warning_asks_what_to_change_not_the_same_warning(tmp_path):
+    session = make_session(tmp_path / "s", [("Place the cup.", None), ("Grasp the cup.", None),
+                                            ("Release the cup.", None)])
+    h = Harness(session)
+    warning = h.question
+    assert warning.kind == "warning"
+    h.send(KeyPressed("n"))
+    assert h.question.kind == "what_change", h.question.text
+    h.send(KeyPressed("u"))  # undoing the "no" asks the warning again
+    assert h.question == warning
+
+
 def test_save_no_asks_what_to_change_then_yes_writes(session, tmp_path):
     h = Harness(session, output=tmp_path / "m.json")
     for _ in range(3):

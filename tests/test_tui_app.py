@@ -16,6 +16,7 @@ from textual.widgets import DataTable, Input, OptionList
 from ites_agent.taskmodel import read
 from ites_agent.tui.app import ItesApp
 from ites_agent.tui.screens.confirm_modal import ConfirmModal
+from ites_agent.tui.screens.help_screen import HelpScreen
 from ites_agent.tui.screens.review_screen import ReviewScreen
 from ites_agent.tui.screens.task_picker_modal import TaskPickerModal
 from ites_agent.tui.screens.task_screen import TaskScreen
@@ -53,7 +54,8 @@ async def test_review_screen_shows_segments_question_and_preview(tmp_path, video
         assert "Segment 1: no instruction was spoken" in app.now_text()
         assert table.get_row_at(1)[2].plain == "Grasp the spam."
         preview = app.screen.query_one(FramePreview)
-        assert [caption for caption, _ in preview._images] == ["first, frame 0", "last, frame 29"]
+        assert [caption for caption, _ in preview._images] == ["1: first, frame 0",
+                                                            "1: last, frame 29"]
         assert all(img is not None for _, img in preview._images)
 
 
@@ -90,6 +92,9 @@ async def test_segment_keys_act_on_the_highlighted_row(tmp_path, video):
         await pilot.press("u", "h")
         assert state_of(app, 6) == "kept"
         assert app.manager.turns[-2].text.startswith("You can say yes or no")
+        assert isinstance(app.screen, HelpScreen)  # shown, not only said
+        await pilot.press("escape")
+        assert isinstance(app.screen, ReviewScreen)
         table.move_cursor(row=3)
         await pilot.press("p")
         assert state_of(app, 4) == "merged" and app.session.segment(4).merged_into == 3

@@ -254,6 +254,9 @@ class DialogueManager:
         self._which: int | None = None
         self._what_change = False
         self._history: list[_Mark] = []
+        self._declined: set[str] = set()
+        """Warnings set aside by a "no" (change something) since the last recognition: the
+        next question is what to change, not the same (or the next) warning."""
         self._live_step = 0
         self._acknowledged: set[str] = set()
         """Live instructions already said back ("Got it: ..."), not to be read back twice."""
@@ -400,6 +403,7 @@ class DialogueManager:
         if event.job == "recognize":
             self._stale = False
             self.warnings = list(event.warnings)
+            self._declined.clear()
             out = [Save("tasks")]
             if not self._told_tasks:
                 self._told_tasks = True
@@ -479,7 +483,7 @@ class DialogueManager:
                     "q_task_unsure", n=s.index, text=_mid(text), task=p.task_name(s.task),
                     confidence=f"{s.task_confidence:.2f}"), s.index, token="unsure:" + token)
         for w in self.warnings:
-            if "warning:" + w not in self._acks:
+            if "warning:" + w not in self._acks and "warning:" + w not in self._declined:
                 return Question("warning", "q_warning", p.say("q_warning", warning=_cap(w)),
                                 _segment_in(w), token="warning:" + w)
         if self._what_change:
@@ -767,6 +771,7 @@ class DialogueManager:
                 return [self._say("done_ack"), *self._next()]
             if q.kind == "warning":
                 self._what_change = True
+                self._declined.update("warning:" + w for w in self.warnings)
             else:
                 self._which = n
             return self._next()
@@ -887,6 +892,7 @@ class DialogueManager:
             self._acks = set(mark.acks)
             self._save_acks()
             self._which, self._what_change = mark.which, mark.what_change
+            self._declined.clear()  # a warning answered "no" is asked again after its undo
             what = mark.what
         else:
             decision = self.session.undo()

@@ -8,12 +8,22 @@ from textual.content import Content
 from textual.widgets import Static
 
 
-def short_path(path: str | Path | None) -> str:
-    """The last two parts of a path: enough to recognize it, short enough for 80 columns."""
+def short_path(path: str | Path | None, width: int = 48) -> str:
+    """A path that fits `width` columns: the whole path when it fits, else "…/" and as many
+    of its last parts as fit (at least the file name). An absolute path keeps its leading
+    slash, so it never reads as a relative one."""
     if path is None:
         return "-"
-    parts = Path(path).parts
-    return str(Path(*parts[-2:])) if len(parts) > 2 else str(path)
+    text = str(path)
+    if len(text) <= width:
+        return text
+    parts = Path(text).parts
+    tail = parts[-1]
+    for part in reversed(parts[1:-1]):
+        if len(part) + 1 + len(tail) + 2 > width:
+            break
+        tail = f"{part}/{tail}"
+    return f"…/{tail}"
 
 
 def show_text(widget: Static, text: str, *, layout: bool | None = None) -> bool:

@@ -1,27 +1,35 @@
-"""The review screen: the segments as a table, the selected one's first and last frames,
-the open question, and a key for every command (footer).
+"""The review screen: the open question first, the segments as a table, the selected one's
+first and last frames beside the conversation, and a key for every command (footer).
 
 Keys act on the highlighted row: i ignore, k keep, m merge with the next, p merge with the
 previous, e edit its transcript (in its cell, enter saves, escape cancels), t pick its task,
 r redo; y / n answer the question; u undo; h help; s write the task model; a type an answer.
+Escape leaves the line being typed.
 """
 
 from __future__ import annotations
 
 from textual.app import ComposeResult
 from textual.binding import Binding
-from textual.screen import Screen
+from textual.containers import Horizontal
 from textual.widgets import DataTable, Input, Static
 
 from ites_agent.tui.formatting import show_text
+from ites_agent.tui.screens.base import ViewScreen
 from ites_agent.tui.screens.confirm_modal import ConfirmModal
 from ites_agent.tui.screens.task_picker_modal import TaskPickerModal
+from ites_agent.tui.view import AppView
+from ites_agent.tui.widgets.conversation import ConversationLog
 from ites_agent.tui.widgets.frame_preview import FramePreview
 from ites_agent.tui.widgets.key_bar import KeyBar
+from ites_agent.tui.widgets.now_line import NowLine
 from ites_agent.tui.widgets.segment_table import SegmentTable
 
 
-class ReviewScreen(Screen):
+REPLY_HINT = "press a to type an answer"
+"""The answer line's placeholder (after what the app does about the question)."""
+
+class ReviewScreen(ViewScreen):
     """Confirm, ignore, merge and correct the segments."""
 
     BINDINGS = [
@@ -44,11 +52,13 @@ class ReviewScreen(Screen):
     def compose(self) -> ComposeResult:
         """The widgets, top to bottom."""
         yield Static("", id="title")
-        yield Static("", id="question")
+        yield NowLine(id="question")
         yield SegmentTable(id="segments")
-        yield FramePreview(id="preview")
+        with Horizontal(id="review-bottom"):
+            yield FramePreview(id="preview")
+            yield ConversationLog(id="said")
         yield Input(id="edit", compact=True)
-        yield Input(placeholder="press a to type an answer", id="reply", compact=True)
+        yield Input(placeholder=REPLY_HINT, id="reply", compact=True)
         yield KeyBar()
 
     def on_mount(self) -> None:
@@ -56,41 +66,41 @@ class ReviewScreen(Screen):
         for box in self.query(Input):
             box.cursor_blink = self.app.cursor_blink
         self.query_one("#edit").display = False
-        self.sync()
-        self.query_one(SegmentTable).focus()
-
-    def on_screen_resume(self) -> None:
-        """Redraw when this screen comes to the front again."""
-        self.sync()
+        super().on_mount()
+        self.table.focus()
 
     def on_resize(self) -> None:
         """A taller terminal gets a bigger preview (7 rows at 24 lines, up to 16)."""
-        self.query_one(FramePreview).styles.height = max(7, min(16, self.size.height // 3))
+        self.query_one("#review-bottom").styles.height = max(7, min(16, self.size.height // 3))
 
     @property
     def table(self) -> SegmentTable:
         """The segment table."""
         return self.query_one(SegmentTable)
 
-    def sync(self) -> None:
-        """Redraw from the app's session and the open question."""
-        app = self.app
-        show_text(self.query_one("#title", Static), app.title_line())
-        show_text(self.query_one("#question", Static), app.now_text())
-        if app.session is not None:
-            self.table.load(app.session)
-            if app.focus_segment is not None:
-                self.table.select_segment(app.focus_segment)
-                app.focus_segment = None
+    def draw(self, view: AppView) -> None:
+        """The title, the question, the rows, the conversation and the preview of `view`."""
+        show_text(self.query_one("#title", Static), view.title)
+        self.query_one(NowLine).show(view.now, view.asking)
+        reply = self.query_one("#reply", Input)
+        placeholder = f"{view.note} (or {REPLY_HINT})" if view.note else REPLY_HINT
+        if reply.placeholder != placeholder:
+            reply.placeholder = placeholder
+        self.table.show_rows(view.rows)
+        self.query_one(ConversationLog).sync(list(view.turns))
+        focus = self.app.take_focus_segment()
+        if focus is not None:
+            self.table.select_segment(focus)
         self.update_preview()
 
     def select(self, segment: int | None) -> None:
         """Highlight `segment` (the one the dialogue talks about)."""
         if segment is not None:
             self.table.select_segment(segment)
+            self.update_preview()
 
     def on_data_table_row_highlighted(self, event: DataTable.RowHighlighted) -> None:
-        """Handle the data table row highlighted message."""
+        """Another row is highlighted: its frames."""
         self.update_preview()
 
     def update_preview(self) -> None:
@@ -102,7 +112,8 @@ class ReviewScreen(Screen):
         seg = app.session.segment(n)
         first, last = app.thumbnail(seg.start_frame), app.thumbnail(seg.end_frame)
         self.query_one(FramePreview).show(
-            [(f"first, frame {seg.start_frame}", first), (f"last, frame {seg.end_frame}", last)],
+            [(f"{n}: first, frame {seg.start_frame}", first),
+             (f"{n}: last, frame {seg.end_frame}", last)],
             message="loading frames...")
 
     # -- actions ---------------------------------------------------------------------------

@@ -1,29 +1,37 @@
 """The teaching screen: what to do now, the motion meter, the steps heard, the conversation.
 
 Replies are typed into the line at the bottom (enter sends) or spoken with the push-to-talk
-key; ctrl+r opens the review, ctrl+t the task model.
+key; ctrl+r opens the review, ctrl+t the task model, escape goes back to the review.
 """
 
 from __future__ import annotations
 
 from textual.app import ComposeResult
+from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
-from textual.screen import Screen
 from textual.widgets import DataTable, Input, Label, ProgressBar, Static
 
 from ites_agent.tui.formatting import show_text
+from ites_agent.tui.screens.base import ViewScreen
+from ites_agent.tui.view import AppView
 from ites_agent.tui.widgets.conversation import ConversationLog
 from ites_agent.tui.widgets.key_bar import KeyBar
 from ites_agent.tui.widgets.motion_meter import MotionMeter
+from ites_agent.tui.widgets.now_line import NowLine
 
 
-class TeachScreen(Screen):
+REPLY_HINT = "type your answer, enter sends"
+"""The answer line's placeholder (after what the app does about the question)."""
+
+class TeachScreen(ViewScreen):
     """Stop-and-go teaching, and stage 1 working on a recorded demonstration."""
+
+    BINDINGS = [Binding("escape", "app.show_view('review')", "review", show=False)]
 
     def compose(self) -> ComposeResult:
         """The widgets, top to bottom."""
         yield Static("", id="title")
-        yield Static("Starting...", id="now")
+        yield NowLine(id="now")
         with Horizontal(id="progress-row"):
             yield MotionMeter(id="meter")
             yield ProgressBar(total=None, show_eta=False, id="progress")
@@ -34,7 +42,7 @@ class TeachScreen(Screen):
             with Vertical(id="log-pane"):
                 yield Label("conversation", classes="pane-title")
                 yield ConversationLog(id="log")
-        yield Input(placeholder="type your answer, enter sends", id="reply", compact=True)
+        yield Input(placeholder=REPLY_HINT, id="reply", compact=True)
         yield KeyBar()
 
     def on_mount(self) -> None:
@@ -43,37 +51,40 @@ class TeachScreen(Screen):
         steps.add_column("#", width=3, key="n")
         steps.add_column("instruction", key="text")
         steps.add_column("task", width=7, key="task")
+        self._rows: tuple = ()
         self.query_one("#reply", Input).cursor_blink = self.app.cursor_blink
+        super().on_mount()
         self.query_one("#reply", Input).focus()
-        self.sync()
 
     def on_screen_resume(self) -> None:
-        """Redraw when this screen comes to the front again."""
-        self.sync()
+        """In front again: typing goes to the answer line."""
+        super().on_screen_resume()
         self.query_one("#reply", Input).focus()
 
-    def sync(self) -> None:
-        """Redraw from the app's session and dialogue."""
-        app = self.app
-        show_text(self.query_one("#title", Static), app.title_line())
-        show_text(self.query_one("#now", Static), app.now_text())
-        self.query_one("#log", ConversationLog).sync(app.turns())
-        if app.session is not None:
-            rows = [(str(seg.index), (seg.transcript or "").strip() or "-", seg.task or "")
-                    for seg in app.session.kept_segments()]
-            if rows != getattr(self, "_rows", None):  # rebuilt only when a step changed
-                self._rows = rows
-                steps = self.query_one("#steps", DataTable)
-                steps.clear()
-                for row in rows:
-                    steps.add_row(*row, key=row[0])
-            signal = app.session.state.extra.get("segmentation", {}).get("signal")
-            if signal:
-                self.query_one(MotionMeter).show_signal(signal)
+    def draw(self, view: AppView) -> None:
+        """The question, the steps heard, the conversation and the progress of `view`."""
+        show_text(self.query_one("#title", Static), view.title)
+        self.query_one(NowLine).show(view.now, view.asking)
+        reply = self.query_one("#reply", Input)
+        placeholder = f"{view.note} (or {REPLY_HINT})" if view.note else REPLY_HINT
+        if reply.placeholder != placeholder:
+            reply.placeholder = placeholder
+        self.query_one("#log", ConversationLog).sync(list(view.turns))
+        if view.steps != self._rows:  # rebuilt only when a step changed
+            self._rows = view.steps
+            steps = self.query_one("#steps", DataTable)
+            steps.clear()
+            for step in view.steps:
+                steps.add_row(str(step.index), step.text, step.task, key=str(step.index))
+        session = self.app.session
+        signal = session.state.extra.get("segmentation", {}).get("signal") if session else None
+        if signal and len(signal) != getattr(self, "_signal_len", 0):
+            self._signal_len = len(signal)
+            self.query_one(MotionMeter).show_signal(signal)
         bar = self.query_one("#progress", ProgressBar)
-        bar.display = app.progress is not None
-        if app.progress is not None:
-            stage, done, total = app.progress
+        bar.display = view.progress is not None
+        if view.progress is not None:
+            stage, done, total = view.progress
             bar.update(total=total or None, progress=done)
 
     def on_input_submitted(self, event: Input.Submitted) -> None:

@@ -17,6 +17,20 @@ def key_label(key: str) -> str:
     return "^" + key[5:] if key.startswith("ctrl+") else key
 
 
+def shown_keys(screen) -> list[tuple[str, str]]:
+    """The keys `screen` answers to now and what each does (its bindings, then the app's),
+    as the footer and the help list them."""
+    seen: set[str] = set()
+    out = []
+    for key, active in screen.active_bindings.items():
+        binding = active.binding
+        if not binding.show or not binding.description or key in seen:
+            continue
+        seen.add(key)
+        out.append((key_label(key), binding.description))
+    return out
+
+
 class KeyBar(Widget):
     """All shown bindings of the active screen, wrapped."""
 
@@ -29,6 +43,17 @@ class KeyBar(Widget):
         self._shown: list[tuple[str, str]] = []
         self.screen.bindings_updated_signal.subscribe(self, self._changed)
 
+    def on_resize(self) -> None:
+        """Wrapped again for the new width (and the keys read afresh)."""
+        self._shown = self._entries()
+        self.refresh(layout=True)
+
+    def refresh_keys(self) -> None:
+        """Its screen came to the front: show its keys as they are now, whatever was drawn
+        while another screen was in front."""
+        self._shown = self._entries()
+        self.refresh(layout=True)
+
     def _changed(self, _screen) -> None:
         """The bindings changed (focus moved): lay out again only if the keys shown did, as
         moving between the table and the answer line changes none of them."""
@@ -38,15 +63,7 @@ class KeyBar(Widget):
             self.refresh(layout=True)
 
     def _entries(self) -> list[tuple[str, str]]:
-        seen: set[str] = set()
-        out = []
-        for key, active in self.screen.active_bindings.items():
-            binding = active.binding
-            if not binding.show or not binding.description or key in seen:
-                continue
-            seen.add(key)
-            out.append((key_label(key), binding.description))
-        return out
+        return shown_keys(self.screen)
 
     def _lines(self, width: int) -> list[Text]:
         lines: list[Text] = [Text()]

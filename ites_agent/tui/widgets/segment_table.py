@@ -1,4 +1,5 @@
-"""The segments of a session as a table: number, time span, transcript, proposed task, state."""
+"""The segments of a session as a table: number, time span, transcript, proposed task, state
+(the rows as `tui.view.segment_row` makes them from the session)."""
 
 from __future__ import annotations
 
@@ -8,15 +9,7 @@ from textual.geometry import Region
 from textual.widgets import DataTable
 from textual.widgets.data_table import RowKey
 
-from ites_agent.session import SegmentRecord, Session
-
-_STATE_STYLE = {"kept": "green", "ignored": "dim", "merged": "dim italic"}
-
-
-def proposal_text(seg: SegmentRecord) -> str:
-    """The proposal as a short word for the table."""
-    return {"ignore": "ignore?", "merge_next": "merge?", "merge_previous": "merge?",
-            "split": "split?"}.get(seg.proposal or "", seg.proposal or "")
+from ites_agent.tui.view import SegmentRow
 
 
 class SegmentTable(DataTable):
@@ -32,25 +25,25 @@ class SegmentTable(DataTable):
         for label, width in self.COLUMNS:
             self.add_column(label, width=width, key=label)
 
-    def load(self, session: Session) -> None:
-        """Show the session's segments, keeping the selected row.
+    def show_rows(self, rows: tuple[SegmentRow, ...]) -> None:
+        """Show these rows (one per segment), keeping the selected row.
 
         Segments keep their numbers through every edit, so after the first load the cells are
         updated in place (a rebuild would lay the whole table out again on every answer).
         """
-        keys = [str(s.index) for s in session.state.segments]
+        keys = [str(r.index) for r in rows]
         if self.row_count and [k.value for k in self.rows] == keys:
-            for seg in session.state.segments:
-                cells = self._cells(seg)
-                shown = self.get_row(str(seg.index))
+            for row in rows:
+                cells = self._cells(row)
+                shown = self.get_row(str(row.index))
                 if [(c.plain, str(c.style)) for c in cells] != [
                         (c.plain, str(c.style)) for c in shown]:
-                    self._replace_row(str(seg.index), cells)
+                    self._replace_row(str(row.index), cells)
             return
         selected = self.selected_segment()
         self.clear()
-        for seg in session.state.segments:
-            self.add_row(*self._cells(seg), key=str(seg.index))
+        for row in rows:
+            self.add_row(*self._cells(row), key=str(row.index))
         if selected is not None:
             self.select_segment(selected)
 
@@ -73,24 +66,11 @@ class SegmentTable(DataTable):
         self.refresh_row(self.get_row_index(key))
 
     @staticmethod
-    def _cells(seg: SegmentRecord) -> tuple[Text, ...]:
-        """The row of one segment."""
-        style = _STATE_STYLE.get(seg.state, "")
-        state = seg.state if seg.state != "merged" else f"→{seg.merged_into}"
-        if seg.state == "kept" and seg.proposal:
-            state = proposal_text(seg)
-            style = "bold yellow"
-        text = (seg.transcript or "").strip() or "(no speech)"
-        task = seg.task or ("" if seg.state != "kept" else "?")
-        if seg.task_from_user:
-            task += "*"
-        return (
-            Text(str(seg.index), style=style),
-            Text(f"{seg.start_s:5.1f}-{seg.end_s:5.1f}", style=style),
-            Text(text, style=style, overflow="ellipsis", no_wrap=True),
-            Text(task, style=style),
-            Text(state, style=style),
-        )
+    def _cells(row: SegmentRow) -> tuple[Text, ...]:
+        """The cells of one row, in the row's style (the transcript cut with "…")."""
+        return tuple(Text(cell, style=row.style, overflow="ellipsis", no_wrap=True)
+                     if i == 2 else Text(cell, style=row.style)
+                     for i, cell in enumerate(row.cells))
 
     def transcript_cell_region(self) -> Region:
         """Where the highlighted row's transcript cell is on the screen (for editing it in
