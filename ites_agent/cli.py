@@ -1,6 +1,6 @@
 """The `ites` command: thin argument parsing over the pipeline's functions.
 
-Contract (DESIGN.md section 5): machine-readable output goes to stdout as JSON, progress and logs
+Contract (docs/ARCHITECTURE.md): machine-readable output goes to stdout as JSON, progress and logs
 to stderr. A user error prints one line `ites: error: ...` and exits 1 (2 for usage errors and
 commands whose engine is not built yet); it never prints a traceback. Each command imports its
 stage lazily so that `ites --help` starts in a fraction of a second.
@@ -106,7 +106,7 @@ def demo(
     from ites_agent.config import get_settings
     from ites_agent.drivers.rehearsal import rehearse
     from ites_agent.drivers.script import Reply
-    from ites_agent.sample import DEMO_REPLIES, demo_lines, ensure_sample
+    from ites_agent.sample import demo_lines, demo_replies, ensure_sample
     from ites_agent.session import Session
 
     settings = get_settings()
@@ -119,9 +119,10 @@ def demo(
     typer.echo(f"ites: session {session.root}; the sample plays as a live camera "
                f"({speed:g}x)", err=True)
     try:
-        result = rehearse(source, session, [Reply(**r) for r in DEMO_REPLIES],
-                          output=session.path("taskmodel.json"), settings=settings,
-                          show=_conversation_line)
+        result = rehearse(source, session, [], output=session.path("taskmodel.json"),
+                          settings=settings, show=_conversation_line,
+                          review_replies=lambda s: [Reply(**r) for r in
+                                                    demo_replies(s.state.segments)])
     finally:
         source.close()
     if result.review.taskmodel is None:
@@ -284,10 +285,25 @@ def intent(
 
 
 @app.command()
-def train() -> None:
-    """Rebuild the task recognizer from the corpus in models/."""
+def train(
+    intents: Annotated[bool, typer.Option(
+        "--intents", help="Rebuild the reply-intent classifier (models/intents/) instead.")] = False,
+) -> None:
+    """Rebuild the task recognizer (or with --intents the reply parser) from models/."""
     from ites_agent.language.tasks import train as train_recognizer
 
+    if intents:
+        from ites_agent.language.intents import train as train_intents
+
+        typer.echo("ites: training the reply-intent classifier (embedding the corpus, "
+                   "5 folds for the calibration)...", err=True)
+        got = train_intents()
+        typer.echo(f"ites: {got.n_replies} replies, {got.n_features} lexical features, "
+                   f"{got.size_bytes / 1024:.0f} KiB in {got.seconds:.1f} s -> {got.out}", err=True)
+        _emit({"model": str(got.out), "replies": got.n_replies, "per_intent": got.per_intent,
+               "size_bytes": got.size_bytes, "seconds": got.seconds,
+               "temperature": got.temperature, "corpus_sha256": got.corpus_sha256})
+        return
     typer.echo("ites: training the task recognizer (embedding the corpus)...", err=True)
     report = train_recognizer()
     typer.echo(f"ites: {report.n_sentences} sentences, {report.n_word_features} word features, "
