@@ -114,7 +114,8 @@ def demo(
     video = ensure_sample(settings.paths.cache_dir)
     stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     root = output_dir or settings.paths.sessions_dir / f"demo-{stamp}"
-    source = open_source_or_fail(f"replay:{video}", settings, speed=speed)
+    # lossless: on a busy machine the sample waits rather than losing frames (and steps)
+    source = open_source_or_fail(f"replay:{video}", settings, speed=speed, lossless=True)
     session = Session.create(root)
     typer.echo(f"ites: session {session.root}; the sample plays as a live camera "
                f"({speed:g}x)", err=True)
@@ -363,6 +364,8 @@ def teach(
                                          metavar="X")] = 1.0,
     session_dir: Annotated[Optional[Path], typer.Option(
         "--session", help="replay: the session folder to create, or to resume.")] = None,
+    lossless: Annotated[bool, typer.Option(
+        "--lossless", help="replay: wait for a slow machine instead of dropping frames.")] = False,
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Task model file.")] = None,
 ) -> None:
     """Teach interactively: demonstrate, talk it through, review."""
@@ -374,7 +377,7 @@ def teach(
 
     kind = parse_spec(source)[0]
     if kind == "replay" and (headless or replies is not None):
-        _rehearse(source, speed, replies, output, session_dir, settings)
+        _rehearse(source, speed, replies, output, session_dir, settings, lossless)
         return
     if kind in LIVE_KINDS:
         from ites_agent.capture import open_source_or_fail
@@ -383,7 +386,7 @@ def teach(
         if headless or replies is not None:
             raise ItesError("--headless --replies runs on replay:FILE, a recorded FILE or a "
                             "session, not on a camera")
-        options = {"speed": speed} if kind == "replay" else {}
+        options = {"speed": speed, "lossless": lossless} if kind == "replay" else {}
         camera = open_source_or_fail(source, settings, **options)  # no device: one line, at once
         session = _live_session(source, session_dir, settings)
         try:
@@ -474,7 +477,7 @@ def _conversation_line(speaker: str, text: str) -> None:
 
 
 def _rehearse(source: str, speed: float, replies: Path | None, output: Path | None,
-              session_dir: Path | None, settings) -> None:
+              session_dir: Path | None, settings, lossless: bool = False) -> None:
     """`ites teach --source replay:FILE --headless`: live teaching on the recording played in
     real time, answered by the recording's own voice and the timed --replies."""
     from ites_agent.capture import open_source_or_fail
@@ -482,7 +485,8 @@ def _rehearse(source: str, speed: float, replies: Path | None, output: Path | No
     from ites_agent.drivers.script import load_replies
 
     script = load_replies(replies) if replies is not None else []
-    camera = open_source_or_fail(source, settings, speed=speed)  # a bad recording: one line
+    camera = open_source_or_fail(source, settings, speed=speed,  # a bad recording: one line
+                                 lossless=lossless)
     session = _live_session(source, session_dir, settings)
     typer.echo(f"ites: session {session.root}", err=True)
     try:

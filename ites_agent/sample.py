@@ -19,6 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ites_agent.speech.audio import resample
+
 WIDTH, HEIGHT, FPS = 640, 360, 30
 SAMPLE_VERSION = 2
 """Bump when the script or the rendering changes, so a cached older sample is not reused."""
@@ -91,15 +93,6 @@ def _default_synthesize(text: str) -> tuple[np.ndarray, int]:
     return make_speaker(settings).synthesize(text)
 
 
-def _resample(samples: np.ndarray, rate: int, target: int) -> np.ndarray:
-    from math import gcd
-
-    from scipy.signal import resample_poly
-
-    g = gcd(rate, target)
-    return resample_poly(samples.astype(np.float32), target // g, rate // g).astype(np.float32)
-
-
 def render(
     out: Path, synthesize: Callable[[str], tuple[np.ndarray, int]] | None = None
 ) -> SampleTruth:
@@ -109,7 +102,8 @@ def render(
     synthesize = synthesize or _default_synthesize
     rng = np.random.default_rng(7)
     bg = _background()
-    speech = [_resample(*synthesize(text), AUDIO_RATE) for text, _, _ in SCRIPT]
+    speech = [resample(samples, rate, to=AUDIO_RATE)
+              for samples, rate in (synthesize(text) for text, _, _ in SCRIPT)]
 
     frames_plan: list[tuple[tuple[float, float], tuple[float, float]]] = []
     audio = np.zeros(0, np.float32)
@@ -182,16 +176,24 @@ def ensure_sample(cache_dir: Path) -> Path:
 
 # ------------------------------------------------------------------------ `ites demo`
 
-#: What the scripted user answers in `ites demo`'s rehearsal, after the demonstrator's own
-#: voice (on the sample) has said each step: yes to leaving out the sample's opening moment
-#: (a still stretch with no words, as `ites encode` proposes too), one correction of a step's
-#: words (step 5 is "Bring the cup over the tray."), then yes to every question. In the
-#: format of a --replies file (`drivers.script.Reply` fields).
-DEMO_REPLIES: tuple[dict, ...] = (
-    {"say": "yes"},
-    {"say": "The text of five is bring the cup to the tray."},
-    {"say": "yes", "repeat": True},
-)
+#: The step `ites demo`'s scripted user corrects, and the words it says instead.
+CORRECTED_STEP = ("Bring the cup over the tray.", "bring the cup to the tray")
+
+
+def demo_replies(segments) -> list[dict]:
+    """What the scripted user answers in `ites demo`'s review, as a user reading the steps on
+    screen would: one correction of a step's words (the step whose words are
+    `CORRECTED_STEP[0]`, by the number the live run gave it), then yes to every question. In
+    the format of a --replies file (`drivers.script.Reply` fields). The demonstrator's own
+    voice on the sample has said each step during the demonstration."""
+    said, instead = CORRECTED_STEP
+    step = next((s.index for s in segments
+                 if s.transcript and s.transcript.strip().lower() == said.lower()), None)
+    out: list[dict] = []
+    if step is not None:
+        out.append({"say": f"The text of {step} is {instead}."})
+    out.append({"say": "yes", "repeat": True})
+    return out
 
 
 def demo_lines(model) -> list[str]:

@@ -147,7 +147,8 @@ def test_headless_live_replay_ends_with_the_sequence_of_encode(encoded, demos_di
     """Replayed at twice its speed, answered only by the demonstrator's own voice and "yes"."""
     settings = quiet_settings()
     session = Session.create(tmp_path / "session")
-    source = make_source(f"replay:{demos_dir / f'{name}.webm'}", settings, speed=2.0)
+    source = make_source(f"replay:{demos_dir / f'{name}.webm'}", settings, speed=2.0,
+                         lossless=True)  # the result must not depend on the machine's load
     with source:
         result = rehearse(source, session, [Reply(say="yes", repeat=True)],
                           output=tmp_path / "live.json", settings=settings)

@@ -26,7 +26,7 @@ def test_teach_replay_prompts_on_screen_and_hands_over_to_review(demos_dir, tmp_
     env = (f"ITES_TTS__ENGINE=none ITES_PATHS__SESSIONS_DIR={tmp_path} TERM=xterm-256color "
            "COLORTERM= HF_HUB_OFFLINE=1")
     term = Tmux(f"cd {REPO} && env {env} {sys.executable} -m ites_agent.cli teach "
-                f"--source replay:{video} --speed 2; sleep 2")
+                f"--source replay:{video} --speed 2 --lossless; sleep 2")
     try:
         screen = term.wait_for("first step", timeout=90)  # the opening prompt, as it plays
         assert "Pause your hand" in screen or "step by step" in screen

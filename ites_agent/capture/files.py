@@ -121,9 +121,14 @@ class RecordedSource(Source):
         chunk_s: float = 0.032,
         buffer_frames: int = 30,
         settings=None,
+        lossless: bool = False,
     ) -> None:
         super().__init__()
         self.live = bool(realtime)
+        self.lossless = bool(lossless)
+        """Realtime playback that waits for a reader too slow to keep up instead of dropping its
+        frames (the clock falls behind and catches up): results that do not depend on how
+        loaded the machine is, for tests; a camera cannot do this."""
         self.speed = float(speed)
         if self.speed <= 0:
             raise ValueError("speed must be positive")
@@ -194,7 +199,7 @@ class RecordedSource(Source):
                     break
                 if self._stop.is_set():
                     break
-                buffer.put(_stamped(packet))
+                buffer.put(_stamped(packet), block=self.lossless)
         except BaseException as exc:  # carried to the reader, raised by read()
             buffer.close(exc)
             return

@@ -234,7 +234,7 @@ class Recorder:
         return cls(
             folder, fps=source.fps, frame_size=source.frame_size, intrinsics=source.intrinsics,
             has_audio=source.has_audio, has_depth=source.has_depth, source_name=source.name,
-            lossless=not source.live, settings=settings,
+            lossless=not source.live or getattr(source, "lossless", False), settings=settings,
         )
 
     @property

@@ -14,7 +14,10 @@ What can be replayed (`recorded_source` decides, also for a bare `--source FILE`
 - an Azure Kinect MKV (k4arecorder), through pyk4a playback, depth aligned to colour.
 
 `speed` > 1 plays faster in real time (2 = twice as fast, for tests); time stamps stay those
-of the recording, so frame numbers and annotations apply unchanged.
+of the recording, so frame numbers and annotations apply unchanged. `lossless` makes the replay
+wait for a reader that falls behind instead of dropping frames (a camera cannot wait): the
+result then does not depend on how loaded the machine is, which tests on a shared machine need;
+the benchmark plays without it and counts what is dropped.
 """
 
 from __future__ import annotations

@@ -46,51 +46,14 @@ from typing import Any
 import numpy as np
 
 from ites_agent.capture.base import AudioChunk, FramePacket, Source
+from ites_agent.dialogue.actions import Emit, Finish, Listen, NoteInstruction, Run, Save, Say, Show
+from ites_agent.speech.audio import RATE, StreamResampler
+from ites_agent.voice.dispatch import Dispatcher, ignore
 
 log = logging.getLogger(__name__)
 
-VAD_RATE = 16000
-
-
-# ------------------------------------------------------------------------------ audio
-
-
-class Decimator:
-    """Streaming integer-ratio resampler (48 kHz -> 16 kHz): one FIR low-pass with state, so
-    chunk edges leave no clicks; `push` returns the output samples of each chunk.
-
-    The filter's delay (half its length, a whole number of output samples) is taken off the
-    start, so output sample i is input time i / rate_out, as with an offline resampler.
-    """
-
-    def __init__(self, rate_in: int, rate_out: int = VAD_RATE, half_taps_out: int = 16) -> None:
-        from scipy.signal import firwin
-
-        if rate_in % rate_out:
-            raise ValueError(f"{rate_in} Hz is not a multiple of {rate_out} Hz")
-        self.factor = rate_in // rate_out
-        taps = 2 * half_taps_out * self.factor + 1
-        self._b = firwin(taps, 0.9 / self.factor).astype(np.float64) if self.factor > 1 else None
-        self._zi = np.zeros(taps - 1) if self._b is not None else None
-        self._phase = 0
-        self._skip = half_taps_out if self._b is not None else 0
-
-    def push(self, x: np.ndarray) -> np.ndarray:
-        if self._b is None:
-            return np.asarray(x, np.float32)
-        from scipy.signal import lfilter
-
-        y, self._zi = lfilter(self._b, 1.0, np.asarray(x, np.float64), zi=self._zi)
-        out = y[self._phase :: self.factor]
-        self._phase = (self._phase - len(x)) % self.factor
-        if self._skip:
-            cut = min(self._skip, len(out))
-            out, self._skip = out[cut:], self._skip - cut
-        return out.astype(np.float32)
-
-
 class AudioTimeline:
-    """The microphone stream at 16 kHz on the recording's clock, with the last minute kept.
+    """The microphone stream at the speech rate (16 kHz) on the recording's clock, with the last minute kept.
 
     Chunks are placed by their time stamps: a gap is filled with silence and an overlap is
     trimmed, so sample `i` is at `origin + i / 16000` s and VAD times are recording times.
@@ -98,7 +61,7 @@ class AudioTimeline:
 
     def __init__(self, origin_t: float, keep_s: float = 60.0) -> None:
         self.origin_t = origin_t
-        self.keep = int(keep_s * VAD_RATE)
+        self.keep = int(keep_s * RATE)
         self._parts: deque[np.ndarray] = deque()
         self._kept = 0
         self.total = 0
@@ -108,26 +71,24 @@ class AudioTimeline:
         self._resamplers: dict[int, Any] = {}
 
     def _to_16k(self, chunk: AudioChunk) -> np.ndarray:
+        """The chunk at the speech rate, through the audio room's one streaming resampler
+        (state kept per input rate, so chunk edges leave no clicks)."""
         rate = int(chunk.sample_rate)
-        if rate == VAD_RATE:
+        if rate == RATE:
             return np.asarray(chunk.samples, np.float32)
-        if rate % VAD_RATE == 0:
-            if rate not in self._resamplers:
-                self._resamplers[rate] = Decimator(rate)
-            return self._resamplers[rate].push(chunk.samples)
-        from ites_agent.speech.vad import to_vad_rate
-
-        return to_vad_rate(chunk.samples, rate)
+        if rate not in self._resamplers:
+            self._resamplers[rate] = StreamResampler(rate)
+        return self._resamplers[rate].process(chunk.samples)
 
     def push(self, chunk: AudioChunk) -> np.ndarray:
         """Place a chunk; return the 16 kHz samples appended (silence first, if it had a gap)."""
         x = self._to_16k(chunk)
-        position = int(round((chunk.t - self.origin_t) * VAD_RATE))
+        position = int(round((chunk.t - self.origin_t) * RATE))
         offset = position - self.total
-        if offset > int(0.002 * VAD_RATE):
+        if offset > int(0.002 * RATE):
             x = np.concatenate([np.zeros(offset, np.float32), x])
             self.padded += offset
-        elif offset < -int(0.002 * VAD_RATE):
+        elif offset < -int(0.002 * RATE):
             x = x[min(len(x), -offset) :]
         if len(x):
             self._parts.append(x)
@@ -140,8 +101,8 @@ class AudioTimeline:
     def cut(self, start_s: float, end_s: float) -> np.ndarray:
         """Samples between two recording times (what is still kept of them)."""
         first = self.total - self._kept
-        a = max(first, int(round((start_s - self.origin_t) * VAD_RATE)))
-        b = min(self.total, int(round((end_s - self.origin_t) * VAD_RATE)))
+        a = max(first, int(round((start_s - self.origin_t) * RATE)))
+        b = min(self.total, int(round((end_s - self.origin_t) * RATE)))
         if b <= a:
             return np.zeros(0, np.float32)
         kept = np.concatenate(list(self._parts)) if self._parts else np.zeros(0, np.float32)
@@ -149,7 +110,7 @@ class AudioTimeline:
 
     def time_s(self) -> float:
         """Recording time of the next sample."""
-        return self.origin_t + self.total / VAD_RATE
+        return self.origin_t + self.total / RATE
 
 
 # ----------------------------------------------------------------------------- events
@@ -286,6 +247,8 @@ class _ListenRequest:
     purpose: str
     hints: tuple[str, ...]
     key: str
+    action: Any = None
+    """The dialogue's `Listen`: what the reply is heard in the context of."""
     captured: bool = False
 
 
@@ -323,7 +286,7 @@ class LiveTeaching:
     `manager`: the dialogue (default: a live `DialogueManager` over the session). `recognizer`:
     speech to text for instructions (default: the configured one, with one thread on a 2-core
     machine so that the camera loop keeps its core). `speaker`: something with `speak(text)`
-    (`dialogue.voice.make_speaker_or_none(settings)`), or None to only report what is said.
+    (`voice.loop.make_speaker_or_none(settings)`), or None to only report what is said.
     `detector`: a streaming stop detector (default: `perception.streaming.StreamingStopDetector`).
     `record`: write the source into `<session>/recording/` and point the session's inputs at it
     (for a FILE played from its start, `record=False` keeps the session on the file itself:
@@ -385,7 +348,7 @@ class LiveTeaching:
         self._finish = threading.Event()
         self._results: queue.Queue = queue.Queue()
         self._events: list[LiveEvent] = []
-        self._recognizers: dict[str, Any] = {}
+        self._hearing = None
         # the picture
         self._first_index: int | None = None
         self._first_t = 0.0
@@ -421,6 +384,16 @@ class LiveTeaching:
         self._in_review = False
         self._pending_actions: list = []
         self._scheduled: list[tuple[float, Callable[[], Any], Any]] = []
+        self._stop_frame: int | None = None
+        self._dropped_at_end: int | None = None
+        # NoteInstruction: the utterance is already kept with its time (`_utterance`); Show
+        # and Save concern a screen (`on_action`); jobs are the review's (after the demo)
+        self._actions = Dispatcher({
+            Say: lambda action: self._say(action, self._stop_frame),
+            Listen: self._listen_for,
+            Finish: self._finished,
+            Show: ignore, Save: ignore, NoteInstruction: ignore, Run: ignore, Emit: ignore,
+        })
         self._spent: list[tuple[float, Callable[[], Any], Any]] = []
 
     # -- the public surface -------------------------------------------------------------
@@ -491,7 +464,7 @@ class LiveTeaching:
             self._vad = turn_vad(self.end_of_turn_s)
             # Load the recognizer now: its model takes seconds to load, which the frame loop
             # cannot spare once the camera runs.
-            self.recognizer_for("instruction")
+            self.hearing_for("instruction")
         if self.record and self.session is not None:
             from ites_agent.capture.recorder import recorder_for_session
 
@@ -520,8 +493,9 @@ class LiveTeaching:
             manager=self._manager, recording=recording, pending=self._pending_actions,
             events=list(self._events), n_frames=n_frames,
             first_source_index=self._first_index or 0,
-            dropped_frames=source.dropped - dropped_before,
-            dropped_audio_s=(self._timeline.padded / VAD_RATE if self._timeline is not None
+            dropped_frames=(source.dropped if self._dropped_at_end is None
+                            else self._dropped_at_end) - dropped_before,
+            dropped_audio_s=(self._timeline.padded / RATE if self._timeline is not None
                              else 0.0),
             spent=[tag for _, _, tag in self._spent],
         )
@@ -753,7 +727,7 @@ class LiveTeaching:
             record.transcript_confidence = round(float(heard.confidence), 4)
         if heard.audio is not None and len(heard.audio) and self.session is not None:
             rel = f"audio/segment_{record.index:02d}.wav"
-            media.write_wav(self.session.path(rel), heard.audio, VAD_RATE)
+            media.write_wav(self.session.path(rel), heard.audio, RATE)
             record.audio_file = rel
 
     def _fill_late(self, heard: Instruction) -> bool:
@@ -862,10 +836,10 @@ class LiveTeaching:
         origin = self._first_t
         samples = self._timeline.cut(origin + start - self.preroll_s, origin + end + 0.15)
         self._speech = [s for s in self._speech if s[0] > end]
-        recognizer = self.recognizer_for(listen.purpose)
+        hearing = self.hearing_for(listen.purpose)
 
         def work():
-            return recognizer.transcribe(samples, VAD_RATE, hints=listen.hints)
+            return hearing.hear(samples, listen.action)
 
         def deliver(result) -> None:
             self._pending_recognition -= 1
@@ -887,12 +861,12 @@ class LiveTeaching:
 
         future.add_done_callback(done)
 
-    def recognizer_for(self, purpose: str):
-        """The recognizer given for instructions, else the configured one for `purpose`."""
-        if self._recognizer is not None:
-            return self._recognizer
-        if purpose not in self._recognizers:
-            from ites_agent.speech.recognizers import make_recognizer
+    def hearing_for(self, purpose: str):
+        """The voice loop's `Hearing` (one recognizer per purpose, in the question's context),
+        with the recognizer given for instructions, or on a 2-core machine whisper on one
+        thread, so that the camera loop keeps its core."""
+        if self._hearing is None:
+            from ites_agent.voice.hearing import Hearing
 
             settings = self.settings
             threads = self.asr_threads
@@ -901,8 +875,10 @@ class LiveTeaching:
             if threads is not None and hasattr(settings.asr, "whisper_threads"):
                 settings = settings.model_copy(deep=True)
                 settings.asr.whisper_threads = threads
-            self._recognizers[purpose] = make_recognizer(settings, purpose=purpose)
-        return self._recognizers[purpose]
+            made = {"instruction": self._recognizer} if self._recognizer is not None else {}
+            self._hearing = Hearing(settings, made=made)
+        self._hearing.get(purpose)  # load it now: a model takes seconds the loop cannot spare
+        return self._hearing
 
     def _heard(self, listen: _ListenRequest, result, samples: np.ndarray, start: float,
                end: float) -> None:
@@ -912,14 +888,14 @@ class LiveTeaching:
         confidence = float(result.confidence) if result is not None else 0.0
         engine = result.engine if result is not None else "none"
         self._utterance(text, confidence, engine, samples, start, end, listen.pause_no,
-                        max(0.0, self._now_s() - end))
+                        max(0.0, self._now_s() - end), heard=result)
 
     def _open_pause_no(self) -> int:
         return self._open_pause.no if self._open_pause is not None else len(self._pauses)
 
     def _utterance(self, text: str, confidence: float | None, engine: str | None, samples,
                    start: float, end: float, pause_no: int, latency_s: float,
-                   via: str = "speech") -> None:
+                   via: str = "speech", heard=None) -> None:
         """What the user said (heard, or a scripted reply) from `start` to `end`: the end of
         the demonstration when it is a finish phrase, else an instruction kept with its time
         (for the segment of its pause), and in any case the dialogue's next event."""
@@ -936,11 +912,13 @@ class LiveTeaching:
             self._emit(Ended("phrase", max(0, self._next_frame - 1)))
             self._close_demonstration()
         elif text:
-            heard = Instruction(text, confidence, engine, samples, start, end)
-            self._heard_list.append(heard)
-            self._fill_late(heard)
-        self._dispatch(UtteranceHeard(text, confidence=confidence, audio=samples, via=via,
-                                      engine=engine))
+            instruction = Instruction(text, confidence, engine, samples, start, end)
+            self._heard_list.append(instruction)
+            self._fill_late(instruction)
+        if heard is None or (heard.text or "").strip() != text:
+            heard = UtteranceHeard(text, confidence=confidence, audio=samples, via=via,
+                                   engine=engine)
+        self._dispatch(heard)  # as the hearing gave it: alternatives kept for "did you mean"
 
     # -- the dialogue --------------------------------------------------------------------
 
@@ -949,7 +927,7 @@ class LiveTeaching:
             return
         actions = self.manager.handle(event)
         for i, action in enumerate(actions):
-            if type(action).__name__ == "Show" and getattr(action, "view", "") == "review":
+            if isinstance(action, Show) and action.view == "review":
                 # the demonstration is over: the rest is the review driver's
                 self._in_review = True
                 self._pending_actions = list(actions[i:])
@@ -959,17 +937,13 @@ class LiveTeaching:
             self._execute(action, stop_frame)
 
     def _execute(self, action, stop_frame: int | None) -> None:
-        name = type(action).__name__
         if self.on_action is not None:
             self.on_action(action)
-        if name == "Say":
-            self._say(action, stop_frame)
-        elif name == "Listen":
-            self._listen_for(action)
-        elif name == "Finish":
-            self._in_review = True
-        # NoteInstruction: the utterance is already kept with its time (`_heard`); Show and
-        # Save concern a screen (on_action)
+        self._stop_frame = stop_frame
+        self._actions(action)
+
+    def _finished(self, _action) -> None:
+        self._in_review = True
 
     def _say(self, say, stop_frame: int | None) -> None:
         now = self._now_s()
@@ -1018,10 +992,13 @@ class LiveTeaching:
         self._listen = _ListenRequest(
             pause_no=pause_no, since_s=since, opened_s=now, purpose=listen.purpose,
             hints=tuple(getattr(listen, "hints", ()) or ()), key=getattr(listen, "key", ""),
+            action=listen,
         )
         self._check_listen()
 
     def _emit(self, event: LiveEvent) -> None:
+        if isinstance(event, Ended):  # what a camera lost after the end does not count
+            self._dropped_at_end = self.source.dropped
         self._events.append(event)
         if self.on_event is not None:
             self.on_event(event)

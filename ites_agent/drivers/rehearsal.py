@@ -65,25 +65,6 @@ class TurnEcho:
         self.log.write_new(turns)
 
 
-class _Continue:
-    """The manager as `drive()` sees it, whose first answer is what the live part left over
-    (the review's first actions), so the review carries on from where the demonstration ended."""
-
-    def __init__(self, manager, pending: list) -> None:
-        self._manager = manager
-        self._pending: list | None = list(pending)
-
-    def handle(self, event):
-        if self._pending is not None:
-            pending, self._pending = self._pending, None
-            return pending
-        return self._manager.handle(event)
-
-    @property
-    def turns(self):
-        return self._manager.turns
-
-
 def reply_time(reply) -> float | None:
     """A reply's time in the recording (`"at"`), or None for a review answer."""
     at = getattr(reply, "at", None)
@@ -103,11 +84,14 @@ def rehearse(
     log_path: Path | None = None,
     recognizer=None,
     manager=None,
+    review_replies: Callable[[Any], list] | None = None,
 ) -> Rehearsal:
     """Rehearse live teaching on `source` (opened or not) into `session`, answered by `replies`
     (`Reply`s of the script format, with an optional `at`); the task model goes to `output`.
 
-    `show(speaker, text)` sees every line of the conversation as it is said. The result's
+    `show(speaker, text)` sees every line of the conversation as it is said.
+    `review_replies(session)`, when given, adds replies made once the demonstration is over
+    (a scripted user who reads the steps on screen before answering). The result's
     `code` is the script's exit code (0: the task model was written; 3: the replies ran out,
     the session saved and resumable with `ites review`)."""
     from ites_agent.dialogue.jobs import run_job
@@ -144,9 +128,11 @@ def rehearse(
         spent = set(result.spent)
         answers.replies = [r for i, r in enumerate(replies) if i not in spent]
         pending = result.pending
-    review = drive(_Continue(manager, pending), answers,
+    if review_replies is not None:
+        answers.replies = answers.replies + list(review_replies(session))
+    review = drive(manager, answers,
                    lambda action: run_job(action, session, settings),
-                   after_each=echo)
+                   after_each=echo, actions=pending)
     echo()
     session.save()
     session.log("rehearsal_ended", code=review.code, unanswered=review.unanswered,
