@@ -54,16 +54,22 @@ class SegmentTable(DataTable):
         of the table, so one changed cell paints all rows again, which was most of the time
         from an answer to the next question on screen. Here the row's data is replaced and
         only its own cached renders are dropped (the line cache, cheap to rebuild from the
-        cached rows, is dropped whole). Relies on DataTable's caches as of Textual 8.2.
+        cached rows, is dropped whole). Relies on DataTable's caches as of Textual 8.2
+        (tests/test_tui_view.py reads the painted rows back, so a change there shows).
         """
         row_key = RowKey(key)
+        index = self.get_row_index(key)
         for column, cell in zip(self.columns, cells, strict=True):
             self._data[row_key][column] = cell
         for cache in (self._cell_render_cache, self._row_render_cache):
             for cached in [k for k in cache.keys() if k[0] == row_key]:
                 cache.discard(cached)
+        # the formatted cells of the row, cached by (update count, row index): left there,
+        # the row kept painting its old state and task (issue 20)
+        for cached in [k for k in self._row_renderable_cache.keys() if k[1] == index]:
+            self._row_renderable_cache.discard(cached)
         self._line_cache.clear()
-        self.refresh_row(self.get_row_index(key))
+        self.refresh_row(index)
 
     @staticmethod
     def _cells(row: SegmentRow) -> tuple[Text, ...]:

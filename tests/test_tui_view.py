@@ -1,0 +1,154 @@
+"""The screen tells the truth: a scripted sequence of keys and replies on the review screen,
+and after each event every table cell (as stored and as painted), the frame preview and the
+"now" line are checked against what the session and the dialogue hold.
+
+The expected values are worked out here from the session's records and the manager's open
+question, not through the app's own view code, so a row, a preview or a question line that
+stays behind (the defects of issue 20) fails the check of the event that left it behind.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from dialogue_support import RealRecognitionExecutor, make_session, make_video
+from textual.widgets import OptionList
+
+from ites_agent.session import SegmentRecord
+from ites_agent.tui.app import ItesApp
+from ites_agent.tui.screens.help_screen import HelpScreen
+from ites_agent.tui.screens.review_screen import ReviewScreen
+from ites_agent.tui.screens.task_picker_modal import TaskPickerModal
+from ites_agent.tui.widgets.frame_preview import FramePreview
+from ites_agent.tui.widgets.now_line import NowLine
+from ites_agent.tui.widgets.segment_table import SegmentTable
+
+PROPOSAL = {"ignore": "ignore?", "merge_next": "merge?", "merge_previous": "merge?",
+            "split": "split?"}
+
+
+@pytest.fixture(scope="module")
+def video(tmp_path_factory) -> Path:
+    return make_video(tmp_path_factory.mktemp("video") / "demo.avi", n_frames=210)
+
+
+def expected_cells(seg: SegmentRecord) -> list[str]:
+    """What the row of `seg` must say, from the record itself."""
+    if seg.state == "merged":
+        state = f"→{seg.merged_into}"
+    elif seg.state == "kept" and seg.proposal:
+        state = PROPOSAL[seg.proposal]
+    else:
+        state = seg.state
+    task = seg.task or ("?" if seg.state == "kept" else "")
+    if seg.task_from_user:
+        task += "*"
+    text = " ".join((seg.transcript or "").split()) or "(no speech)"
+    return [str(seg.index), f"{seg.start_s:5.1f}-{seg.end_s:5.1f}", text, task, state]
+
+
+def painted(widget, y: int) -> str:
+    """The text of line `y` as the widget paints it now."""
+    return widget.render_line(y).text
+
+
+async def check_screen(app: ItesApp, pilot) -> None:
+    """Every cell, the preview and the now line equal the session and the dialogue."""
+    await app.workers.wait_for_complete()
+    await pilot.pause()
+    screen = next(s for s in app.screen_stack if isinstance(s, ReviewScreen))
+    table = screen.query_one(SegmentTable)
+    segments = app.session.state.segments
+    assert [k.value for k in table.rows] == [str(s.index) for s in segments]
+    for row, seg in enumerate(segments):
+        cells = expected_cells(seg)
+        assert [c.plain for c in table.get_row(str(seg.index))] == cells, seg.index
+        line = painted(table, table.header_height + row - table.scroll_offset.y)
+        for cell in (cells[0], cells[3], cells[4]):  # short cells are painted whole
+            assert cell in line, (seg.index, cell, line)
+    # the preview: the highlighted row's first and last frames
+    n = table.selected_segment()
+    seg = app.session.segment(n)
+    preview = screen.query_one(FramePreview)
+    assert [c for c, _ in preview._images] == [f"{n}: first, frame {seg.start_frame}",
+                                               f"{n}: last, frame {seg.end_frame}"]
+    assert preview._images[0][1] is app.thumbnail(seg.start_frame) is not None
+    assert preview._images[1][1] is app.thumbnail(seg.end_frame) is not None
+    assert f"{n}: first, frame {seg.start_frame}" in "".join(
+        painted(preview, y) for y in range(preview.size.height))
+    # the now line: the open question (question first if it must be cut), painted line by line
+    now = screen.query_one(NowLine)
+    q = app.manager.question
+    expected = q.text if q is not None else app.manager.turns[-1].text
+    shown = " ".join(now.shown)
+    if shown.endswith("…"):
+        asking = [s for s in expected.split("? ") if s][0].split(". ")[-1]
+        assert shown.startswith(asking.split(":")[0]), (shown, expected)
+    else:
+        assert " ".join(shown.split()) == " ".join(expected.split())
+    assert [painted(now, y).strip() for y in range(len(now.shown))] == now.shown
+    assert painted(now, len(now.shown)).strip() == ""  # no line left of an older text
+    if q is not None:
+        assert "?" in shown  # the question itself is on screen
+    # the conversation panel holds the agent's last answer
+    said = screen.query_one("#said")
+    assert said.shown == len(app.manager.turns)
+
+
+@pytest.mark.parametrize("size", [(80, 24), (120, 40)])
+async def test_every_cell_preview_and_now_line_follow_the_session(tmp_path, video, size):
+    session = make_session(tmp_path / "session", video=video)
+    app = ItesApp(session=session, output=tmp_path / "out.json", start_view="review",
+                  executor=RealRecognitionExecutor(session), cursor_blink=False, warm=False)
+    async with app.run_test(size=size) as pilot:
+        await check_screen(app, pilot)
+        table = app.screen.query_one(SegmentTable)
+
+        async def key(*keys: str) -> None:
+            await pilot.press(*keys)
+            await check_screen(app, pilot)
+
+        await key("y")  # ignore 1 -> the merge question about 3 and 4
+        assert app.manager.question.kind == "merge"
+        await key("down")  # the preview follows the cursor
+        await key("down")
+        await key("n")  # keep 3 as it is -> segment 7
+        await key("y")  # ignore 7 -> tasks recognized, a question about a task
+        assert app.session.segment(2).task == "GRASP"
+        assert app.manager.question.kind == "task_none"  # "spam." sounds like talk
+        await key("y")
+        assert app.manager.question.kind == "save"
+        table.move_cursor(row=1)
+        await key("i")  # leave out the grasp: a sequence warning follows
+        assert app.manager.question.kind == "warning", app.manager.question
+        table.move_cursor(row=2)
+        await key("t")  # under the warning: the task of segment 3 from the picker
+        assert isinstance(app.screen, TaskPickerModal)
+        picker = app.screen.query_one(OptionList)
+        ids = [picker.get_option_at_index(i).id for i in range(picker.option_count)]
+        picker.highlighted = ids.index("PTG12")
+        await key("enter")
+        assert app.session.segment(3).task == "PTG12" and app.session.segment(3).task_from_user
+        table.move_cursor(row=3)
+        await key("p")  # merge 4 into 3 under the warning
+        assert app.session.segment(4).state == "merged"
+        table.move_cursor(row=4)
+        await key("e")  # a transcript edit: the task is recognized again, never "?"
+        edit = app.screen.query_one("#edit")
+        edit.value = ""
+        await key(*"put down the spam", "enter")
+        assert app.session.segment(5).transcript == "Put down the spam."
+        assert app.session.segment(5).task not in (None, "UNKNOWN")
+        while app.manager.question.kind != "warning":
+            await key("y")
+        await key("n")  # "no" at a warning: what to change, not the same warning
+        assert app.manager.question.kind == "what_change"
+        await key("u")
+        assert app.manager.question.kind == "warning"
+        await key("h")
+        assert isinstance(app.screen, HelpScreen)
+        await key("escape")
+        assert isinstance(app.screen, ReviewScreen)
+        await key("a", *"keep segment 2", "enter")
+        assert app.session.segment(2).state == "kept"
