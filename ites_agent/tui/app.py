@@ -325,8 +325,16 @@ class ItesApp(App):
         """Hand one event to the manager and carry out what it answers."""
         if self.manager is None:
             return
-        with self._manager_lock:  # the live driver's thread talks to the manager too
-            actions = self.manager.handle(event)
+        try:
+            with self._manager_lock:  # the live driver's thread talks to the manager too
+                actions = self.manager.handle(event)
+        except ItesError as exc:  # a save failed (disk full, read-only): one line, not a crash
+            self.status = f"not saved: {exc}"
+            self.notify(str(exc), severity="error", timeout=30)
+            self.sync_screen()
+            return
+        if self.status.startswith("not saved"):  # saved again: the note is no longer true
+            self.status = ""
         self.perform(actions)
 
     # -- live teaching -----------------------------------------------------------------------
