@@ -543,7 +543,7 @@ class DialogueManager:
         if self.phase == "live":
             # while teaching live, what is said is the next step's instruction, unless it is
             # one of the few commands that make sense mid-demonstration
-            if cmd.intent in ("UNDO", "REDO", "HELP"):
+            if cmd.intent in ("UNDO", "REDO", "HELP", "REPEAT"):
                 return self._checked(cmd, event, sure)
             return self._live_instruction(event)
         if cmd.intent == "UNKNOWN" and cmd.segment is not None and _KEEP.search(text.lower()):
@@ -739,7 +739,7 @@ class DialogueManager:
             if q is None:
                 return self._reask()
             return self._answer(q, intent == "CONFIRM")
-        if intent in ("IGNORE", "KEEP", "MERGE", "CORRECT"):
+        if intent in ("IGNORE", "KEEP", "MERGE", "CORRECT", "SPLIT"):
             return self._edit(cmd)
         if cmd.task and (cmd.segment or (q and q.segment)):
             return self._edit(Command("CORRECT", cmd.segment, task=cmd.task, text=cmd.text))
@@ -827,7 +827,8 @@ class DialogueManager:
         n = self._target(cmd)
         if n is None:
             example = {"IGNORE": "ignore segment 2", "KEEP": "keep segment 2",
-                       "MERGE": "merge 2 and 3"}.get(cmd.intent, "segment 3 says close the fridge")
+                       "MERGE": "merge 2 and 3", "SPLIT": "split segment 3",
+                       }.get(cmd.intent, "segment 3 says close the fridge")
             return [self._say("need_segment", example=example), *self._reask()]
         before = len(self.session.state.decisions)
         out: list[Action] = []
@@ -854,9 +855,13 @@ class DialogueManager:
                 editing.merge(self.session, a, b)
                 text = self.session.segment(a).transcript or ""
                 out.append(self._say("done_merge", a=a, b=b, text=_end(text)))
+            elif cmd.intent == "SPLIT":  # "split 3": cut it at the second stop it proposes
+                self._mark(f"splitting segment {n}")
+                second = editing.split(self.session, n)
+                out.append(self._say("done_split", n=n, m=second))
             else:  # CORRECT: a new transcript, a task, or both
-                if not cmd.new_text and not cmd.task:
-                    return [self._say("not_understood", text=_end(cmd.text)), *self._reask()]
+                if not cmd.new_text and not cmd.task:  # "correct 2": which change, then?
+                    return [self._say("need_correction", n=n), *self._reask()]
                 self._mark(f"the change to segment {n}")
                 if cmd.new_text:
                     text = sentence(cmd.new_text)

@@ -633,6 +633,21 @@ def unknown(g: Gen):
     # bare instructions: a step said with no correction frame is no reply to a question
     for _ in range(45):
         yield g.punct(g.instruction()), "UNKNOWN", {}, "plain"
+    # undecided: two answers at once is no answer (the dialogue asks again)
+    short = {"yes": "CONFIRM", "no": "REJECT", "merge": "MERGE", "ignore": "IGNORE",
+             "keep it": "KEEP", "split it": "SPLIT", "redo": "REDO", "undo": "UNDO",
+             "save": "SAVE", "skip it": "IGNORE", "join them": "MERGE", "right": "CONFIRM",
+             "wrong": "REJECT"}
+    for _ in range(30):
+        a, b = g.pick(short), g.pick(short)
+        if short[a] == short[b]:
+            continue
+        yield g.pick([f"{a} or {b}", f"{a} or {b} i'm not sure", f"either {a} or {b}",
+                      f"i can't decide, {a} or {b}", f"{a} or {b}, i don't know"]), \
+            "UNKNOWN", {}, "undecided"
+    for text in ["not sure", "i'm not sure", "i don't know", "hard to say", "no idea",
+                 "could be", "who knows", "i can't decide", "let me think about it"]:
+        yield text, "UNKNOWN", {}, "undecided"
     nouns = ["apple", "window", "river", "pencil", "cloud", "guitar", "carpet", "lemon",
              "tiger", "bucket", "piano", "rocket", "blanket", "mirror", "garden", "ticket",
              "orange", "yellow", "quickly", "maybe", "always", "purple", "sandwich", "engine"]
