@@ -12,10 +12,13 @@ vectors), `labanotation` (an object mapping the four arm segments `left_upper`, 
 
 from __future__ import annotations
 
+import functools
 import json
+import math
 from pathlib import Path
 from typing import Any
 
+import jsonschema
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from ites_agent.catalogue import (  # the catalogue's names, re-exported for the contract's users
@@ -121,7 +124,8 @@ class SkillParameter(BaseModel):
 
 
 def _is_number(x: Any) -> bool:
-    return isinstance(x, (int, float)) and not isinstance(x, bool)
+    """A finite int or float: NaN and infinities are not JSON (a daemon's NaN must be null)."""
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def _is_vector(x: Any) -> bool:
@@ -205,12 +209,19 @@ class TaskModel(BaseModel):
 
     def dumps(self) -> str:
         """The JSON text, deterministic (2-space indent, UTF-8, trailing newline)."""
-        return json.dumps(self.to_json(), indent=2, ensure_ascii=False) + "\n"
+        try:
+            return json.dumps(self.to_json(), indent=2, ensure_ascii=False,
+                              allow_nan=False) + "\n"
+        except ValueError:
+            raise TaskModelError("task model: a value is not a finite number (NaN or "
+                                 "infinity), which JSON cannot hold") from None
 
     def write(self, path: str | Path) -> Path:
         """Write atomically (a reader never sees half a file)."""
         self.validate_model()
-        return atomic_write_text(Path(path), self.dumps())
+        text = self.dumps()
+        _check_schema(json.loads(text))
+        return atomic_write_text(Path(path), text)
 
     def validate_model(self) -> None:
         """Raise TaskModelError naming the task and field when anything breaks the contract."""
@@ -366,6 +377,31 @@ def _value_schema(kind: str) -> dict[str, Any]:
         "object": {},
     }
     return schemas[kind]
+
+
+@functools.lru_cache(maxsize=1)
+def _schema_validator() -> jsonschema.Draft202012Validator:
+    return jsonschema.Draft202012Validator(json_schema())
+
+
+def _check_schema(data: dict[str, Any]) -> None:
+    """TaskModelError naming the task and field where `data` breaks the schema.
+
+    Why at write time as well as `validate_model`: the schema is the contract a robot-side
+    decoder reads by, and it says more than the value types (the coordinate systems, the
+    sources, frame numbers); a file that breaks it must never be written.
+    """
+    error = next(iter(_schema_validator().iter_errors(data)), None)
+    if error is None:
+        return
+    where = list(error.absolute_path)
+    if len(where) >= 2 and where[0] == "task_models" and isinstance(where[1], int):
+        task = data["task_models"][where[1]]
+        field = ".".join(str(p) for p in where[2:]) or "_task"
+        raise TaskModelError(f"task {where[1] + 1} ({task.get('_task')}): {field}: "
+                             f"{error.message[:120]}")
+    raise TaskModelError(f"task model: {'.'.join(map(str, where)) or 'top'}: "
+                         f"{error.message[:120]}")
 
 
 def json_schema() -> dict[str, Any]:
