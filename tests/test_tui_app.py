@@ -326,3 +326,34 @@ async def test_live_teaching_events_reach_the_teach_screen(tmp_path, video):
         await pilot.press(*"that's all", "enter")
         await settle(pilot)
         assert isinstance(app.screen, ReviewScreen)
+
+
+@pytest.mark.parametrize("size", [(80, 24)])
+def test_snapshot_help(snap_compare, tmp_path, video, size):
+    """h shows the help over the review: what to say, how to answer, the screen's keys."""
+
+    async def ready(pilot):
+        await settle(pilot)
+        await pilot.press("h")
+        await settle(pilot)
+        assert isinstance(pilot.app.screen, HelpScreen)
+
+    assert snap_compare(make_app(tmp_path, video), terminal_size=size, run_before=ready)
+
+
+@pytest.mark.parametrize("size", [(80, 24)])
+def test_snapshot_conversation(snap_compare, tmp_path, video, size):
+    """After an edit the agent's answer ("Segment 2 is left out.") stays readable in the
+    conversation beside the preview while the next question is on top."""
+
+    async def ready(pilot):
+        await settle(pilot)
+        await pilot.press("y")
+        table = pilot.app.screen.query_one("#segments", DataTable)
+        table.move_cursor(row=1)
+        await pilot.press("i")
+        await settle(pilot)
+        said = pilot.app.screen.query_one("#said")
+        assert "Segment 2 is left out." in str(said.query_one("#conversation-text").content)
+
+    assert snap_compare(make_app(tmp_path, video), terminal_size=size, run_before=ready)

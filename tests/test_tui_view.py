@@ -152,3 +152,127 @@ async def test_every_cell_preview_and_now_line_follow_the_session(tmp_path, vide
         assert isinstance(app.screen, ReviewScreen)
         await key("a", *"keep segment 2", "enter")
         assert app.session.segment(2).state == "kept"
+
+
+# -- the pieces the screens show, one by one ----------------------------------------------------
+
+
+def test_a_long_question_is_shown_question_first_and_cut_with_an_ellipsis():
+    from ites_agent.tui.view import question_first
+    from ites_agent.tui.widgets.now_line import fit_lines
+
+    q = ("That makes 6 steps: 1, Move your hand here, bringing; 2, Grasp the juice, grasping; "
+         "3, Pick up the juice, picking; 4, Bring the juice, bringing; 5, Release the juice, "
+         "releasing; 6, We'll be at hand here, bringing. Shall I write the task model?")
+    assert question_first(q).startswith("Shall I write the task model? That makes 6 steps")
+    lines = fit_lines(q, 78, asking=True)
+    assert len(lines) == 3 and lines[0].startswith("Shall I write the task model?")
+    assert lines[-1].endswith("…") and all(len(line) <= 78 for line in lines)
+    short = 'Segments 3 and 4 sound like one step: "Pick up the spam." Shall I join them?'
+    assert fit_lines(short, 78, asking=True) == [short]  # as said when it fits
+    which = ("Which task is segment 8 then? For example grasping, picking up, bringing or "
+             "placing. Say yes to leave it as it is.")
+    assert question_first(which) == which
+
+
+async def test_a_new_text_of_the_same_line_count_replaces_every_line(tmp_path, video):
+    session = make_session(tmp_path / "session", video=video)
+    app = ItesApp(session=session, start_view="review", cursor_blink=False, warm=False,
+                  executor=RealRecognitionExecutor(session))
+    async with app.run_test(size=(80, 24)) as pilot:
+        await pilot.pause()
+        now = app.screen.query_one(NowLine)
+        first = ("Which task is segment 8 then? For example grasping, picking up, bringing or "
+                 "placing. Say yes to leave it as it is.")
+        second = ("Segment 3, \"Pick up the spam\", sounds like picking, but I am not sure. Is "
+                  "that right? Say no to pick another.")
+        for text in (first, second):
+            now.show(text, asking=True)
+            await pilot.pause()
+            painted_lines = [now.render_line(y).text.strip() for y in range(len(now.shown))]
+            assert len(now.shown) == 2 and painted_lines == now.shown
+            assert " ".join(painted_lines) == text
+
+
+def test_paths_keep_their_leading_slash_and_fit():
+    from ites_agent.tui.formatting import short_path
+
+    assert short_path("/tmp/out.json") == "/tmp/out.json"
+    long = "/root/.local/share/ites/sessions/throw-20261217-084041/taskmodel.json"
+    assert short_path(long) == "…/sessions/throw-20261217-084041/taskmodel.json"
+    assert short_path("rel/a.json") == "rel/a.json"
+
+
+def test_a_copied_session_names_its_own_task_model(tmp_path):
+    import shutil
+
+    from ites_agent.session import Session
+    from ites_agent.tui.view import taskmodel_path
+
+    original = make_session(tmp_path / "original")
+    (original.root / "taskmodel.json").write_text("{}")
+    original.state.taskmodel_file = str((original.root / "taskmodel.json").resolve())
+    original.save()
+    shutil.copytree(original.root, tmp_path / "copy")
+    copy = Session.open(tmp_path / "copy")
+    assert taskmodel_path(copy) == (tmp_path / "copy").resolve() / "taskmodel.json"
+    assert taskmodel_path(Session.open(original.root)) == original.root.resolve() / "taskmodel.json"
+    elsewhere = tmp_path / "models" / "m.json"  # an -o outside any session is that file
+    copy.state.taskmodel_file = str(elsewhere)
+    assert taskmodel_path(copy) == elsewhere
+
+
+def test_parameter_values_read_as_words():
+    from ites_agent.tui.screens.task_screen import value_text
+
+    laban = {"left_upper": None, "left_lower": None, "right_upper": "forward-low",
+             "right_lower": "right-forward-middle"}
+    assert value_text(laban) == ("left upper -, left lower -, right upper forward-low, "
+                                 "right lower right-forward-middle")
+    assert value_text(None) == "-" and value_text(0.123456) == "0.123"
+    assert value_text([[0.0, 1.0, 2.0]] * 4) == "4 points"
+
+
+def test_native_log_lines_go_to_the_file_while_the_block_runs(tmp_path):
+    """What C++ code writes to fd 2 lands in the log; Python's stderr still reaches the
+    terminal (here: the original fd 2, a file standing in for it)."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import os, sys\n"
+        "from ites_agent.native_logs import native_logs_to\n"
+        f"with native_logs_to({str(tmp_path / 'native.log')!r}):\n"
+        "    os.write(2, b'W0000 00:00:1.0 1 x.cc:1] noise\\n')\n"
+        "    sys.__stderr__.write('drawn on the terminal\\n'); sys.__stderr__.flush()\n"
+        "os.write(2, b'after the block\\n')\n"
+    )
+    with open(tmp_path / "terminal", "w") as terminal:
+        subprocess.run([sys.executable, "-c", code], stderr=terminal, check=True, timeout=60,
+                       env={**os.environ, "PYTHONPATH": str(Path(__file__).parent.parent)})
+    assert (tmp_path / "native.log").read_text() == "W0000 00:00:1.0 1 x.cc:1] noise\n"
+    assert (tmp_path / "terminal").read_text() == "drawn on the terminal\nafter the block\n"
+
+
+async def test_the_footer_shows_the_keys_of_the_screen_in_front(tmp_path, video):
+    from ites_agent.tui.widgets.key_bar import KeyBar
+
+    session = make_session(tmp_path / "session", video=video)
+    app = ItesApp(session=session, start_view="review", cursor_blink=False, warm=False,
+                  executor=RealRecognitionExecutor(session))
+    async with app.run_test(size=(80, 24)) as pilot:
+        await app.workers.wait_for_complete()
+        await pilot.pause()
+        for key, has, lacks in (("ctrl+o", "^r", "y"), ("ctrl+r", "y", None),
+                                ("ctrl+t", "s", "y"), ("escape", "y", None)):
+            await pilot.press(key)
+            await pilot.pause()
+            await pilot.resize_terminal(100, 30)
+            await pilot.pause()
+            bar = app.screen.query_one(KeyBar)
+            shown = [k for k, _ in bar._shown]
+            assert has in shown and (lacks is None or lacks not in shown), (key, shown)
+            footer = " ".join(bar.render_line(y).text for y in range(bar.size.height))
+            assert all(f"{k} {d}" in footer for k, d in bar._shown), (key, footer)
+            await pilot.resize_terminal(80, 24)

@@ -29,9 +29,12 @@ def help_text(said: str, keys: list[tuple[str, str]]) -> Text:
     out.append(HOW + "\n\n")
     out.append("Keys on this screen\n", style="bold")
     width = max((len(k) for k, _ in keys), default=1)
-    for key, desc in keys:
-        out.append(f"  {key.ljust(width)}  ", style="bold cyan")
-        out.append(desc + "\n")
+    cell = width + 2 + max((len(d) for _, d in keys), default=1) + 3
+    for i, (key, desc) in enumerate(keys):  # three to a line: all keys fit 80x24
+        out.append(f"  {key.ljust(width)} ", style="bold cyan")
+        out.append(desc.ljust(cell - width - 3) if i % 3 < 2 else desc + "\n")
+    if len(keys) % 3:
+        out.append("\n")
     return out
 
 
