@@ -110,3 +110,11 @@ def test_broken_recordings_are_retried_then_reported_per_file(files):
     assert [(r["status"], r["task"], r["error"]) for r in table] == [
         ("failed", None, r.error) for r in report.results]
     assert not list(out.rglob(".*.tmp"))
+
+
+def test_a_copy_with_the_same_name_and_content_is_encoded_once(files):
+    (files / "c").mkdir()
+    (files / "c" / "one.webm").write_bytes((files / "a" / "one.webm").read_bytes())
+    jobs = make_jobs(expand_inputs([str(files / "a" / "one.webm"), str(files / "c")]),
+                     files / "out", load_settings())
+    assert [Path(j.video).parent.name for j in jobs] == ["a"]

@@ -113,9 +113,13 @@ class JobResult:
 
 
 def make_jobs(recordings: list[Recording], out: Path, settings: Settings) -> list[Job]:
-    """One job per recording, keyed on its content, its reply script and the settings."""
+    """One job per recording, keyed on its content, its reply script and the settings.
+
+    Two recordings with the same name and content (a copy in another folder) would share a
+    folder: the copy is left out, since its task model is the first one's."""
     fingerprint = settings_fingerprint(settings)
-    jobs = []
+    jobs: list[Job] = []
+    folders: set[Path] = set()
     for rec in recordings:
         digest = hashlib.sha256()
         digest.update(file_sha256(rec.video).encode())
@@ -123,6 +127,10 @@ def make_jobs(recordings: list[Recording], out: Path, settings: Settings) -> lis
         digest.update(fingerprint.encode())
         key = digest.hexdigest()
         folder = out / RECORDINGS_DIR / f"{rec.video.stem}-{key[:12]}"
+        if folder in folders:
+            log.warning("%s: the same recording as one given before; encoded once", rec.video)
+            continue
+        folders.add(folder)
         jobs.append(Job(video=str(rec.video), replies=str(rec.replies) if rec.replies else None,
                         key=key, folder=str(folder)))
     return jobs
