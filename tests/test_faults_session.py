@@ -224,3 +224,19 @@ def test_json_of_the_session_is_always_whole(tmp_path):
         editing.ignore(s, i)
         json.loads((tmp_path / "s" / SESSION_FILE).read_text())
     assert not list((tmp_path / "s").glob(".*.tmp"))
+
+
+def test_a_clip_written_on_a_full_disk_keeps_the_old_one(tmp_path, monkeypatch):
+    clip = media.write_wav(tmp_path / "audio" / "segment_01.wav", np.full(1600, 0.1, np.float32),
+                           16000)
+    before = clip.read_bytes()
+
+    def full(fd, data):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(os, "write", full)
+    with pytest.raises(StorageError, match=r"segment_01\.wav: cannot be written \(No space"):
+        media.write_wav(clip, np.zeros(3200, np.float32), 16000)
+    monkeypatch.undo()
+    assert clip.read_bytes() == before and len(media.read_audio(clip)) == 1600
+    assert [p.name for p in clip.parent.iterdir()] == ["segment_01.wav"]
