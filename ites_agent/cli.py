@@ -15,8 +15,7 @@ from pathlib import Path
 from typing import Annotated, Optional
 
 import typer
-# typer 0.29 carries its own copy of Click; its exceptions (usage errors) live there
-from typer._click import exceptions as click
+from typer._click import exceptions as click  # typer 0.29's own copy of Click's errors
 
 from ites_agent import __version__
 from ites_agent.errors import ItesError, NotBuiltYet

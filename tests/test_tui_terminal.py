@@ -79,9 +79,9 @@ class Tmux:
         return self._tmux("display", "-p", "-t", self.name,
                           "#{alternate_on} #{mouse_any_flag} #{cursor_flag}").strip()
 
-    def quit_and_check(self) -> str:
-        """ctrl+q, the process ends by itself, and the terminal is as it was."""
-        self.send("C-q")
+    def quit_and_check(self, key: str = "C-q") -> str:
+        """ctrl+q (or `key`), the process ends by itself, and the terminal is as it was."""
+        self.send(key)
         screen = self.wait_for(DONE, timeout=60)
         assert f"{DONE} 0" in screen, screen
         assert self.flags() == "0 0 1", f"terminal left as {self.flags()}:\n{screen}"
@@ -158,7 +158,7 @@ def test_teach_session_dir(tmp_path, video, size):
         assert "merge 2 and 3" in screen
         term.send("Escape")
         term.wait_until(lambda s: "escape closes" not in s, "the help closed", 20)
-        term.quit_and_check()
+        term.quit_and_check("C-c")  # ctrl+c ends the app the same way
     finally:
         term.close()
     assert Session.open(session.root).segment(1).proposal is None
@@ -206,9 +206,8 @@ def test_live_rehearsal_from_a_recording(tmp_path, demos_dir, size):
                                  "the live prompt", timeout=120)
         term.type("that's all")
         term.send("Enter")
-        screen = term.wait_until(lambda s: "?" in now_line(s) and "first step" not in
-                                 now_line(s) and "segments" in s, "the review's question",
-                                 timeout=240)
+        term.wait_until(lambda s: "?" in now_line(s) and "first step" not in now_line(s)
+                        and "segments" in s, "the review's question", timeout=240)
         term.quit_and_check()
     finally:
         term.close()

@@ -25,7 +25,6 @@ from ites_agent.tui.widgets.key_bar import KeyBar
 from ites_agent.tui.widgets.now_line import NowLine
 from ites_agent.tui.widgets.segment_table import SegmentTable
 
-
 REPLY_HINT = "press a to type an answer"
 """The answer line's placeholder (after what the app does about the question)."""
 

@@ -19,7 +19,6 @@ from ites_agent.tui.widgets.key_bar import KeyBar
 from ites_agent.tui.widgets.motion_meter import MotionMeter
 from ites_agent.tui.widgets.now_line import NowLine
 
-
 REPLY_HINT = "type your answer, enter sends"
 """The answer line's placeholder (after what the app does about the question)."""
 
