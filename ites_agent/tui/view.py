@@ -18,14 +18,21 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import Protocol
 
-from ites_agent.dialogue.manager import Turn
+from ites_agent.dialogue.manager import DialogueManager, Turn
 from ites_agent.session import SESSION_FILE, SegmentRecord, Session
 from ites_agent.taskmodel import TaskModel
 
-if TYPE_CHECKING:
-    from ites_agent.tui.app import ItesApp
+
+class ViewSource(Protocol):
+    """What the view is derived from (the app provides it; the view never imports the app)."""
+
+    session: Session | None
+    manager: DialogueManager | None
+    video: Path | None
+    status: str
+    progress: tuple[str, int, int] | None
 
 _PROPOSAL_WORD = {"ignore": "ignore?", "merge_next": "merge?", "merge_previous": "merge?",
                   "split": "split?"}
@@ -136,7 +143,7 @@ def task_numbers(session: Session | None, model: TaskModel) -> list[int | None]:
             for t in model.tasks]
 
 
-def now_text(app: ItesApp) -> tuple[str, bool]:
+def now_text(app: ViewSource) -> tuple[str, bool]:
     """What the user should read now, and whether it is an open question: the question while
     one is open (a status such as "listening..." is then a note beside it), else the status,
     the job at work, or the last thing the agent said."""
@@ -156,7 +163,7 @@ def now_text(app: ItesApp) -> tuple[str, bool]:
     return (agent[-1].text if agent else ""), False
 
 
-def title_line(app: ItesApp) -> str:
+def title_line(app: ViewSource) -> str:
     """Session, video and segment count for the top line."""
     if app.session is None:
         return "ITES" + (f" · {app.video.name}" if app.video else "")
@@ -166,7 +173,7 @@ def title_line(app: ItesApp) -> str:
     return f"ITES · {video} · session {app.session.root.name} · {n} segments, {kept} kept"
 
 
-def build_view(app: ItesApp) -> AppView:
+def build_view(app: ViewSource) -> AppView:
     """The screens' content now, from the session, the dialogue and the app's status."""
     now, asking = now_text(app)
     note = app.status if asking else ""
