@@ -300,3 +300,86 @@ def test_labels_match_the_task_catalogue():
 def test_normalize_text_ignores_case_and_punctuation():
     assert normalize_text("Grasp, the SPAM!") == normalize_text("grasp the spam")
     assert re.fullmatch(r"[a-z0-9' ]*", normalize_text("Don’t—drop it…"))
+
+
+# ----------------------------------------------------------------------------- issue 19
+# The phrasings issue 19 found unrecognized, in sentences that are in neither the corpus nor the
+# held-out set: less common verbs, a typo, a hold beside the other hand's "while I", gripper
+# words, a placing without its verb.
+ISSUE_19_PHRASINGS = [
+    ("Heave the toolbox up off the bench.", "PTG11"),
+    ("Mince the chives.", "MTG1"),
+    ("Nudge the saucer toward the teapot.", "PTG12"),
+    ("Steady the jug.", "STG6"),
+    ("Keep the tin still while I prise the lid off.", "STG6"),
+    ("Close the gripper on the sponge.", "GRASP"),
+    ("Open the gripper and let the sponge go.", "RELEASE"),
+    ("grasp teh sponge", "GRASP"),
+    ("relaese the sponge", "RELEASE"),
+    ("Onto the plate with it.", "PTG13"),
+]
+
+
+@pytest.mark.parametrize(("text", "label"), ISSUE_19_PHRASINGS)
+def test_issue_19_phrasings(recognizer, text, label):
+    rec = recognizer.recognize(text)
+    assert rec.task == label, (text, rec.task, rec.confidence)
+
+
+def _heldout() -> list[dict]:
+    lines = (MODELS / "testset_heldout.jsonl").read_text(encoding="utf-8").splitlines()
+    return [json.loads(line) for line in lines if line.strip()]
+
+
+def _trigrams(text: str) -> set[str]:
+    padded = f" {normalize_text(text)} "
+    return {padded[i:i + 3] for i in range(len(padded) - 2)}
+
+
+def test_heldout_set_is_written_apart_from_the_corpus():
+    corpus = [_trigrams(t) for t, _ in load_corpus()]
+    rows = _heldout()
+    assert {r["style"] for r in rows} == {"plain", "hard"}
+    for label in CLASS_LABELS:
+        assert sum(r["task"] == label for r in rows) >= 8, label
+    near = []
+    for r in rows:
+        grams = _trigrams(r["text"])
+        closest = max(len(grams & g) / len(grams | g) for g in corpus)
+        if closest >= 0.8:  # the dedup rule of models/README.md
+            near.append((r["text"], round(closest, 2)))
+    assert not near, near
+
+
+def test_heldout_accuracy_counts_unknown_wrong(recognizer):
+    rows = _heldout()
+    got = [r.task for r in recognizer.recognize_many([r["text"] for r in rows])]
+    for style, aim in (("plain", 0.97), ("hard", 0.90)):
+        pairs = [(g, r["task"]) for g, r in zip(got, rows, strict=True) if r["style"] == style]
+        accuracy = np.mean([g == want for g, want in pairs])
+        assert accuracy >= aim, (style, accuracy)
+
+
+def test_character_ngrams_let_a_typo_land_near_its_word():
+    right, typo, other = (set(tasks.char_ngrams(t)) for t in ("grasp", "grapss", "release"))
+    assert len(right & typo) > len(right & other)
+    assert tasks.char_ngrams("Grasp!") == tasks.char_ngrams("grasp")
+
+
+def test_expected_calibration_error():
+    conf = np.array([0.9] * 10)
+    assert tasks.expected_calibration_error(conf, np.array([1] * 9 + [0])) == pytest.approx(0.0)
+    assert tasks.expected_calibration_error(conf, np.zeros(10)) == pytest.approx(0.9)
+
+
+def test_temperature_is_fitted_and_kept_in_the_file(tmp_path, recognizer):
+    assert recognizer.temperature != 1.0 and "calibration" in recognizer.meta
+    path = tmp_path / "copy.npz"
+    recognizer.save(path)
+    again = TaskRecognizer.load(path)
+    assert again.temperature == recognizer.temperature
+    assert again.char_vocabulary == recognizer.char_vocabulary
+    overconfident = np.array([[10.0, 0.0], [10.0, 0.0], [10.0, 0.0], [0.0, 10.0]])
+    assert tasks.fit_temperature(overconfident, ["a", "b", "a", "b"], ["a", "b"]) > 1.0
+    underconfident = np.array([[0.5, 0.0], [0.0, 0.5]])
+    assert tasks.fit_temperature(underconfident, ["a", "b"], ["a", "b"]) < 1.0
