@@ -88,9 +88,10 @@ def test_recorded_speech_gives_the_same_result_as_typing(tmp_path, wavs, setting
                        execute=RealRecognitionExecutor(typed_session))
     spoken_session = make_session(tmp_path / "spoken")
     replies = [Reply(wav=w) for w in wavs]
+    answers = Confirming(replies, settings, recognizers, yes=wavs[-1])
     said = run_script(spoken_session, replies, output=tmp_path / "spoken.json",
                       settings=settings, execute=RealRecognitionExecutor(spoken_session),
-                      answers=ScriptedAnswers(replies, settings, recognizers))
+                      answers=answers)
     assert typed.code == said.code == 0
     assert outcome(spoken_session) == outcome(typed_session)
     assert spoken_session.segment(1).state == "ignored"
@@ -98,8 +99,25 @@ def test_recorded_speech_gives_the_same_result_as_typing(tmp_path, wavs, setting
     assert (tmp_path / "spoken.json").read_text() == (tmp_path / "typed.json").read_text()
     heard = [line for line in read_dialogue_log(tmp_path / "spoken.dialogue.jsonl")
              if line["speaker"] == "user"]
-    assert [line["via"] for line in heard] == ["speech"] * len(SCRIPT)
+    assert [line["via"] for line in heard] == ["speech"] * (len(SCRIPT) + answers.confirmed)
     assert heard[0]["source"].endswith("reply_0.wav")
+    # a reply heard without certainty was read back and done only after the spoken yes
+    assert [line["confirmation"] for line in heard].count("confirmed") == answers.confirmed
+
+
+class Confirming(ScriptedAnswers):
+    """The scripted user, who answers a read-back ("Did you mean ...?") with a spoken yes."""
+
+    def __init__(self, replies, settings, hearing, yes: Path) -> None:
+        super().__init__(replies, settings, hearing)
+        self.yes = yes
+        self.confirmed = 0
+
+    def __call__(self, listen):
+        if listen.key in ("confirm_heard", "confirm_again"):
+            self.confirmed += 1
+            return self.transcribe(self.yes, listen)
+        return super().__call__(listen)
 
 
 def test_a_recorded_reply_is_cut_like_a_live_turn(speaker, settings):
@@ -150,7 +168,7 @@ def test_a_correction_no_grammar_holds_is_heard_in_one_short_pass(speaker, recog
                         lambda features: (windows.append(features.shape[-1]), encode(features))[1])
     event = recognizers.hear(spoken(speaker, "segment five says put down the spam"),
                              Listen("command", "Shall I leave segment 1 out?", "q", ("spam",)))
-    assert event.engine == "whisper" and free.purpose == "command"
+    assert event.engine.startswith("whisper") and free.purpose == "command"
     assert free.last.passes == 1 and windows == [int(WINDOW_S * 100)]
     intent = parse_intent(event.text)
     assert (intent.intent, intent.segment) == ("CORRECT", 5)

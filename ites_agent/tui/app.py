@@ -241,10 +241,13 @@ class ItesApp(App):
         """With voice on, listen after each question without a key (push-to-talk stays)."""
         self.voice_state = ""
         """What the voice loop does now: listening, reasking, waiting, heard, or nothing."""
+        self.hearing_status = ""
+        """The voice loop's state in words, for the now line ("listening...")."""
         self._voice: Any = None
         self._voice_error: str | None = None
         self._voice_jobs: queue.Queue[tuple[str, Any, int]] = queue.Queue()
         self._voice_running = False
+        self._voice_lock = threading.Lock()
         self._microphone: Any = None
         self._log = None
 
@@ -264,7 +267,12 @@ class ItesApp(App):
         self.call_after_refresh(_freeze_long_lived)
 
     def on_unmount(self) -> None:
-        """The app ends: what it froze may be garbage now (tests run many apps in a process)."""
+        """The app ends: a live demonstration stops (its thread would hold the process open
+        until the camera or the replay ends); what it froze may be garbage now (tests run
+        many apps in a process)."""
+        if self._teaching is not None:
+            self._teaching.finish()
+        self.close_voice()
         gc.unfreeze()
 
     @work(thread=True, exclusive=True, group="open")
@@ -351,15 +359,24 @@ class ItesApp(App):
                 self.live_source, self.session, manager=_SerialManager(self.manager,
                                                                       self._manager_lock),
                 speaker=speaker, settings=self.settings,
-                on_action=lambda action: self.call_from_thread(self._live_action, action),
-                on_event=lambda event: self.call_from_thread(self._live_event, event))
+                on_action=lambda action: self._from_live(self._live_action, action),
+                on_event=lambda event: self._from_live(self._live_event, event))
             result = self._teaching.run()
         except ItesError as exc:
             self.call_from_thread(self.notify, str(exc), severity="error", timeout=30)
             return
         finally:
             self._teaching = None
-        self.call_from_thread(self.perform, list(result.pending))
+        self._from_live(self.perform, list(result.pending))
+
+    def _from_live(self, method: Callable[[Any], None], arg: Any) -> None:
+        """Run `method(arg)` on the UI thread for the live driver's thread, unless the app
+        has ended meanwhile (then there is no screen left to show it on)."""
+        if self.is_running:
+            try:
+                self.call_from_thread(method, arg)
+            except RuntimeError:  # the app stopped between the check and the call
+                pass
 
     def _live_action(self, action: Action) -> None:
         """What the live driver carried out, shown here (it speaks and listens itself)."""
@@ -538,10 +555,26 @@ class ItesApp(App):
         self._voice_job(("listen", listen, -1))
 
     def _voice_job(self, job: tuple[str, Any, int]) -> None:
-        self._voice_jobs.put(job)
-        if not self._voice_running:
-            self._voice_running = True
-            self.voice_worker()
+        with self._voice_lock:
+            self._voice_jobs.put(job)
+            if not self._voice_running:
+                self._voice_running = True
+                self.voice_worker()
+
+    def _next_voice_job(self) -> tuple[str, Any, int] | None:
+        """The next voice job, or None (and the worker ends) when there is none."""
+        with self._voice_lock:
+            try:
+                return self._voice_jobs.get_nowait()
+            except queue.Empty:
+                self._voice_running = False
+                return None
+
+    def close_voice(self) -> None:
+        """Close the microphone the voice loop opened (the app ends)."""
+        if self._microphone is not None:
+            self._microphone.__exit__(None, None, None)
+            self._microphone = None
 
     def _voice_loop(self) -> Any:
         """The voice loop over the microphone (or `voice_source`), built on first use; None
@@ -583,24 +616,19 @@ class ItesApp(App):
 
     @work(thread=True, group="voice")
     def voice_worker(self) -> None:
-        """The voice jobs in order (say, listen), one at a time, until the app ends."""
+        """The voice jobs in order (say, listen), one at a time, while there are any."""
         worker = get_current_worker()
-        try:
-            while not worker.is_cancelled:
-                try:
-                    job = self._voice_jobs.get(timeout=0.2)
-                except queue.Empty:
-                    continue
-                try:
-                    self._voice_do(job, worker)
-                except ItesError as exc:
-                    self.speak_enabled = self.speak_enabled and job[0] != "say"
-                    self.post_message(Heard(None, f"voice: {exc}"))
-        finally:
+        while not worker.is_cancelled:
+            job = self._next_voice_job()
+            if job is None:
+                return
+            try:
+                self._voice_do(job, worker)
+            except ItesError as exc:
+                self.speak_enabled = self.speak_enabled and job[0] != "say"
+                self.post_message(Heard(None, f"voice: {exc}"))
+        with self._voice_lock:
             self._voice_running = False
-            if self._microphone is not None:
-                self._microphone.__exit__(None, None, None)
-                self._microphone = None
 
     def _voice_do(self, job: tuple[str, Any, int], worker: Any) -> None:
         kind, what, attempt = job
@@ -646,6 +674,7 @@ class ItesApp(App):
         self.status = {"listening": "listening...",
                        "waiting": "I did not hear an answer: press ctrl+g to talk, or type it",
                        }.get(message.state, "")
+        self.hearing_status = self.status
         self.sync_screen()
 
     def on_heard(self, message: Heard) -> None:

@@ -8,7 +8,8 @@ answer asked for) narrows it:
   and the task names (a few ms: each grammar is compiled once and kept);
 - whisper's n-best reply hypotheses (its beam search makes them anyway) are rescored: a
   hypothesis naming a segment that does not exist is all but ruled out, one the reply parser
-  cannot understand loses, a correction in the scene's words wins over one foreign to it.
+  cannot understand (or reads only with little confidence) loses, a correction in the scene's
+  words wins over one foreign to it.
 
 How sure (`UtteranceHeard.confidence`): whisper's confidence of the chosen hypothesis (its mean
 token probability, discounted by the no-speech probability), times the share of the n-best's
@@ -86,6 +87,7 @@ def rescore(alternatives: list[tuple[str, float]], expect: Expect,
             continue
         intent = parse(text)
         score = math.log(max(confidence, 1e-6))
+        score += math.log(max(float(getattr(intent, "confidence", 1.0) or 0.0), 1e-3))
         if expect.segments and any(not 1 <= n <= expect.segments for n in named_segments(intent)):
             score -= NO_SUCH_SEGMENT
         if getattr(intent, "intent", "UNKNOWN") == "UNKNOWN":

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -66,6 +67,15 @@ BACKCHANNELS = frozenset({"mhm", "mm", "hmm", "hm", "uh huh", "uh-huh", "ok", "o
 
 def _words(text: str) -> list[str]:
     return "".join(c if c.isalnum() or c in " '" else " " for c in text.lower()).split()
+
+
+def _on_stream(turn: Utterance | None, offset_s: float) -> Utterance | None:
+    """A turn with its times on the source's stream clock (the listener counts from its
+    reset)."""
+    if turn is None:
+        return None
+    return replace(turn, start_s=turn.start_s + offset_s, end_s=turn.end_s + offset_s,
+                   detected_s=turn.detected_s + offset_s)
 
 
 def is_echo(heard: str, said: str) -> bool:
@@ -144,7 +154,7 @@ class VoiceLoop:
 
     def listen(self, timeout_s: float | None = None,
                stop: Callable[[], bool] | None = None) -> Utterance | None:
-        """The user's next turn; None after `timeout_s` (`asr.listen_timeout_s`) of no speech,
+        """The user's next turn (times on the stream clock); None after `timeout_s` (`asr.listen_timeout_s`) of no speech,
         when the source has ended, or when `stop()` says the answer is no longer wanted (the
         user typed it) before anyone spoke."""
         timeout = self.settings.asr.listen_timeout_s if timeout_s is None else timeout_s
@@ -153,10 +163,10 @@ class VoiceLoop:
         while True:
             chunk = self._next_chunk()
             if chunk is None:
-                return self.listener.finish()
+                return _on_stream(self.listener.finish(), opened)
             turn = self.listener.feed(chunk)
             if turn is not None:
-                return turn
+                return _on_stream(turn, opened)
             if self.listener.started_s is None and (
                     self.time_s - opened >= timeout or (stop is not None and stop())):
                 return None

@@ -1,0 +1,165 @@
+"""The one voice loop: echo gating, barge-in (and what must not barge in), hearing in context,
+and a misheard WAV reply of a script read back instead of carried out.
+
+The room is a recording the loop reads while the agent speaks, as a microphone would be read:
+piper speech (deterministic) for the user, the agent's own synthesized voice where an echo is
+tested, seeded noise for the rest. The recognizers are the real ones.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from dialogue_support import RealRecognitionExecutor, make_session
+from speech_support import RATE, quiet_room, speaker, spoken
+
+from ites_agent import media
+from ites_agent.config import load_settings
+from ites_agent.dialogue.actions import Expect, Listen
+from ites_agent.drivers.script import Reply, read_dialogue_log, run_script
+from ites_agent.speech.audio import resample
+from ites_agent.voice.dispatch import Dispatcher, ignore
+from ites_agent.voice.events import BargedIn, NotABargeIn
+from ites_agent.voice.hearing import Hearing, rescore
+from ites_agent.voice.loop import VoiceLoop, is_echo
+from ites_agent.voice.sources import Recording
+
+pytestmark = pytest.mark.slow
+
+READBACK = ("Segment 2, 1.0 to 2.0 seconds: Grasp the spam. Segment 3, 2.0 to 3.0 seconds: "
+            "Pick up the spam. Segment 4, 3.0 to 4.0 seconds: Bring the spam to the shelf.")
+QUESTION = Listen("command", "Segment 1: no instruction was spoken. Shall I leave it out?",
+                  "q_ignore", ("spam",), Expect(7, ("yesno",), ("grasping",), ("spam",)))
+
+
+@pytest.fixture(scope="module")
+def settings():
+    s = load_settings()
+    s.asr.command_engine = "pocketsphinx"
+    return s
+
+
+@pytest.fixture(scope="module")
+def hearing(settings):
+    return Hearing(settings)
+
+
+def agent_voice(text: str) -> np.ndarray:
+    samples, rate = speaker().synthesize(text)
+    return resample(samples, rate)
+
+
+def room(length_s: float, *parts: tuple[float, np.ndarray]) -> np.ndarray:
+    """`length_s` of quiet room with each (start_s, audio) mixed in."""
+    x = quiet_room(length_s).copy()
+    for start, audio in parts:
+        a = int(start * RATE)
+        x[a:a + len(audio)] += audio[: len(x) - a]
+    return x
+
+
+def loop_over(samples, hearing, settings, events) -> VoiceLoop:
+    loop = VoiceLoop(Recording(samples), hearing, speaker=speaker(), settings=settings,
+                     on_event=events.append)
+    loop.context = QUESTION
+    return loop
+
+
+def test_the_agent_never_hears_its_own_voice(hearing, settings):
+    """Half-duplex: the agent's prompt comes back through the room, loud; the turn heard
+    after it is the user's, and the echo did not barge in."""
+    prompt = "Tell me the next step, then show it."
+    echo = 0.6 * agent_voice(prompt)
+    user = spoken("Grasp the cup.", before_s=0.0, after_s=1.0)
+    start = len(echo) / RATE + 0.8
+    events: list = []
+    loop = loop_over(room(start + 4.0, (0.0, echo), (start, user.samples)), hearing, settings,
+                     events)
+    assert loop.say(prompt) is None
+    assert not any(isinstance(e, BargedIn) for e in events)
+    turn = loop.listen()
+    assert turn is not None and turn.start_s >= start - 0.6  # the user's words, not the echo
+    assert hearing.hear(turn.samples, QUESTION).text.lower().startswith("grasp the cup")
+
+
+def test_a_spoken_command_cuts_a_long_read_back_short(hearing, settings):
+    duration = len(agent_voice(READBACK)) / RATE
+    command = spoken("ignore segment three", before_s=0.0, after_s=0.0).samples
+    events: list = []
+    loop = loop_over(room(duration + 3.0, (1.5, command)), hearing, settings, events)
+    heard = loop.say(READBACK)
+    assert heard is not None and "segment three" in heard.text.lower()
+    assert loop.time_s < duration - 1.0  # cut short, not read to the end
+    assert [type(e) for e in events if isinstance(e, (BargedIn, NotABargeIn))] == [BargedIn]
+
+
+@pytest.mark.parametrize("sound", ["okay", "mhm", "cough"])
+def test_a_backchannel_a_cough_or_noise_does_not_interrupt(hearing, settings, sound):
+    duration = len(agent_voice(READBACK)) / RATE
+    if sound == "cough":  # a burst of loud broadband noise, a third of a second
+        rng = np.random.default_rng(7)
+        burst = (rng.normal(0, 0.25, int(0.35 * RATE)) * np.hanning(int(0.35 * RATE)))
+        audio = burst.astype(np.float32)
+    else:
+        audio = spoken(sound, before_s=0.0, after_s=0.0).samples
+    events: list = []
+    loop = loop_over(room(duration + 3.0, (1.5, audio)), hearing, settings, events)
+    assert loop.say(READBACK) is None
+    assert loop.time_s >= duration  # read to the end
+    assert not any(isinstance(e, BargedIn) for e in events)
+
+
+def test_echo_and_backchannel_rules():
+    assert is_echo("Segment 2: grasp the spam.", READBACK)
+    assert not is_echo("ignore segment five", READBACK)
+
+
+def test_context_rules_out_a_segment_that_does_not_exist():
+    from ites_agent.language.intents import parse_intent
+
+    ranked = rescore([("Ignore segment nine.", 0.9), ("Ignore segment five.", 0.6)],
+                     Expect(segments=7), parse_intent)
+    assert ranked[0].text == "Ignore segment five."
+    drawer = rescore([("Segment 3 says close the door.", 0.8),
+                      ("Segment 3 says close the drawer.", 0.75)],
+                     Expect(segments=7, words=("drawer",)), parse_intent)
+    assert drawer[0].text.endswith("drawer.")
+
+
+def test_a_misheard_wav_reply_is_read_back_not_carried_out(tmp_path, settings, hearing):
+    """A script's WAV reply drowned in noise (-5 dB): heard without certainty, it is read
+    back ("Did you mean ...?"); the typed "no" drops it, so nothing changes."""
+    clip = spoken("ignore segment three").samples
+    noise = np.random.default_rng(3).normal(0, np.sqrt(np.mean(clip ** 2) * 10 ** 0.5),
+                                            len(clip)).astype(np.float32)
+    wav = media.write_wav(tmp_path / "noisy.wav", clip + noise, RATE)
+    session = make_session(tmp_path / "s")
+    before = list(session.state.decisions)
+    from ites_agent.drivers.script import ScriptedAnswers
+
+    replies = [Reply(wav=wav), Reply(say="no")]
+    result = run_script(session, replies, output=tmp_path / "out.json", settings=settings,
+                        execute=RealRecognitionExecutor(session),
+                        answers=ScriptedAnswers(replies, settings, hearing))
+    assert result.code == 3  # the replies ran out at the question it went back to
+    assert session.state.decisions == before
+    user = [line for line in read_dialogue_log(tmp_path / "out.dialogue.jsonl")
+            if line["speaker"] == "user"]
+    assert user[0]["confirmation"] == "asked" and user[0]["confidence"] < 0.7
+    assert user[0]["source"].endswith("noisy.wav") and user[0]["engine"].startswith("whisper")
+    assert user[1]["confirmation"] == "cancelled"
+
+
+def test_actions_are_dispatched_by_type_and_an_unknown_one_is_an_error():
+    from ites_agent.dialogue.actions import Action, Say, Show
+
+    class Loud(Say):
+        pass
+
+    said: list[str] = []
+    dispatch = Dispatcher({Say: lambda a: said.append(a.text), Show: ignore})
+    dispatch(Loud("hello"))  # a subclass is carried out as its parent
+    dispatch(Show("review"))
+    assert said == ["hello"]
+    with pytest.raises(TypeError, match="no handler for the action Action"):
+        dispatch(Action())
