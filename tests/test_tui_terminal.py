@@ -221,3 +221,19 @@ def test_a_missing_file_is_one_line_before_the_app_opens(tmp_path):
     assert r.stderr.strip() == (f"ites: error: {tmp_path / 'missing.webm'}: no such file "
                                 "(give a video, a session folder, webcam or kinect)")
     assert "\x1b[?1049h" not in r.stdout + r.stderr  # the alternate screen never opened
+
+
+def test_quitting_during_a_live_demonstration_ends_at_once(tmp_path, demos_dir):
+    """ctrl+q while the replay still plays: the live driver's thread stops with the app, the
+    process ends (it used to wait for the camera or the recording to end)."""
+    term = Tmux(ites("teach", "--source", f"replay:{demos_dir / 'throw.webm'}",
+                     "--session", tmp_path / "live"), 80, 24, cwd=tmp_path,
+                sessions=tmp_path / "sessions")
+    try:
+        term.wait_until(lambda s: "step" in now_line(s) and "steps heard" in s,
+                        "the live prompt", timeout=120)
+        started = time.monotonic()
+        term.quit_and_check()
+        assert time.monotonic() - started < 20  # not the rest of the 23 s recording
+    finally:
+        term.close()

@@ -276,3 +276,35 @@ async def test_the_footer_shows_the_keys_of_the_screen_in_front(tmp_path, video)
             footer = " ".join(bar.render_line(y).text for y in range(bar.size.height))
             assert all(f"{k} {d}" in footer for k, d in bar._shown), (key, footer)
             await pilot.resize_terminal(80, 24)
+
+
+async def test_words_heard_with_a_low_probability_are_marked_until_corrected(tmp_path, video):
+    """Issue 19 on the app side: the recognizer's unsure words (kept by stage 1 in the session)
+    are underlined in the transcript cell; a corrected transcript has none to mark."""
+    from ites_agent.tui.widgets.segment_table import UNSURE_STYLE
+
+    session = make_session(tmp_path / "session", video=video)
+    session.state.extra["heard_words"] = {"2": {"text": "Grasp the spam.", "words": [
+        {"text": "Grasp", "start": 1.0, "end": 1.2, "probability": 0.9, "low": False},
+        {"text": "the", "start": 1.2, "end": 1.3, "probability": 0.9, "low": False},
+        {"text": "spam.", "start": 1.3, "end": 1.6, "probability": 0.3, "low": True}]}}
+    session.save()
+    app = ItesApp(session=session, start_view="review", cursor_blink=False, warm=False,
+                  executor=RealRecognitionExecutor(session))
+    async with app.run_test(size=(80, 24)) as pilot:
+        await app.workers.wait_for_complete()
+        await pilot.pause()
+        table = app.screen.query_one(SegmentTable)
+        cell = table.get_row("2")[2]
+        assert [(cell.plain[s.start:s.end], str(s.style)) for s in cell.spans] == [
+            ("spam.", UNSURE_STYLE)]
+        line = table.render_line(table.header_height + 1)
+        marked = "".join(seg.text for seg in line if seg.style and seg.style.underline)
+        assert marked == "spam."
+        table.move_cursor(row=1)
+        await pilot.press("e")
+        app.screen.query_one("#edit").value = ""
+        await pilot.press(*"grasp the ham", "enter")
+        await app.workers.wait_for_complete()
+        await pilot.pause()
+        assert table.get_row("2")[2].spans == []

@@ -22,6 +22,7 @@ from typing import Protocol
 
 from ites_agent.dialogue.manager import DialogueManager, Turn
 from ites_agent.session import SESSION_FILE, SegmentRecord, Session
+from ites_agent.speech.context import unsure_words
 from ites_agent.taskmodel import TaskModel
 
 
@@ -47,6 +48,8 @@ class SegmentRow:
     index: int
     cells: tuple[str, str, str, str, str]
     style: str
+    unsure: tuple[str, ...] = ()
+    """Words of the transcript the recognizer was unsure of (marked in the cell)."""
 
     @property
     def task(self) -> str:
@@ -89,8 +92,9 @@ class AppView:
     """This session's task model file, once written."""
 
 
-def segment_row(seg: SegmentRecord) -> SegmentRow:
-    """The row of one segment: number, time span, transcript, task, state."""
+def segment_row(seg: SegmentRecord, unsure: tuple[str, ...] = ()) -> SegmentRow:
+    """The row of one segment: number, time span, transcript, task, state (and the words
+    of the transcript heard with a low probability, to mark)."""
     style = _STATE_STYLE.get(seg.state, "")
     state = seg.state if seg.state != "merged" else f"→{seg.merged_into}"
     if seg.state == "kept" and seg.proposal:
@@ -101,7 +105,7 @@ def segment_row(seg: SegmentRecord) -> SegmentRow:
     if seg.task_from_user:
         task += "*"
     return SegmentRow(seg.index, (str(seg.index), f"{seg.start_s:5.1f}-{seg.end_s:5.1f}", text,
-                                  task, state), style)
+                                  task, state), style, unsure)
 
 
 def question_first(text: str) -> str:
@@ -181,7 +185,9 @@ def build_view(app: ViewSource) -> AppView:
     if session is None:
         return AppView(title=title_line(app), now=now, asking=asking, note=note,
                        progress=app.progress)
-    rows = tuple(segment_row(s) for s in session.state.segments)
+    extra = session.state.extra
+    rows = tuple(segment_row(s, tuple(unsure_words(extra, s.index, s.transcript)))
+                 for s in session.state.segments)
     steps = tuple(StepRow(s.index, " ".join((s.transcript or "").split()) or "-",
                           s.task or "") for s in session.kept_segments())
     path = taskmodel_path(session)

@@ -11,6 +11,9 @@ from textual.widgets.data_table import RowKey
 
 from ites_agent.tui.view import SegmentRow
 
+UNSURE_STYLE = "underline yellow"
+"""How a word heard with a low probability is marked in a transcript cell."""
+
 
 class SegmentTable(DataTable):
     """One row per segment; the row key is the segment number."""
@@ -36,8 +39,8 @@ class SegmentTable(DataTable):
             for row in rows:
                 cells = self._cells(row)
                 shown = self.get_row(str(row.index))
-                if [(c.plain, str(c.style)) for c in cells] != [
-                        (c.plain, str(c.style)) for c in shown]:
+                if [(c.plain, str(c.style), c.spans) for c in cells] != [
+                        (c.plain, str(c.style), c.spans) for c in shown]:
                     self._replace_row(str(row.index), cells)
             return
         selected = self.selected_segment()
@@ -73,10 +76,18 @@ class SegmentTable(DataTable):
 
     @staticmethod
     def _cells(row: SegmentRow) -> tuple[Text, ...]:
-        """The cells of one row, in the row's style (the transcript cut with "…")."""
-        return tuple(Text(cell, style=row.style, overflow="ellipsis", no_wrap=True)
-                     if i == 2 else Text(cell, style=row.style)
-                     for i, cell in enumerate(row.cells))
+        """The cells of one row, in the row's style; the transcript cut with "…" and its
+        unsure words underlined in yellow (the recognizer heard them with a low probability)."""
+        cells = []
+        for i, cell in enumerate(row.cells):
+            if i != 2:
+                cells.append(Text(cell, style=row.style))
+                continue
+            text = Text(cell, style=row.style, overflow="ellipsis", no_wrap=True)
+            if row.unsure:
+                text.highlight_words(row.unsure, style=UNSURE_STYLE)
+            cells.append(text)
+        return tuple(cells)
 
     def transcript_cell_region(self) -> Region:
         """Where the highlighted row's transcript cell is on the screen (for editing it in
