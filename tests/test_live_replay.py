@@ -158,3 +158,29 @@ def test_headless_live_replay_ends_with_the_sequence_of_encode(encoded, demos_di
     heard = [s.transcript for s in Session.open(session.root).state.segments]
     assert live == batch, f"live heard {heard}"
     assert result.live.reason == "source ended" and result.live.dropped_audio_s == 0.0
+
+
+@pytest.mark.slow
+def test_the_agent_speaks_through_the_voice_loop_which_reads_the_room(tmp_path):
+    """With a loudspeaker in the room (gate_own_voice), the agent's words are synthesized by
+    piper and played by the voice loop, which reads the microphone for as long as it speaks
+    (echo gating, barge-in); the live run ends cleanly when the source does."""
+    from ites_agent.drivers.live import AgentSaid, LiveTeaching
+    from ites_agent.speech.speakers import make_speaker
+
+    folder = write_recording(tmp_path / "rec", 90)
+    settings = quiet_settings()
+    voice = settings.model_copy(deep=True)
+    voice.tts.engine = "piper"
+    speaker = make_speaker(voice)
+    session = Session.create(tmp_path / "session")
+    source = make_source(f"replay:{folder}", settings, speed=1.0)
+    live = LiveTeaching(source, session, settings=settings, speaker=speaker,
+                        gate_own_voice=True, record=False)
+    with source:
+        result = live.run()
+    said = result.of(AgentSaid)
+    assert said and said[0].text.startswith("Show me the task")
+    loop = live.voice_loop()
+    assert loop.speaker is speaker and loop.samples_seen > 0  # it read the room while speaking
+    assert result.reason == "source ended" and not live.speaking

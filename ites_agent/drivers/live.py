@@ -4,8 +4,9 @@ detector, the recognizer and the dialogue, while the recorder keeps everything.
 The driver knows no screen. It turns what the camera shows into dialogue events (`HandStopped`,
 `HandMoving`, `UtteranceHeard`, `SegmentTranscribed`), hands them to the dialogue manager (or
 anything with `handle(event) -> list[Action]`), and carries out the actions that concern live
-teaching: `Say` (spoken by the speaker in a worker thread), `Listen` (the next utterance is cut
-from the microphone stream and recognized in a worker thread). Every action also goes to
+teaching: `Say` (spoken through the voice loop, `voice.loop.VoiceLoop`, in a worker thread),
+`Listen` (the next utterance is cut from the microphone stream and heard by the voice loop's
+`Hearing` in a worker thread). Every action also goes to
 `on_action` (a screen shows `Say`, `Show`, `Save`), and typed `LiveEvent`s (stop seen,
 prompted, heard, segment cut, ended) go to `on_event`, for the app's status line, the tests and
 the benchmark. When the demonstration ends ("that's all", the `finish()` key, the end of a file)
@@ -40,6 +41,7 @@ import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
+from functools import partial
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -385,6 +387,8 @@ class LiveTeaching:
         self._pending_actions: list = []
         self._scheduled: list[tuple[float, Callable[[], Any], Any]] = []
         self._stop_frame: int | None = None
+        self._voice_loop = None
+        self._room = None
         self._dropped_at_end: int | None = None
         # NoteInstruction: the utterance is already kept with its time (`_utterance`); Show
         # and Save concern a screen (`on_action`); jobs are the review's (after the demo)
@@ -423,6 +427,11 @@ class LiveTeaching:
                                 via=event.via)
             elif event is not None:
                 self._dispatch(event)
+
+    @property
+    def speaking(self) -> bool:
+        """Whether the agent's voice is playing now."""
+        return self._speaking > 0
 
     @property
     def last_listen(self):
@@ -479,7 +488,10 @@ class LiveTeaching:
             self._loop(max_s)
         finally:
             self._workers.shutdown(wait=True)
+            if self._room is not None:
+                self._room.close()  # a voice still playing stops reading a room that has ended
             self._voice.shutdown(wait=True)
+            self._take_results()  # the voices that ended meanwhile
             if self.recorder is not None:
                 recording = self.recorder.close()
         n_frames = recording.n_frames if recording is not None else self._next_frame
@@ -790,6 +802,8 @@ class LiveTeaching:
             return  # audio before the first frame has no place on the recording's clock
         from ites_agent.speech.vad import SpeechStarted, SpeechStopped
 
+        if self._room is not None and self._speaking:
+            self._room.push(chunk.samples, chunk.sample_rate)  # the voice loop reads the room
         x = self._timeline.push(chunk)
         for event in self._vad.push(x):
             t = event.t  # the timeline starts at frame 0: VAD times are recording times
@@ -957,27 +971,48 @@ class LiveTeaching:
         if self.speaker is None:
             return
         self._speaking += 1
+        voice = self.voice_loop()
 
-        def speak() -> None:
+        def speak():
+            if self._room is not None:
+                self._room.drain()  # the room from now on, not what came while nobody spoke
             try:
-                self.speaker.speak(say.text)
+                return voice.say(say.text)
             except Exception as exc:  # no audio output: keep teaching by text
                 log.warning("live: cannot speak (%s)", exc)
-            finally:
-                self._results.put(self._spoken)
+                return None
 
         if self.synchronous:
-            try:
-                self.speaker.speak(say.text)
-            except Exception as exc:  # no audio output: keep teaching by text
-                log.warning("live: cannot speak (%s)", exc)
-            self._spoken()
+            self._spoken(speak())
         else:
-            self._voice.submit(speak)
+            self._voice.submit(lambda: self._results.put(partial(self._spoken, speak())))
 
-    def _spoken(self) -> None:
+    def voice_loop(self):
+        """The voice loop the agent speaks through (`voice.loop.VoiceLoop`: synthesis, the
+        player, half-duplex echo gating and barge-in). With a loudspeaker in the room
+        (`gate_own_voice`) it reads the room while it speaks: the microphone chunks are pushed
+        to it (`voice.sources.PushedAudio`) for as long as it speaks."""
+        if self._voice_loop is None:
+            from ites_agent.voice.loop import VoiceLoop
+            from ites_agent.voice.output import make_player
+            from ites_agent.voice.sources import PushedAudio, Recording
+
+            self._room = PushedAudio() if self.gate_own_voice else None
+            room = self._room if self._room is not None else Recording(
+                np.zeros(0, np.float32), room=False)  # a replay: no loudspeaker in it
+            self._voice_loop = VoiceLoop(room, self.hearing_for("command"), speaker=self.speaker,
+                                         player=make_player(), settings=self.settings)
+        return self._voice_loop
+
+    def _spoken(self, barged=None) -> None:
+        """The agent has finished saying something; `barged`: the user's command that cut it
+        short (the voice loop heard it over the agent's voice), carried out as heard."""
         self._speaking -= 1
         self._speaking_until = self._now_s() + 0.2
+        if barged is not None:
+            now = self._now_s()
+            self._utterance(barged.text, barged.confidence, barged.engine, barged.audio, now,
+                            now, self._open_pause_no(), 0.0, heard=barged)
 
     def _listen_for(self, listen) -> None:
         self._last_listen = listen

@@ -27,6 +27,13 @@ from typing import Any
 
 from ites_agent.capture.recorder import RECORDING_DIR
 from ites_agent.config import Settings, get_settings
+from ites_agent.dialogue.actions import Listen
+from ites_agent.dialogue.events import Started, UtteranceHeard
+from ites_agent.dialogue.jobs import run_job
+from ites_agent.dialogue.manager import DialogueManager
+from ites_agent.drivers.live import LiveTeaching
+from ites_agent.drivers.script import DialogueLog, ScriptedAnswers, dialogue_log_path
+from ites_agent.voice.dispatch import drive
 
 
 @dataclass
@@ -94,13 +101,6 @@ def rehearse(
     (a scripted user who reads the steps on screen before answering). The result's
     `code` is the script's exit code (0: the task model was written; 3: the replies ran out,
     the session saved and resumable with `ites review`)."""
-    from ites_agent.dialogue.jobs import run_job
-    from ites_agent.dialogue.manager import DialogueManager
-    from ites_agent.drivers.script import DialogueLog, ScriptedAnswers, dialogue_log_path
-    from ites_agent.voice.dispatch import drive
-    from ites_agent.dialogue.events import Started
-    from ites_agent.drivers.live import LiveTeaching
-
     settings = settings or get_settings()
     log_file = log_path or dialogue_log_path(output, session)
     answers = ScriptedAnswers([], settings)
@@ -160,9 +160,6 @@ def _set_aside(session) -> None:
 def _reply_event(reply, answers, live) -> Callable[[], Any]:
     """The event a timed reply becomes when its time comes: typed text as typed, a WAV heard
     by the recognizer the current question calls for."""
-    from ites_agent.dialogue.actions import Listen
-    from ites_agent.dialogue.events import UtteranceHeard
-
     def make():
         if reply.say is not None:
             return UtteranceHeard(reply.say, confidence=1.0, via="typed")
