@@ -265,7 +265,15 @@ def test_snapshot_teach(snap_compare, tmp_path, video, size):
 
 
 @pytest.mark.parametrize("size", [(80, 24), (120, 40)])
-def test_snapshot_tasks(snap_compare, tmp_path, video, size):
+def test_snapshot_tasks(snap_compare, video, size):
+    """The task screen names the task model's full path: the session lives in a fixed folder
+    (not pytest's numbered one), so the picture is the same on every run."""
+    import shutil
+    import tempfile
+
+    root = Path(tempfile.gettempdir()) / f"ites-snapshot-tasks-{size[0]}"
+    shutil.rmtree(root, ignore_errors=True)
+
     async def ready(pilot):
         await settle(pilot)
         for _ in range(3):
@@ -274,7 +282,7 @@ def test_snapshot_tasks(snap_compare, tmp_path, video, size):
         await pilot.press("y")
         await settle(pilot)
 
-    assert snap_compare(make_app(tmp_path, video), terminal_size=size, run_before=ready)
+    assert snap_compare(make_app(root, video), terminal_size=size, run_before=ready)
 
 
 @pytest.mark.parametrize("size", [(80, 24)])

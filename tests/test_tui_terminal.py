@@ -127,9 +127,13 @@ def test_review_session(tmp_path, video, size):
                                                        "Grasp the spam.", "y yes", "u undo")),
                         "the segments and the keys")
         term.wait_for("\u2580")  # the frame preview, in half blocks, once decoded
+        term.wait_for("1: first, frame 0")
         term.send("y")
         screen = term.wait_for("Segments 3 and 4 sound like one step")
         assert "Shall I join them?" in now_line(screen) and "ignored" in screen
+        term.wait_for("3: first, frame 60")  # the preview follows the row asked about
+        term.send("Down")
+        term.wait_for("4: first, frame 90")  # and the cursor
         term.send("a")  # the answer line takes the letters: the footer drops the letter keys
         term.wait_until(lambda s: "y yes" not in s, "the answer line focused", 30)
         term.type("ignore segment 2")
