@@ -1,6 +1,14 @@
 """Speech figures: recognition of the real demonstrators' instructions, commands, end of turn.
 
-Run: `.venv/bin/python benchmarks/speech.py [--sections instructions,guard,commands,turns]`
+Run: `.venv/bin/python benchmarks/speech.py [--sections context,instructions,guard,commands,turns]`
+
+0. context (issue 19): stage 1's own transcription (`pipeline.stage1`) on the three real
+   demonstrations, with the ground truth's pauses as the segments, both ways: clip by clip
+   (`hear_clips`: each instruction clip alone) and in context (`hear_in_context`: the whole
+   recording decoded once per pass, each segment given the words timed in its span); then the
+   pass that hears out-of-sequence steps again, as `ites encode` runs it. Word error rate
+   against the spoken sentences, every step's task (through the sequence rules, as stage 2
+   recognizes them), time per instruction, and the words marked low-confidence.
 
 1. instructions: every step's pause of the three real demonstrations (ground_truth.json's
    pause_start..pause_end at 30 fps) transcribed by whisper-base without biasing, with the
@@ -298,6 +306,96 @@ COMMANDS_OUT = [
 ]
 
 
+def demo_session(root: Path, video: dict):
+    """A session of one real demonstration whose segments are the ground truth's pauses (the
+    clips cut as `segment_session` cuts them), ready for stage 1's transcription."""
+    from ites_agent import media
+    from ites_agent.session import Inputs, SegmentRecord, Session
+    from ites_agent.speech import vad
+    from ites_agent.speech.cutting import span_of
+
+    file = demos_dir() / video["file"]
+    session = Session.create(root, Inputs(video=str(file)))
+    audio = media.read_audio(file, RATE)
+    speech = vad.speech_intervals(audio, RATE)
+    fps, n = float(video["fps"]), int(video["n_frames"])
+    steps = video["steps"]
+    for i, st in enumerate(steps):
+        end = steps[i + 1]["pause_start"] - 1 if i + 1 < len(steps) else n - 1
+        pause = (st["pause_start"], st["pause_end"])
+        rec = SegmentRecord(index=i + 1, start_frame=st["pause_start"], end_frame=end,
+                            start_s=st["pause_start"] / fps, end_s=(end + 1) / fps, pause=pause)
+        lo, hi = span_of(pause, speech, fps, len(audio) / RATE)
+        rec.audio_file = f"audio/segment_{i + 1:02d}.wav"
+        media.write_wav(session.path(rec.audio_file), cut(audio, lo, hi), RATE)
+        session.state.segments.append(rec)
+    session.state.fps, session.state.n_frames = fps, n
+    session.state.extra["segmentation"] = {"speech": [list(map(float, s)) for s in speech]}
+    session.save()
+    return session
+
+
+def section_context() -> None:
+    """Section 0: stage 1 clip by clip vs in context, on the real demonstrations."""
+    import tempfile
+
+    from ites_agent.config import get_settings
+    from ites_agent.language.sequence import recognize_sequence
+    from ites_agent.pipeline import stage1
+    from ites_agent.speech.recognizers import make_recognizer
+
+    print("\n== 0. context: stage 1 on the real demonstrations (ground-truth pauses), "
+          "clip by clip vs the whole recording")
+    settings = get_settings()
+    tasks = task_recognizer()
+    videos = json.loads((demos_dir() / "ground_truth.json").read_text())["videos"]
+    recognizer = make_recognizer(settings, purpose="instruction")
+    quiet = lambda *_a: None  # noqa: E731 - no progress lines in the figures
+    print(f"{'way':34} {'WER p1-2':>8} {'tasks p1-2':>10} {'WER +p3':>8} {'tasks +p3':>9} "
+          f"{'s/instr':>8} {'low words':>9}")
+    for way in ("clips", "context"):
+        errors = errors3 = words = ok = ok3 = n = low = 0
+        seconds = 0.0
+        rows = []
+        with tempfile.TemporaryDirectory() as tmp:
+            for video in videos:
+                session = demo_session(Path(tmp) / video["name"], video)
+                segs = session.state.segments
+                t0 = time.perf_counter()
+                if way == "context":
+                    assert stage1.hear_in_context(session, settings, recognizer, quiet)
+                else:
+                    stage1.hear_clips(session, settings, recognizer, quiet, list(segs))
+                after2 = [s.transcript or "" for s in segs]
+                stage1.rehear_out_of_sequence(session, settings, recognizer,
+                                              list(session.state.extra.get("object_hints", [])))
+                seconds += time.perf_counter() - t0
+                after3 = [s.transcript or "" for s in segs]
+                want = [st["label"] for st in video["steps"]]
+                got2 = [s.task for s in recognize_sequence(after2, tasks).steps]
+                got3 = [s.task for s in recognize_sequence(after3, tasks).steps]
+                heard = session.state.extra.get("heard_words", {})
+                for i, st in enumerate(video["steps"]):
+                    ref = tokens(st.get("sentence", st["text"]))
+                    errors += edit_distance(ref, tokens(after2[i]))
+                    errors3 += edit_distance(ref, tokens(after3[i]))
+                    words += len(ref)
+                    marked = [w["text"] for w in heard.get(str(i + 1), {}).get("words", [])
+                              if w["low"]]
+                    low += len(marked)
+                    rows.append((video["name"], i, st["label"], st.get("sentence", st["text"]),
+                                 after3[i], got3[i], marked))
+                ok += sum(a == b for a, b in zip(got2, want, strict=True))
+                ok3 += sum(a == b for a, b in zip(got3, want, strict=True))
+                n += len(want)
+        print(f"{way:34} {errors / words:8.3f} {ok:>6}/{n:<3} {errors3 / words:8.3f} "
+              f"{ok3:>5}/{n:<3} {seconds / n:7.2f}s {low:>9}")
+        for name, i, label, ref, text, task, marked in rows:
+            mark = "ok " if task == label else "BAD"
+            print(f"    {mark} {name:5} {i} {label:7} {ref:22} | {text:30} | {task:7} "
+                  f"{'low: ' + ', '.join(marked) if marked else ''}")
+
+
 def section_commands(whisper_cls, model_dir) -> None:
     """Section 3: command replies, pocketsphinx vs whisper."""
     from ites_agent.speech.recognizers.base import to_asr_rate
@@ -422,7 +520,7 @@ def section_turns(steps) -> None:
 def main() -> None:
     """Run the chosen sections and print their figures."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--sections", default="instructions,guard,commands,turns")
+    parser.add_argument("--sections", default="context,instructions,guard,commands,turns")
     args = parser.parse_args()
     sections = set(args.sections.split(","))
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
@@ -443,6 +541,8 @@ def main() -> None:
         f"weights ready in {t1 - t0:.2f}s; whisper-base (int8, 2 threads) loads in {t2 - t1:.2f}s, "
         f"+{rss_mb() - before:.0f} MB RSS"
     )
+    if "context" in sections:
+        section_context()
     steps = load_steps() if sections & {"instructions", "guard", "turns"} else []
     if "instructions" in sections:
         section_instructions(steps, WhisperRecognizer, model_dir)

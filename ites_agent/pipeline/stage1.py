@@ -1,5 +1,9 @@
 """Stage 1, before the user is asked: stops and segments, instruction clips, transcripts.
 
+Transcripts are heard in context (the whole recording decoded, each segment given the words
+timed in its instruction span; `speech.context`); the clips stay for hearing a step again and
+for sessions without the recording's voice activity.
+
 Each step saves the session when it finishes a unit of work (a segment transcribed), so a
 killed run resumed with `ites encode --resume DIR` redoes nothing that was finished. Nothing
 here talks to a person: the proposals (`proposals.propose`) are written into the session and
@@ -28,8 +32,16 @@ from ites_agent.pipeline.inputs import (
 from ites_agent.pipeline.prefetch import PREFETCHES
 from ites_agent.pipeline.proposals import propose
 from ites_agent.session import SegmentRecord, Session
-from ites_agent.speech.cutting import instruction_audio
+from ites_agent.speech.context import (
+    Heard,
+    assign_words,
+    confident_hints,
+    object_probability,
+    words_json,
+)
+from ites_agent.speech.cutting import instruction_audio, span_of
 from ites_agent.speech.recognizers import make_recognizer
+from ites_agent.speech.recognizers.base import Transcript
 from ites_agent.speech.rehearing import hear_in_variants
 
 log = logging.getLogger(__name__)
@@ -67,13 +79,16 @@ def segment_session(session: Session, settings: Settings) -> None:
 
 
 def transcribe_session(session: Session, settings: Settings, progress: Progress) -> None:
-    """Transcribe each segment's clip, in two passes, saving after each clip.
+    """Transcribe every segment in two passes, then hear again the steps out of sequence.
 
-    Pass 1 hears every clip with the teaching vocabulary alone. The scene's object is then the
-    one the transcripts name most often (a demonstrator names it in most steps, and a
-    recognizer gets it right in some); pass 2 hears again, with that name as a hint, the clips
-    whose transcript does not contain it. The recognizer's leak guard keeps a hint out of a
-    transcript whose audio does not hold it.
+    In context when the session knows the recording's voice activity (`hear_in_context`: the
+    whole recording decoded once per pass, each segment given the words timed inside its
+    span), else clip by clip (`hear_clips`). Pass 1 hears with the teaching vocabulary alone.
+    The scene's object is then the one the transcripts name most often, and it becomes a hint
+    only when its words were heard confidently (`speech.context.confident_hints`): a wrong
+    object fed back is heard again everywhere. Pass 2 hears again, with the hint, the segments
+    whose transcript does not name it; the leak guard and the voice activity under each word
+    keep a hint's words out of a transcript whose audio does not hold them.
     """
     extra = session.state.extra
     clips = [s for s in session.state.segments if s.audio_file]
@@ -81,17 +96,98 @@ def transcribe_session(session: Session, settings: Settings, progress: Progress)
     if not todo and extra.get("transcription_pass", 0) >= 3:
         return
     recognizer = make_recognizer(settings, purpose="instruction")
+    if extra.get("transcription_pass", 0) < 2:
+        if not hear_in_context(session, settings, recognizer, progress):
+            hear_clips(session, settings, recognizer, progress, todo)
+        extra["transcription_pass"] = 2
+        session.save()
+    if settings.asr.domain_biasing and extra.get("transcription_pass", 0) < 3:
+        rehear_out_of_sequence(session, settings, recognizer, list(extra.get("object_hints", [])))
+        extra["transcription_pass"] = 3
+        session.save()
+
+
+def _keep_heard(session: Session, seg: SegmentRecord, heard: Heard, engine: str,
+                hints: list[str], how: str, transcript: Transcript | None = None) -> None:
+    """A segment's transcript, its confidence and its words (kept for the review to mark the
+    low-confidence ones: `extra["heard_words"][str(index)]`, valid while the transcript is
+    still `text`). With `transcript` (clip by clip) its text and confidence are the segment's,
+    as an engine without word timings gives no words."""
+    seg.transcript = transcript.text.strip() if transcript else heard.text
+    seg.transcript_engine = engine
+    confidence = transcript.confidence if transcript else heard.confidence
+    seg.transcript_confidence = round(float(confidence), 4)
+    session.state.extra.setdefault("heard_words", {})[str(seg.index)] = {
+        "text": seg.transcript, "words": words_json(heard)}
+    session.log("transcribed", segment=seg.index, text=seg.transcript, engine=engine,
+                hints=hints, how=how, low=[w.text for w in heard.low_confidence()])
+
+
+def hear_in_context(
+    session: Session, settings: Settings, recognizer: Any, progress: Progress
+) -> bool:
+    """Passes 1 and 2 over the whole recording (`speech.context`); False when the session
+    lacks what they need (the recording's voice activity, a recognizer that times its words),
+    for the caller to hear clip by clip instead."""
+    extra = session.state.extra
+    speech = [(float(a), float(b)) for a, b in extra.get("segmentation", {}).get("speech", [])]
+    segs = session.state.segments
+    if not speech or not segs or any(s.pause is None for s in segs):
+        return False
+    samples = media.read_audio(audio_source(session), AUDIO_RATE)
+    duration = len(samples) / AUDIO_RATE
+    fps = float(session.state.fps or 30.0)
+    spans = [span_of(tuple(s.pause), speech, fps, duration) for s in segs]
+
+    def whole(hints: list[str], stage: str) -> tuple[Any, list[Heard]]:
+        progress(stage, 0, 1)
+        heard_all = recognizer.transcribe(samples, AUDIO_RATE, hints=hints)
+        heard, left = assign_words(heard_all.words, spans, speech)
+        if left:
+            session.log("words_in_no_segment", words=[w.text for w in left], hints=hints)
+        progress(stage, 1, 1)
+        return heard_all, heard
+
+    first, heard = whole([], "transcribing the whole recording")
+    if first.text.strip() and not first.words:
+        return False  # an engine without word timings: its words cannot be placed
+    for seg, h in zip(segs, heard, strict=True):
+        _keep_heard(session, seg, h, first.engine, [], "context")
+    session.save()
+    if not settings.asr.domain_biasing:
+        return True
+    named = scene_objects([s.transcript for s in segs])
+    hints = confident_hints(heard, named)
+    extra["object_hints"] = hints
+    session.log("scene_objects", hints=hints, named=named,
+                probability={n: round(object_probability(heard, n), 3) for n in named})
+    session.save()
+    again = [i for i, s in enumerate(segs) if hints and worth_hearing_again(s.transcript, hints)]
+    if again:
+        second, heard2 = whole(hints, f"hearing again with '{', '.join(hints)}'")
+        for i in again:
+            if has_words(heard2[i].text):
+                _keep_heard(session, segs[i], heard2[i], second.engine, hints, "context")
+        session.save()
+    return True
+
+
+def hear_clips(
+    session: Session, settings: Settings, recognizer: Any, progress: Progress,
+    todo: list[SegmentRecord],
+) -> None:
+    """Passes 1 and 2 clip by clip (each segment's instruction clip alone), saving after each."""
+    extra = session.state.extra
+    clips = [s for s in session.state.segments if s.audio_file]
+    heard: dict[int, Heard] = {}
 
     def hear(seg: SegmentRecord, hints: list[str], n: int, total: int, stage: str) -> None:
         progress(stage, n, total)
         samples = media.read_audio(session.path(seg.audio_file), AUDIO_RATE)
         transcript = recognizer.transcribe(samples, AUDIO_RATE, hints=hints)
-        seg.transcript = transcript.text.strip()
-        seg.transcript_engine = transcript.engine
-        seg.transcript_confidence = round(float(transcript.confidence), 4)
+        heard[seg.index] = Heard(list(transcript.words))
+        _keep_heard(session, seg, heard[seg.index], transcript.engine, hints, "clip", transcript)
         session.save()
-        session.log("transcribed", segment=seg.index, text=seg.transcript,
-                    engine=transcript.engine, hints=hints)
 
     hints = list(extra.get("object_hints", []))
     for n, seg in enumerate(todo):
@@ -103,21 +199,16 @@ def transcribe_session(session: Session, settings: Settings, progress: Progress)
     if not settings.asr.domain_biasing:
         return
     if not hints:
-        hints = scene_objects([s.transcript for s in clips])
+        named = scene_objects([s.transcript for s in clips])
+        hints = confident_hints(list(heard.values()), named) if heard else named
         extra["object_hints"] = hints
-        session.log("scene_objects", hints=hints)
+        session.log("scene_objects", hints=hints, named=named)
         session.save()
-    if hints and extra.get("transcription_pass", 0) < 2:
+    if hints:
         again = [s for s in clips if worth_hearing_again(s.transcript, hints)]
         for n, seg in enumerate(again):
             hear(seg, hints, n, len(again), f"hearing again with '{', '.join(hints)}'")
         progress(f"hearing again with '{', '.join(hints)}'", len(again), len(again))
-    extra["transcription_pass"] = 2
-    session.save()
-    if extra.get("transcription_pass", 0) < 3:
-        rehear_out_of_sequence(session, settings, recognizer, hints)
-        extra["transcription_pass"] = 3
-        session.save()
 
 
 def rehear_out_of_sequence(

@@ -15,6 +15,8 @@ audio and with white noise added 10 dB below the speech (`benchmarks/segmentatio
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from ites_agent.perception.segmentation import Segment, SegmentationResult
@@ -25,18 +27,25 @@ RATE = 16000
 PAD_S = 0.15
 
 
-def instruction_span(result: SegmentationResult, segment: Segment) -> tuple[float, float]:
-    """(start, end) seconds of the segment's instruction: the speech overlapping its pause,
-    padded; the whole pause when nobody spoke in it."""
-    a = segment.pause[0] / result.fps
-    b = (segment.pause[1] + 1) / result.fps
-    spoken = [(s, e) for s, e in result.speech if e > a and s < b]
+def span_of(
+    pause: tuple[int, int], speech: Sequence[Sequence[float]], fps: float, duration_s: float
+) -> tuple[float, float]:
+    """(start, end) seconds of the instruction of the pause `pause` (inclusive frames): the
+    speech intervals overlapping it, padded by `PAD_S`; the whole pause when nobody spoke in
+    it. A session keeps the pause and the speech, so stage 1 finds the span again from them."""
+    a = pause[0] / fps
+    b = (pause[1] + 1) / fps
+    spoken = [(s, e) for s, e in speech if e > a and s < b]
     if spoken:
         start, end = min(s for s, _ in spoken) - PAD_S, max(e for _, e in spoken) + PAD_S
     else:
         start, end = a, b
-    duration = result.n_frames / result.fps
-    return max(0.0, start), min(duration, end)
+    return max(0.0, start), min(duration_s, end)
+
+
+def instruction_span(result: SegmentationResult, segment: Segment) -> tuple[float, float]:
+    """(start, end) seconds of the segment's instruction (`span_of` its pause)."""
+    return span_of(tuple(segment.pause), result.speech, result.fps, result.n_frames / result.fps)
 
 
 def denoise(samples: np.ndarray, sample_rate: int = RATE) -> np.ndarray:

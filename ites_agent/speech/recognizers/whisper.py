@@ -311,9 +311,9 @@ class WhisperRecognizer:
         """VAD, crop, prompted pass, guard (and an unprompted pass when it dropped words);
         for a reply (purpose "command"): VAD, crop, one quick pass (`decode_reply`)."""
         from ites_agent.speech import vad
+        from ites_agent.speech.context import guard_by_utterance
         from ites_agent.speech.vocabulary import (
             command_prompt,
-            guard_words,
             needs_fill,
             whisper_prompt,
             words_text,
@@ -345,11 +345,12 @@ class WhisperRecognizer:
         plain: Decoding | None = None
         passes = 1
         if self.guard and not reply:
-            result = guard_words(first.words, clip_speech)
+            # per utterance: a recording decoded whole repeats real sentences ("Move the juice.")
+            result = guard_by_utterance(first.words, clip_speech)
             if prompt is not None and needs_fill(result, len(first.words)):
                 plain = self.decode(clip, None, speech_s, speech_end)
                 passes = 2
-                result = guard_words(first.words, clip_speech, plain.words)
+                result = guard_by_utterance(first.words, clip_speech, plain.words)
             words = result.words
             dropped = [(w.text.strip(), why) for w, why in result.dropped]
             if dropped:
