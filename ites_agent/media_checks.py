@@ -22,6 +22,7 @@ import numpy as np
 from ites_agent import media
 from ites_agent.errors import MediaError
 from ites_agent.intrinsics import Intrinsics
+from ites_agent.speech.vad import speech_intervals
 
 log = logging.getLogger(__name__)
 
@@ -103,7 +104,13 @@ def check_video(path: Path, info: media.VideoInfo, report: InputReport) -> None:
 
 
 def check_audio(path: Path, info: media.VideoInfo, report: InputReport) -> None:
-    """The instruction audio must hold sound, and should last as long as the video."""
+    """The instruction audio must hold speech, and should last as long as the video.
+
+    Two tests for "nothing was said": the level (a muted or unplugged microphone gives digital
+    silence) and, when there is sound, the voice-activity model (a hissing input, a fan, a room
+    with nobody speaking); either way no step would have an instruction, and the task model
+    would come out empty.
+    """
     samples = media.read_audio(path, AUDIO_RATE)
     if samples.size == 0:
         raise MediaError(path, "audio track holds no sound (0 samples decode)")
@@ -113,6 +120,10 @@ def check_audio(path: Path, info: media.VideoInfo, report: InputReport) -> None:
         raise MediaError(path, (
             f"audio is silent all through (loudest {loudest:.0f} dBFS over {seconds:.1f} s): "
             "no instruction can be heard; check the microphone or give --audio WAV"))
+    if not speech_intervals(samples, AUDIO_RATE):
+        raise MediaError(path, (
+            f"no speech in the audio ({seconds:.1f} s of sound up to {loudest:.0f} dBFS, but no "
+            "voice): no instruction can be heard; check the microphone or give --audio WAV"))
     if seconds < AUDIO_SHORT_FRACTION * info.duration_s:
         report.warn(path, (
             f"audio is {seconds:.1f} s, shorter than the video ({info.duration_s:.1f} s); "

@@ -1,8 +1,8 @@
 """Damaged and mismatched inputs: each is one line naming the file and what is wrong with it.
 
 The recordings are written here (small VP8/Opus webm through PyAV, like the sample and the
-Kinect recordings) so each test controls exactly one fault; the truncated real demonstration
-is checked as a user would meet it, through `ites encode`.
+Kinect recordings, with an instruction said by piper) so each test controls exactly one fault;
+the truncated real demonstration is checked as a user would meet it, through `ites encode`.
 """
 
 from __future__ import annotations
@@ -15,17 +15,23 @@ from pathlib import Path
 import av
 import numpy as np
 import pytest
+from speech_support import RATE, quiet_room, spoken
 
 from ites_agent import media, media_checks
 from ites_agent.errors import MediaError
 
-FPS, W, H, RATE = 30, 64, 48, 48000
+FPS, W, H = 30, 64, 48
 
 
-def write_webm(path: Path, seconds: float = 3.0, audio_seconds: float | None = None,
-               loudness: float = 0.3) -> Path:
-    """A webm: moving grey frames and a tone of `loudness` (0 = digital silence)."""
-    audio_seconds = seconds if audio_seconds is None else audio_seconds
+def said(seconds: float, gain: float = 1.0) -> np.ndarray:
+    """"Grasp the cup." from 0.2 s, in a quiet room, `seconds` long, scaled by `gain`."""
+    x = spoken("Grasp the cup.", before_s=0.2, after_s=seconds).samples[: int(seconds * RATE)]
+    return (x * gain).astype(np.float32)
+
+
+def write_webm(path: Path, seconds: float = 3.0, audio: np.ndarray | None = None) -> Path:
+    """A webm: moving grey frames and `audio` (16 kHz; an instruction by default)."""
+    audio = said(seconds) if audio is None else audio
     with av.open(str(path), "w") as c:
         vs = c.add_stream("libvpx", rate=FPS)
         vs.width, vs.height, vs.pix_fmt = W, H, "yuv420p"
@@ -38,8 +44,7 @@ def write_webm(path: Path, seconds: float = 3.0, audio_seconds: float | None = N
                 c.mux(packet)
         for packet in vs.encode(None):
             c.mux(packet)
-        t = np.arange(int(audio_seconds * RATE)) / RATE
-        pcm = (loudness * np.sin(2 * np.pi * 440 * t) * 32767).astype(np.int16)
+        pcm = (np.clip(audio, -1, 1) * 32767).astype(np.int16)
         for i in range(0, len(pcm), 960):
             block = np.pad(pcm[i:i + 960], (0, max(0, 960 - len(pcm[i:i + 960]))))
             frame = av.AudioFrame.from_ndarray(block[None, :], format="s16", layout="mono")
@@ -84,19 +89,27 @@ def test_frame_count_against_the_container(good):
 
 
 def test_audio_shorter_than_the_video_is_a_warning(tmp_path):
-    video = write_webm(tmp_path / "short_audio.webm", seconds=3.0, audio_seconds=1.0)
+    video = write_webm(tmp_path / "short_audio.webm", seconds=3.0, audio=said(1.0))
     [line] = check(video).warnings
     assert line.startswith(f"{video}: audio is 1.") and "shorter than the video (3.0 s)" in line
 
 
 def test_silence_all_through_is_an_error(tmp_path):
-    video = write_webm(tmp_path / "mute.webm", loudness=0.0)
+    video = write_webm(tmp_path / "mute.webm", audio=np.zeros(3 * RATE, np.float32))
     with pytest.raises(MediaError, match=r"mute\.webm: audio is silent all through"):
         check(video)
 
 
+def test_sound_without_a_voice_is_an_error(tmp_path):
+    video = write_webm(tmp_path / "hiss.webm", audio=quiet_room(3.0, noise=0.03))  # -30 dBFS
+    with pytest.raises(MediaError, match=r"hiss\.webm: no speech in the audio \(3\.0 s of "
+                                         r"sound up to -\d+ dBFS, but no voice\)"):
+        check(video)
+
+
 def test_a_quiet_voice_is_not_silence(tmp_path):
-    video = write_webm(tmp_path / "quiet.webm", loudness=0.02)  # about -37 dBFS
+    video = write_webm(tmp_path / "quiet.webm", audio=said(3.0, gain=0.05))
+    assert media_checks.loudest_window_dbfs(media.read_audio(video), RATE) < -30
     assert check(video).warnings == []
 
 
