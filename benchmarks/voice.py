@@ -88,8 +88,8 @@ def voices() -> list[Voice]:
     from ites_agent.speech.speakers.piper import PiperSpeaker
 
     return [
-        Voice("piper", PiperSpeaker(deterministic=True)),
-        Voice("piper slow", PiperSpeaker(deterministic=True, length_scale=1.25)),
+        Voice("piper", PiperSpeaker(deterministic=True, length_scale=1.12)),
+        Voice("piper slow", PiperSpeaker(deterministic=True, length_scale=1.35)),
         Voice("espeak en-us 150", EspeakSpeaker("en-us", words_per_minute=150)),
         Voice("espeak en-us 175", EspeakSpeaker("en-us", words_per_minute=175)),
         Voice("espeak en-gb 135", EspeakSpeaker("en-gb", words_per_minute=135)),
@@ -185,6 +185,8 @@ class Trial:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="5 replies instead of 14")
+    parser.add_argument("--voice", default="", help="only the voices whose name holds this")
+    parser.add_argument("-v", "--verbose", action="store_true", help="print every miss")
     args = parser.parse_args()
     settings = load_settings()
     settings.asr.command_engine = "pocketsphinx"
@@ -206,7 +208,7 @@ def main() -> None:
     wrong: list[str] = []
     print(f"{'voice':18s} {'wpm':>4s} {'noise':>6s} {'right':>6s} {'wrong':>6s} {'not done':>8s}"
           f" {'read back':>9s}")
-    for voice in voices():
+    for voice in [v for v in voices() if args.voice in v.name]:
         words = sum(len(t.split()) for t in replies)
         seconds = sum(speech(voice, t)[1] for t in replies)
         wpm = 60.0 * words / seconds if seconds else 0.0
@@ -227,6 +229,9 @@ def main() -> None:
                                  f"heard {got['heard']!r} ({got['confidence']})")
                 else:
                     row["not done"] += 1
+                    if args.verbose:
+                        print(f"  not done: said {text!r}, heard {got['heard']!r} "
+                              f"({got['confidence']}), {got['readbacks']} read-backs")
             n = len(replies)
             print(f"{voice.name:18s} {wpm:4.0f} {'15 dB' if noisy else 'clean':>6s} "
                   f"{row['right']:3d}/{n:<2d} {row['wrong']:6d} {row['not done']:8d} "
