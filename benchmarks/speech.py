@@ -306,16 +306,70 @@ COMMANDS_OUT = [
 ]
 
 
-def demo_session(root: Path, video: dict):
-    """A session of one real demonstration whose segments are the ground truth's pauses (the
-    clips cut as `segment_session` cuts them), ready for stage 1's transcription."""
+SYNTHETIC_SCRIPTS = (
+    [("Move your hand here.", "PTG12"), ("Grasp the mug.", "GRASP"), ("Pick up the mug.", "PTG11"),
+     ("Bring the mug.", "PTG12"), ("Place the mug.", "PTG13"), ("Release the mug.", "RELEASE"),
+     ("Move your hand here.", "PTG12")],
+    [("Grasp the bottle.", "GRASP"), ("Pick up the bottle.", "PTG11"),
+     ("Pour the water into the cup.", "STG5"), ("Place the bottle.", "PTG13"),
+     ("Release the bottle.", "RELEASE")],
+    [("Open the drawer.", "PTG31"), ("Grasp the sponge.", "GRASP"), ("Wipe the table.", "STG2"),
+     ("Release the sponge.", "RELEASE"), ("Close the drawer.", "PTG33")],
+)
+"""Stop-and-go scripts the synthetic demonstrations say, one instruction per pause."""
+SYNTHETIC_VOICES = (("piper joe (en-US)", "piper", None), ("espeak en-us", "espeak", "en-us"),
+                    ("espeak en-gb-scotland", "espeak", "en-gb-scotland"))
+SYNTHETIC_SNR_DB = 15.0
+"""White noise this far below the speech's power (a fan, a room)."""
+
+
+def synthetic_demos(root: Path) -> list[tuple[str, Path, dict]]:
+    """Each script in each voice as a recording: 1.5 s of noise, then each instruction followed
+    by 2.5 s of noise (the movement), at `SYNTHETIC_SNR_DB`; its pauses are the speech +-0.5 s
+    (what a still hand around an instruction looks like to the segmenter), at 30 fps."""
+    from ites_agent import media
+    from ites_agent.speech.recognizers.base import to_asr_rate
+    from ites_agent.speech.speakers.espeak import EspeakSpeaker
+    from ites_agent.speech.speakers.piper import PiperSpeaker
+
+    rng = np.random.default_rng(19)
+    out = []
+    for vname, kind, code in SYNTHETIC_VOICES:
+        try:
+            voice = PiperSpeaker(deterministic=True) if kind == "piper" else EspeakSpeaker(code)
+        except Exception as exc:  # a voice that is not installed: say so and go on
+            print(f"  ({vname} unavailable: {exc})")
+            continue
+        for k, script in enumerate(SYNTHETIC_SCRIPTS):
+            parts, steps, t = [np.zeros(int(1.5 * RATE), np.float32)], [], 1.5
+            for text, label in script:
+                a, sr = voice.synthesize(text)
+                x = to_asr_rate(a, sr)
+                steps.append({"text": text, "label": label,
+                              "pause_start": int((t - 0.5) * FPS),
+                              "pause_end": int((t + len(x) / RATE + 0.5) * FPS)})
+                parts += [x, np.zeros(int(2.5 * RATE), np.float32)]
+                t += len(x) / RATE + 2.5
+            audio = np.concatenate(parts)
+            power = np.mean(np.concatenate(parts[1::2]) ** 2)
+            audio = audio + rng.normal(0, np.sqrt(power / 10 ** (SYNTHETIC_SNR_DB / 10)),
+                                       len(audio)).astype(np.float32)
+            file = root / f"synthetic_{kind}_{code or 'joe'}_{k}.wav"
+            media.write_wav(file, audio.astype(np.float32), RATE)
+            out.append((f"{vname} #{k + 1}", file, {"fps": FPS, "steps": steps,
+                                                    "n_frames": int(t * FPS)}))
+    return out
+
+
+def demo_session(root: Path, file: Path, video: dict):
+    """A session of one demonstration whose segments are the given pauses (the clips cut as
+    `segment_session` cuts them), ready for stage 1's transcription."""
     from ites_agent import media
     from ites_agent.session import Inputs, SegmentRecord, Session
     from ites_agent.speech import vad
     from ites_agent.speech.cutting import span_of
 
-    file = demos_dir() / video["file"]
-    session = Session.create(root, Inputs(video=str(file)))
+    session = Session.create(root, Inputs(video=str(file), audio=str(file)))
     audio = media.read_audio(file, RATE)
     speech = vad.speech_intervals(audio, RATE)
     fps, n = float(video["fps"]), int(video["n_frames"])
@@ -335,8 +389,8 @@ def demo_session(root: Path, video: dict):
     return session
 
 
-def section_context() -> None:
-    """Section 0: stage 1 clip by clip vs in context, on the real demonstrations."""
+def section_context(synthetic: bool = True) -> None:
+    """Section 0: stage 1 clip by clip vs in context, on the real and synthetic demos."""
     import tempfile
 
     from ites_agent.config import get_settings
@@ -344,55 +398,71 @@ def section_context() -> None:
     from ites_agent.pipeline import stage1
     from ites_agent.speech.recognizers import make_recognizer
 
-    print("\n== 0. context: stage 1 on the real demonstrations (ground-truth pauses), "
-          "clip by clip vs the whole recording")
+    print("\n== 0. context: stage 1 clip by clip vs the whole recording (segments = the "
+          "annotated pauses)")
     settings = get_settings()
     tasks = task_recognizer()
-    videos = json.loads((demos_dir() / "ground_truth.json").read_text())["videos"]
     recognizer = make_recognizer(settings, purpose="instruction")
     quiet = lambda *_a: None  # noqa: E731 - no progress lines in the figures
-    print(f"{'way':34} {'WER p1-2':>8} {'tasks p1-2':>10} {'WER +p3':>8} {'tasks +p3':>9} "
-          f"{'s/instr':>8} {'low words':>9}")
-    for way in ("clips", "context"):
-        errors = errors3 = words = ok = ok3 = n = low = 0
-        seconds = 0.0
-        rows = []
-        with tempfile.TemporaryDirectory() as tmp:
-            for video in videos:
-                session = demo_session(Path(tmp) / video["name"], video)
-                segs = session.state.segments
-                t0 = time.perf_counter()
-                if way == "context":
-                    assert stage1.hear_in_context(session, settings, recognizer, quiet)
-                else:
-                    stage1.hear_clips(session, settings, recognizer, quiet, list(segs))
-                after2 = [s.transcript or "" for s in segs]
-                stage1.rehear_out_of_sequence(session, settings, recognizer,
-                                              list(session.state.extra.get("object_hints", [])))
-                seconds += time.perf_counter() - t0
-                after3 = [s.transcript or "" for s in segs]
-                want = [st["label"] for st in video["steps"]]
-                got2 = [s.task for s in recognize_sequence(after2, tasks).steps]
-                got3 = [s.task for s in recognize_sequence(after3, tasks).steps]
-                heard = session.state.extra.get("heard_words", {})
-                for i, st in enumerate(video["steps"]):
-                    ref = tokens(st.get("sentence", st["text"]))
-                    errors += edit_distance(ref, tokens(after2[i]))
-                    errors3 += edit_distance(ref, tokens(after3[i]))
-                    words += len(ref)
-                    marked = [w["text"] for w in heard.get(str(i + 1), {}).get("words", [])
-                              if w["low"]]
-                    low += len(marked)
-                    rows.append((video["name"], i, st["label"], st.get("sentence", st["text"]),
-                                 after3[i], got3[i], marked))
-                ok += sum(a == b for a, b in zip(got2, want, strict=True))
-                ok3 += sum(a == b for a, b in zip(got3, want, strict=True))
-                n += len(want)
-        print(f"{way:34} {errors / words:8.3f} {ok:>6}/{n:<3} {errors3 / words:8.3f} "
-              f"{ok3:>5}/{n:<3} {seconds / n:7.2f}s {low:>9}")
-        for name, i, label, ref, text, task, marked in rows:
+    with tempfile.TemporaryDirectory() as tmp:
+        real = [(v["name"], demos_dir() / v["file"], v)
+                for v in json.loads((demos_dir() / "ground_truth.json").read_text())["videos"]]
+        sets = [("real demonstrations (3 videos, 21 steps)", real)]
+        if synthetic:
+            made = synthetic_demos(Path(tmp))
+            sets.append((f"synthetic: {len(SYNTHETIC_SCRIPTS)} scripts x "
+                         f"{len(made) // len(SYNTHETIC_SCRIPTS)} voices, white noise at "
+                         f"{SYNTHETIC_SNR_DB:.0f} dB SNR", made))
+        for title, demos in sets:
+            print(f"\n  {title}")
+            print(f"  {'way':9} {'WER p1-2':>8} {'tasks p1-2':>10} {'WER +p3':>8} "
+                  f"{'tasks +p3':>9} {'s/instr':>8} {'low words':>9}")
+            for way in ("clips", "context"):
+                context_way(Path(tmp) / way / title[:4], way, demos, settings, recognizer,
+                            tasks, stage1, recognize_sequence, quiet, detail=demos is real)
+
+
+def context_way(root, way, demos, settings, recognizer, tasks, stage1, recognize_sequence,
+                quiet, detail: bool) -> None:
+    """One way of hearing over a set of demonstrations, with its figures (and per step)."""
+    errors = errors3 = words = ok = ok3 = n = low = 0
+    seconds = 0.0
+    rows = []
+    for name, file, video in demos:
+        session = demo_session(root / name.replace(" ", "_"), file, video)
+        segs = session.state.segments
+        t0 = time.perf_counter()
+        if way == "context":
+            assert stage1.hear_in_context(session, settings, recognizer, quiet)
+        else:
+            stage1.hear_clips(session, settings, recognizer, quiet, list(segs))
+        after2 = [s.transcript or "" for s in segs]
+        stage1.rehear_out_of_sequence(session, settings, recognizer,
+                                      list(session.state.extra.get("object_hints", [])))
+        seconds += time.perf_counter() - t0
+        after3 = [s.transcript or "" for s in segs]
+        want = [st["label"] for st in video["steps"]]
+        got2 = [s.task for s in recognize_sequence(after2, tasks).steps]
+        got3 = [s.task for s in recognize_sequence(after3, tasks).steps]
+        heard = session.state.extra.get("heard_words", {})
+        for i, st in enumerate(video["steps"]):
+            ref = tokens(st.get("sentence", st["text"]))
+            errors += edit_distance(ref, tokens(after2[i]))
+            errors3 += edit_distance(ref, tokens(after3[i]))
+            words += len(ref)
+            marked = [w["text"] for w in heard.get(str(i + 1), {}).get("words", []) if w["low"]]
+            low += len(marked)
+            rows.append((name, i, st["label"], st.get("sentence", st["text"]), after3[i],
+                         got3[i], marked))
+        ok += sum(a == b for a, b in zip(got2, want, strict=True))
+        ok3 += sum(a == b for a, b in zip(got3, want, strict=True))
+        n += len(want)
+    print(f"  {way:9} {errors / words:8.3f} {ok:>6}/{n:<3} {errors3 / words:8.3f} "
+          f"{ok3:>5}/{n:<3} {seconds / n:7.2f}s {low:>9}")
+    for name, i, label, ref, text, task, marked in rows:
+        if detail or task != label:
             mark = "ok " if task == label else "BAD"
-            print(f"    {mark} {name:5} {i} {label:7} {ref:22} | {text:30} | {task:7} "
+            print(f"      {mark} {name[:12]:12} {i} {label:7} {ref:22} | {text:30} | {task:7} "
                   f"{'low: ' + ', '.join(marked) if marked else ''}")
 
 
