@@ -229,8 +229,10 @@ _ORDINALS = {"first", "second", "third", "fourth", "fifth", "sixth", "seventh", 
              "ninth", "tenth", "eleventh", "twelfth"}
 _LINKS = {"and", "with", "into", "to", "plus", "onto", "in", "of"}
 _DETERMINERS = {"a", "an", "the", "this", "that", "those", "these", "both", "all", "take"}
-_STRONG_VERBS = ("says", "said", "should say", "should read", "reads", "should be", "was")
-"""Segment verbs after which anything said is the new transcript (masked for the classifier)."""
+_STRONG_VERBS = ("says", "said", "should say", "should read", "reads")
+"""Segment verbs after which anything said is the new transcript (masked for the classifier);
+after the others ("is", "should be") only an instruction or a task name is ("segment 8 should
+be part of segment 7" is no transcript)."""
 
 
 def _number(word: str, phrases: Phrases, slot: bool) -> int | None:
@@ -461,7 +463,10 @@ def extract_slots(text: str, phrases: Phrases, segments: int | None = None) -> _
         pos = _find(raw, prefix)
         if pos >= 0:
             new_text, task = _reading(raw[pos + len(prefix):], phrases)
-            if new_text and _has_instruction(new_text, phrases) or task:
+            # "make it", "should be" take any words ("make it one step with the next"): only
+            # an instruction after them is a transcript; "it should say" takes any text
+            loose = prefix.startswith(("make", "call")) or prefix.endswith(" be")
+            if task or (new_text and (not loose or _has_instruction(new_text, phrases))):
                 slots.new_text, slots.task = new_text, task
                 slots.strong = bool(new_text)
                 slots.span = (pos + len(prefix) + 1, len(raw))

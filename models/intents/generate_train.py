@@ -195,7 +195,7 @@ def confirm(g: Gen):
             "it's a single step", "leave it as it was", "don't split it", "no need to split it"]
     for text in base:
         yield text, "CONFIRM", {}, "plain"
-    for _ in range(120):
+    for _ in range(int(120 * SCALE)):
         text = g.pick(base)
         row = {}
         if g.r.random() < 0.12:
@@ -230,12 +230,12 @@ def reject(g: Gen):
     negated = ["don't {v} it", "don't {v} that one", "please don't {v} it", "do not {v} that",
                "no, don't {v} it", "you shouldn't {v} it", "never {v} that one",
                "don't {v} this step", "no need to {v} it", "don't {v} them", "don't {v} those"]
-    for _ in range(60):
+    for _ in range(int(60 * SCALE)):
         verb = g.pick(IGNORE_VERBS[:12] + MERGE_VERBS[:6])
         base.append(g.pick(negated).format(v=verb))
     for text in base[:70]:
         yield text, "REJECT", {}, "plain"
-    for _ in range(140):
+    for _ in range(int(140 * SCALE)):
         text = g.pick(base)
         row = {}
         if g.r.random() < 0.12:
@@ -255,7 +255,7 @@ MERGE_VERBS = ["merge", "merge", "combine", "join", "put together", "glue togeth
 
 
 def merge(g: Gen):
-    for _ in range(230):
+    for _ in range(int(230 * SCALE)):
         verb = g.pick(MERGE_VERBS)
         r = g.r.random()
         row: dict = {}
@@ -315,7 +315,7 @@ IGNORE_VERBS = ["ignore", "ignore", "skip", "drop", "delete", "remove", "discard
 
 
 def ignore(g: Gen):
-    for _ in range(220):
+    for _ in range(int(220 * SCALE)):
         verb = g.pick(IGNORE_VERBS)
         r = g.r.random()
         row: dict = {}
@@ -373,7 +373,7 @@ def ignore(g: Gen):
 def keep(g: Gen):
     verbs = ["keep", "bring back", "restore", "put back", "include", "keep in", "reinstate",
              "don't leave out", "un ignore", "add back", "use", "take back in", "unskip"]
-    for _ in range(120):
+    for _ in range(int(120 * SCALE)):
         n = g.r.randint(1, 9)
         r = g.r.random()
         row = {"segment": n}
@@ -395,7 +395,7 @@ def keep(g: Gen):
 
 
 def split(g: Gen):
-    for _ in range(120):
+    for _ in range(int(120 * SCALE)):
         n = g.r.randint(1, 9)
         r = g.r.random()
         row = {"segment": n}
@@ -421,7 +421,7 @@ def split(g: Gen):
 
 
 def redo(g: Gen):
-    for _ in range(150):
+    for _ in range(int(150 * SCALE)):
         r = g.r.random()
         row: dict = {}
         if r < 0.35:
@@ -472,7 +472,7 @@ def repeat(g: Gen):
             "again? i didn't hear", "what did you ask me", "i didn't get the question",
             "what do you want to know", "can you ask that again", "what's that",
             "sorry i missed what you said", "too fast, say it again", "slower please"]
-    yield from from_list(g, base, "REPEAT", 140)
+    yield from from_list(g, base, "REPEAT", int(140 * SCALE))
 
 
 def undo(g: Gen):
@@ -488,7 +488,7 @@ def undo(g: Gen):
             "back", "step back", "revert the last change", "i changed my mind, undo it",
             "no wait, put it back", "that's not what i wanted, undo", "whoops", "go back one step",
             "undo the last thing you did", "cancel", "cancel the change"]
-    yield from from_list(g, base, "UNDO", 110)
+    yield from from_list(g, base, "UNDO", int(110 * SCALE))
 
 
 def help_(g: Gen):
@@ -507,7 +507,7 @@ def help_(g: Gen):
             "what do you want me to say", "what am i meant to do", "no idea what to do",
             "how do i answer", "what's expected of me", "how do i split a segment",
             "how do i say a segment is wrong", "teach me the commands"]
-    yield from from_list(g, base, "HELP", 110)
+    yield from from_list(g, base, "HELP", int(110 * SCALE))
 
 
 def save(g: Gen):
@@ -522,11 +522,11 @@ def save(g: Gen):
             "make the task model", "produce the task model", "generate the task model", "safe it",
             "we're done, write it", "that's everything, save", "finish up and save",
             "save my work", "keep the result and write it", "write the output", "save the steps"]
-    yield from from_list(g, base, "SAVE", 100)
+    yield from from_list(g, base, "SAVE", int(100 * SCALE))
 
 
 def correct(g: Gen):
-    for _ in range(360):
+    for _ in range(int(360 * SCALE)):
         r = g.r.random()
         row: dict = {}
         instr = g.instruction()
@@ -560,9 +560,11 @@ def correct(g: Gen):
                            f"{instr} instead", f"no, it's {instr}", f"actually, {instr}",
                            f"rather {instr}", f"no no, {instr}"])
             row = {"new_text": clean(instr)}
-        elif r < 0.66:  # which segment to correct, the text still to come
+        elif r < 0.69:  # which segment to correct, the text still to come
             n = g.r.randint(1, 9)
-            text = g.pick([f"correct {g.ref(n)}", f"fix {g.ref(n)}", f"edit {g.ref(n)}",
+            text = g.pick([f"correct {g.ref(n)}", f"correct {g.num(n)}", f"fix {g.num(n)}",
+                           f"correct {g.ref(n)} please", f"i'd like to correct {g.ref(n)}",
+                           f"correct {g.ref(n)}", f"fix {g.ref(n)}", f"edit {g.ref(n)}",
                            f"change {g.ref(n)}", f"{g.ref(n)} needs fixing",
                            f"i want to correct {g.ref(n)}", f"the text of {g.ref(n)} is wrong",
                            f"{g.ref(n)} has the wrong words", f"let me correct {g.ref(n)}",
@@ -570,7 +572,7 @@ def correct(g: Gen):
                            f"rename {g.ref(n)}", f"{g.ref(n)} was misheard",
                            f"you misheard {g.ref(n)}", f"correct the transcript of {g.ref(n)}"])
             row = {"segment": n}
-        elif r < 0.78:
+        elif r < 0.8:
             other = g.instruction()
             while other == instr:
                 other = g.instruction()
@@ -629,16 +631,16 @@ def unknown(g: Gen):
             "the kettle is boiling", "i'm going to lunch", "let's go home", "nice weather",
             "i forgot what i was doing", "where's the remote", "watch this", "look at that",
             "the printer is broken", "did you see the game", "turn it up", "so tired today"]
-    yield from from_list(g, base, "UNKNOWN", 60, styles=["plain", "filler"])
+    yield from from_list(g, base, "UNKNOWN", int(60 * SCALE), styles=["plain", "filler"])
     # bare instructions: a step said with no correction frame is no reply to a question
-    for _ in range(45):
+    for _ in range(int(45 * SCALE)):
         yield g.punct(g.instruction()), "UNKNOWN", {}, "plain"
     # undecided: two answers at once is no answer (the dialogue asks again)
     short = {"yes": "CONFIRM", "no": "REJECT", "merge": "MERGE", "ignore": "IGNORE",
              "keep it": "KEEP", "split it": "SPLIT", "redo": "REDO", "undo": "UNDO",
              "save": "SAVE", "skip it": "IGNORE", "join them": "MERGE", "right": "CONFIRM",
              "wrong": "REJECT"}
-    for _ in range(30):
+    for _ in range(int(30 * SCALE)):
         a, b = g.pick(short), g.pick(short)
         if short[a] == short[b]:
             continue
@@ -652,13 +654,17 @@ def unknown(g: Gen):
              "tiger", "bucket", "piano", "rocket", "blanket", "mirror", "garden", "ticket",
              "orange", "yellow", "quickly", "maybe", "always", "purple", "sandwich", "engine"]
     small = ["the", "of", "and", "a", "to", "in", "is", "it", "that", "on", "for", "with"]
-    for _ in range(50):
+    for _ in range(int(50 * SCALE)):
         words = [g.pick(nouns if g.r.random() < 0.6 else small) for _ in range(g.r.randint(1, 4))]
         yield " ".join(words), "UNKNOWN", {}, "noise"
 
 
 FRAMES = [confirm, reject, merge, ignore, keep, split, redo, repeat, undo, help_, save, correct,
           unknown]
+
+
+SCALE = 1.5
+"""More draws per frame than phrases: the same frames with other numbers, words and habits."""
 
 
 def generate(seed: int = SEED) -> list[dict]:
