@@ -147,9 +147,15 @@ class MediaPipePose:
         return _to_pose(result, w, h, tracked=False)
 
     def track(self, seed_rgb: np.ndarray, rgb: np.ndarray) -> Pose | None:
-        """The pose in `rgb`, tracked from the region of the pose found in `seed_rgb`."""
+        """The pose in `rgb`, tracked from the region of the pose found in `seed_rgb`.
+
+        The tracking graph is reset first: otherwise it starts from whatever its previous call
+        tracked (another segment, another recording, another thread's), and a recording's
+        poses would depend on what the process did before (a batch worker's earlier jobs).
+        """
         h, w = rgb.shape[:2]
         with self._lock:
+            self._tracking.reset()
             seeded = self._tracking.process(np.ascontiguousarray(seed_rgb))
             if not seeded.pose_landmarks:
                 return None
