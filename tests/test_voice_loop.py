@@ -124,6 +124,17 @@ def test_context_rules_out_a_segment_that_does_not_exist():
                       ("Segment 3 says close the drawer.", 0.75)],
                      Expect(segments=7, words=("drawer",)), parse_intent)
     assert drawer[0].text.endswith("drawer.")
+    # a word foreign to the scene, where an object is named, is tried as the scene's object;
+    # a number word the recognizer lost its first sound of, as the number (read back: lower)
+    stamp = rescore([("Segment four says put down the stamp.", 0.6)],
+                    Expect(segments=7, words=("spam",)), parse_intent)
+    assert stamp[0].text == "Segment four says put down the spam."
+    assert stamp[0].confidence < 0.6
+    five = rescore([("Ignore segment ive.", 0.5)], Expect(segments=7), parse_intent)
+    assert five[0].text == "Ignore segment five."
+    new_verb = rescore([("No, it says grab the mug.", 0.9)],
+                       Expect(segments=7, words=("grasp", "spam")), parse_intent)
+    assert new_verb[0].text == "No, it says grab the mug."
 
 
 def test_a_misheard_wav_reply_is_read_back_not_carried_out(tmp_path, settings, hearing):

@@ -9,7 +9,9 @@ answer asked for) narrows it:
 - whisper's n-best reply hypotheses (its beam search makes them anyway) are rescored: a
   hypothesis naming a segment that does not exist is all but ruled out, one the reply parser
   cannot understand (or reads only with little confidence) loses, a correction in the scene's
-  words wins over one foreign to it.
+  words wins over one foreign to it; a word foreign to the context is also tried snapped to
+  the nearest scene word or segment number ("put down the stamp" -> "the spam", "ive" ->
+  "five"), at a lower confidence, so that what it decides is read back.
 
 How sure (`UtteranceHeard.confidence`): whisper's confidence of the chosen hypothesis (its mean
 token probability, discounted by the no-speech probability), times the share of the n-best's
@@ -27,8 +29,9 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from difflib import SequenceMatcher
 from typing import Any
 
 import numpy as np
@@ -76,13 +79,72 @@ def named_segments(intent: Any) -> list[int]:
             if n is not None]
 
 
+#: Number words the snapping may restore ("ive" -> "five"), in order.
+NUMBER_WORDS = ("one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten",
+                "eleven", "twelve", "thirteen", "fourteen", "fifteen", "sixteen", "seventeen",
+                "eighteen", "nineteen", "twenty")
+#: Confidence factor of a hypothesis made by snapping words to the context.
+SNAPPED = 0.8
+#: How alike (difflib ratio) a heard word must be to a scene word / a number word to snap.
+SNAP_WORD, SNAP_NUMBER = 0.5, 0.75
+#: Words never snapped: the reply vocabulary itself.
+_KEEP_WORDS = frozenset("""a an the it is to of and or no not yes segment step says say it's
+that this with previous next one them merge ignore keep undo redo help split save again
+please put pick place grasp release bring move open close wipe pour hold cut down up on in
+into off from here there your hand""".split())
+
+
+def _snap(word: str, vocabulary: Sequence[str], least: float) -> str | None:
+    best, ratio = None, least
+    for candidate in vocabulary:
+        r = SequenceMatcher(None, word, candidate).ratio()
+        if r >= ratio and candidate != word:
+            best, ratio = candidate, r
+    return best
+
+
+def snapped(text: str, expect: Expect) -> str | None:
+    """`text` with words foreign to the context replaced by the nearest words it knows: the
+    scene's words for a heard object ("the stamp" -> "the spam"; only after an article, where
+    an object is named, so a new verb such as "grab" stays), number words up to the segment
+    count for a heard "ive"; None when nothing was replaced. Only ever a hypothesis: it is read back when
+    it decides the action."""
+    scene = [w.lower() for w in expect.words if len(w) > 2]
+    numbers = NUMBER_WORDS[: expect.segments or len(NUMBER_WORDS)]
+    tasks = {w for t in expect.tasks for w in t.lower().split()}
+    out, changed, before = [], False, ""
+    for token in text.split():
+        core = token.strip(".,!?;:\"'").lower()
+        tail = token[len(token.rstrip(".,!?;:\"'")):]
+        new = None
+        if len(core) >= 3 and core.isalpha() and core not in _KEEP_WORDS and \
+                core not in scene and core not in numbers and core not in tasks and \
+                not core.endswith("ing"):
+            new = _snap(core, numbers, SNAP_NUMBER)
+            if new is None and before in ("the", "a", "an"):  # an object's place
+                new = _snap(core, scene, SNAP_WORD)
+        before = core
+        if new:
+            out.append(new + tail)
+            changed = True
+        else:
+            out.append(token)
+    return " ".join(out) if changed else None
+
+
 def rescore(alternatives: list[tuple[str, float]], expect: Expect,
             parse: Callable[[str], Any]) -> list[Hypothesis]:
-    """The hypotheses (text, confidence) ordered by their fit to the context, each with the
-    share of probability mass of its action folded into its confidence."""
+    """The hypotheses (text, confidence), and their snapped forms (`snapped`), ordered by
+    their fit to the context, each with the share of probability mass of its action folded
+    into its confidence."""
     scene = {w.lower() for w in expect.words}
     scored: list[tuple[str, float, float, tuple]] = []
+    extended = list(alternatives)
     for text, confidence in alternatives:
+        fixed = snapped(text, expect)
+        if fixed is not None and fixed not in (t for t, _ in extended):
+            extended.append((fixed, confidence * SNAPPED))
+    for text, confidence in extended:
         if not text.strip():
             continue
         intent = parse(text)
