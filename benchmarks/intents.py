@@ -27,7 +27,8 @@ from ites_agent.language import intents as it  # noqa: E402
 SLOT_NAMES = it.SLOTS
 
 
-def expected_calibration_error(confidence: np.ndarray, correct: np.ndarray, bins: int = 10) -> float:
+def expected_calibration_error(confidence: np.ndarray, correct: np.ndarray,
+                               bins: int = 10) -> float:
     """Weighted gap between confidence and accuracy over equal-width confidence bins."""
     edges = np.linspace(0.0, 1.0, bins + 1)
     total = 0.0
@@ -61,7 +62,7 @@ def evaluate_test(replies: list[it.Reply]) -> dict:
     slot_ok = np.array([got.intent == r.intent and slots_right(got, r) for r, got in rows])
     conf = np.array([got.confidence for _, got in rows])
     by_style: dict[str, list[bool]] = {}
-    for (r, got), ok in zip(rows, intent_ok, strict=True):
+    for (r, _), ok in zip(rows, intent_ok, strict=True):
         by_style.setdefault(r.style, []).append(bool(ok))
     return {"rows": rows, "intent_acc": float(intent_ok.mean()), "full_acc": float(slot_ok.mean()),
             "ece": expected_calibration_error(conf, intent_ok.astype(float)),
@@ -101,8 +102,16 @@ def latency(texts: list[str], repeats: int = 3) -> dict:
             s = time.perf_counter()
             it.parse_intent(t)
             times.append(time.perf_counter() - s)
+    from ites_agent.language.embedding import embed
+
+    encoder = []
+    for t in texts:
+        s = time.perf_counter()
+        embed([t])
+        encoder.append(time.perf_counter() - s)
     return {"first_s": first, "median_ms": 1000 * statistics.median(times),
-            "p95_ms": 1000 * float(np.percentile(times, 95))}
+            "p95_ms": 1000 * float(np.percentile(times, 95)),
+            "encoder_ms": 1000 * statistics.median(encoder)}
 
 
 def main() -> None:
@@ -123,11 +132,13 @@ def main() -> None:
     res = evaluate_test(test)
     print(f"held-out test split: intent {res['intent_acc']:.1%}, intent+slots {res['full_acc']:.1%}"
           f" ({len(test)} replies)")
-    print("  by style: " + ", ".join(f"{k} {a:.0%} of {n}" for k, (a, n) in res["by_style"].items()))
+    styles = res["by_style"].items()
+    print("  by style: " + ", ".join(f"{k} {a:.0%} of {n}" for k, (a, n) in styles))
     print(f"  calibration: ECE {res['ece']:.3f}; mean confidence {res['conf_right']:.2f} when "
           f"right, {res['conf_wrong']:.2f} when wrong")
     print(f"latency: first call {lat['first_s']:.2f} s (loads the model and MiniLM), then "
-          f"median {lat['median_ms']:.1f} ms, p95 {lat['p95_ms']:.1f} ms per reply")
+          f"median {lat['median_ms']:.1f} ms, p95 {lat['p95_ms']:.1f} ms per reply "
+          f"(of which the MiniLM encoder alone: median {lat['encoder_ms']:.1f} ms)")
     errors = [(r, g) for r, g in res["rows"] if g.intent != r.intent or not slots_right(g, r)]
     confusion = Counter((r.intent, g.intent) for r, g in errors if g.intent != r.intent)
     print("confusion of the errors (expected -> got: count): "
@@ -139,19 +150,18 @@ def main() -> None:
     if args.quick:
         return
     cv = cross_validate(train, args.folds)
-    print(f"{args.folds}-fold CV on the training corpus: intent {cv['acc']:.1%}, ECE {cv['ece']:.3f}")
+    print(f"{args.folds}-fold CV on the training corpus: intent {cv['acc']:.1%}, "
+          f"ECE {cv['ece']:.3f}")
     if args.ablation:
         lexical, embedded = it.corpus_views([r.text for r in train])
         labels = [r.intent for r in train]
         emb = it.embed_views(embedded)
         plain = it.fit(lexical, labels, emb, use_embedding=False)
         plain.temperature = it.default_model().temperature
-        phrases = it.load_phrases()
         ok = 0
         for r in test:
-            lex, e = it.views(r.text, phrases)
-            got = it.parse_intent(r.text, model=plain) if it.clean_words(r.text) else None
-            ok += bool(got and got.intent == r.intent)
+            got = it.parse_intent(r.text, model=plain)
+            ok += got.intent == r.intent
         print(f"ablation without MiniLM: held-out intent {ok / len(test):.1%}")
 
 

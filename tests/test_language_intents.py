@@ -218,7 +218,7 @@ class Talk:
         while queue:
             action = queue.pop(0)
             self.actions.append(action)
-            if isinstance(action, (Run, Emit)):
+            if isinstance(action, Run | Emit):
                 queue.extend(self.manager.handle(self.execute(action)))
         return self.actions[start:]
 
@@ -314,7 +314,7 @@ def taught_phrases() -> list[str]:
         text = say[key].format(n=2, example="ignore segment 2")
         for sentence in re.findall(r"(?:For example:?|Say, for example,)\s*([^.]+)\.", text):
             phrases += _examples(sentence, commas=True)
-    for key, text in say.items():
+    for text in say.values():
         phrases += ["yes" for _ in re.findall(r"\bSay yes\b", str(text))]
     phrases.append(say["q_split"].rsplit('"', 1)[-1].strip().rstrip("?").lower())
     return sorted({p.strip() for p in phrases if p.strip()})

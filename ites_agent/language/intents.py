@@ -393,7 +393,8 @@ def _contrast(text: str, phrases: Phrases) -> str | None:
     def said(piece: str) -> bool:  # an instruction or a task name, after "its", "i said"...
         piece = _trim(_strip_prefixes(piece, phrases.correct_if_instruction
                                       + phrases.correct_explicit), phrases)
-        return bool(piece) and (_has_instruction(piece, phrases) or bool(_task_name(piece, phrases)))
+        return bool(piece) and (_has_instruction(piece, phrases)
+                                or bool(_task_name(piece, phrases)))
 
     negative = [p for p in pieces if re.match(r"(no )?not ", p)]
     positive = [p for p in pieces if not re.match(r"(no )?not ", p)]
@@ -576,7 +577,8 @@ class IntentModel:
         k = len(model.labels)
         if (meta.get("format_version") != FORMAT_VERSION or model.bias.shape != (k,)
                 or model.lex_weights.shape != (len(model.vocabulary), k)
-                or model.emb_weights.shape[1:] != (k,) or model.idf.shape != (len(model.vocabulary),)
+                or model.emb_weights.shape[1:] != (k,)
+                or model.idf.shape != (len(model.vocabulary),)
                 or not set(model.labels) <= set(CLASS_LABELS)
                 or not np.all(np.isfinite(model.lex_weights))):
             raise ModelFileError(f"{path}: reply-intent model has inconsistent arrays; {fix}")
@@ -666,7 +668,8 @@ def load_replies(path: Path | str) -> list[Reply]:
                           {k: row[k] for k in SLOTS if row.get(k) is not None},
                           str(row.get("style", "")))
         except (json.JSONDecodeError, KeyError, TypeError):
-            raise ItesError(f"{path}:{number}: not a JSON object with `text` and `intent`") from None
+            problem = "not a JSON object with `text` and `intent`"
+            raise ItesError(f"{path}:{number}: {problem}") from None
         if reply.intent not in CLASS_LABELS:
             raise ItesError(f"{path}:{number}: unknown intent {reply.intent!r}")
         out.append(reply)
@@ -681,7 +684,8 @@ def corpus_digest(replies: Sequence[Reply]) -> str:
     return h.hexdigest()
 
 
-def corpus_views(texts: Sequence[str], phrases: Phrases | None = None) -> tuple[list[str], list[str]]:
+def corpus_views(texts: Sequence[str],
+                 phrases: Phrases | None = None) -> tuple[list[str], list[str]]:
     """(lexical, embedded) views of many replies."""
     phrases = phrases or load_phrases()
     pairs = [views(t, phrases) for t in texts]
