@@ -28,6 +28,7 @@ used as the confidence.
 from __future__ import annotations
 
 import math
+import re
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -132,6 +133,22 @@ def snapped(text: str, expect: Expect) -> str | None:
     return " ".join(out) if changed else None
 
 
+#: ... off one where a number should follow "segment" or "merge" but a non-word does.
+UNREAD_NUMBER = 1.0
+_NUMBER_PLACE = re.compile(r"\b(?:segments?|steps?|merge)\s+([a-z]+)\b")
+_NOT_NUMBERS = frozenset({"with", "them", "it", "the", "this", "that", "is", "says", "and",
+                          "to", "please", "number", "one", "again"})
+
+
+def _unread_number(text: str) -> bool:
+    """Whether a number's place holds a word that is no number ("ignore segment ive")."""
+    for m in _NUMBER_PLACE.finditer(text.lower()):
+        word = m.group(1)
+        if word not in NUMBER_WORDS and word not in _NOT_NUMBERS and not word.isdigit():
+            return True
+    return False
+
+
 def rescore(alternatives: list[tuple[str, float]], expect: Expect,
             parse: Callable[[str], Any]) -> list[Hypothesis]:
     """The hypotheses (text, confidence), and their snapped forms (`snapped`), ordered by
@@ -154,6 +171,8 @@ def rescore(alternatives: list[tuple[str, float]], expect: Expect,
             score -= NO_SUCH_SEGMENT
         if getattr(intent, "intent", "UNKNOWN") == "UNKNOWN":
             score -= NOT_UNDERSTOOD
+        if _unread_number(text):
+            score -= UNREAD_NUMBER
         new_text = getattr(intent, "new_text", None) or ""
         score += SCENE_WORD * sum(1 for w in new_text.lower().split() if w.strip(".,!?") in scene)
         scored.append((text, confidence, score, action_key(intent)))
