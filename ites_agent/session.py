@@ -174,8 +174,7 @@ class _Locks:
                                   ) from None
             stale = _read_pid(fd)
             if stale and stale != os.getpid():
-                log_.info("%s: lock of pid %s, which is no longer running, taken over", root,
-                          stale)
+                log_.info("%s: lock of pid %s, which has ended, taken over", root, stale)
             os.ftruncate(fd, 0)
             os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
             self._held[key] = [fd, 1]
@@ -190,9 +189,6 @@ class _Locks:
             if held[1] <= 0:
                 del self._held[key]
                 os.close(held[0])  # closing the descriptor drops the flock
-
-    def holds(self, root: Path) -> bool:
-        return root.resolve() in self._held
 
     @staticmethod
     def _open(root: Path) -> int:
