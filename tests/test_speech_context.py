@@ -197,3 +197,25 @@ def test_an_object_heard_unsurely_is_no_hint(tmp_path):
     assert session.state.extra["object_hints"] == []
     assert unsure_words(session.state.extra, 1, "Grasp the spam.") == ["spam."]
     assert unsure_words(session.state.extra, 3, "Bring it.") == ["it."]
+
+
+def test_resumed_after_pass_one_hears_nothing_again(tmp_path):
+    from ites_agent.pipeline import stage1
+
+    session = _session(tmp_path)
+    assert stage1.hear_in_context(session, get_settings(), TimedWords([_pass1(0.3)]),
+                                  lambda *_: None)
+    assert session.state.extra["transcription_pass"] == 1
+    before = [s.transcript for s in session.state.segments]
+    engine = TimedWords([])  # any pass would fail: nothing is scripted
+    assert stage1.hear_in_context(session, get_settings(), engine, lambda *_: None)
+    assert engine.hints_seen == [] and [s.transcript for s in session.state.segments] == before
+
+
+def test_a_pause_past_the_end_of_the_audio_gets_no_words():
+    speech = [(9.6, 10.3)]
+    # audio ends at 10.2 s: the second pause's span is empty (11.0, 10.2), though its end is
+    # nearer to "it." than the first span is
+    heard, _ = assign_words([w("Bring", 9.6, 9.8), w("it.", 9.9, 10.3)],
+                            [(9.0, 9.8), (11.0, 10.2)], speech)
+    assert heard[0].text == "Bring it." and heard[1].words == []

@@ -41,7 +41,7 @@ from ites_agent.speech.context import (
 )
 from ites_agent.speech.cutting import instruction_audio, span_of
 from ites_agent.speech.recognizers import make_recognizer
-from ites_agent.speech.recognizers.base import Transcript
+from ites_agent.speech.recognizers.base import Transcript, Word
 from ites_agent.speech.rehearing import hear_in_variants
 
 log = logging.getLogger(__name__)
@@ -148,12 +148,19 @@ def hear_in_context(
         progress(stage, 1, 1)
         return heard_all, heard
 
-    first, heard = whole([], "transcribing the whole recording")
-    if first.text.strip() and not first.words:
-        return False  # an engine without word timings: its words cannot be placed
-    for seg, h in zip(segs, heard, strict=True):
-        _keep_heard(session, seg, h, first.engine, [], "context")
-    session.save()
+    kept = extra.get("heard_words", {})
+    if extra.get("transcription_pass", 0) >= 1 and all(str(s.index) in kept for s in segs):
+        # resumed after pass 1: its words are in the session, nothing to hear again
+        heard = [Heard([Word(w["text"], w["start"], w["end"], w["probability"])
+                        for w in kept[str(s.index)]["words"]]) for s in segs]
+    else:
+        first, heard = whole([], "transcribing the whole recording")
+        if first.text.strip() and not first.words:
+            return False  # an engine without word timings: its words cannot be placed
+        for seg, h in zip(segs, heard, strict=True):
+            _keep_heard(session, seg, h, first.engine, [], "context")
+        extra["transcription_pass"] = 1
+        session.save()
     if not settings.asr.domain_biasing:
         return True
     named = scene_objects([s.transcript for s in segs])

@@ -110,7 +110,8 @@ def assign_words(
         if inside:
             heard[inside[0]].words.append(word)
             continue
-        dist = [(min(abs(t - a), abs(t - b)), i) for i, (a, b) in enumerate(spans)]
+        dist = [(min(abs(t - a), abs(t - b)), i) for i, (a, b) in enumerate(spans)
+                if b > a]  # a pause past the end of the audio has an empty span
         if dist and min(dist)[0] <= NEAREST_SPAN_S:
             heard[min(dist)[1]].words.append(word)
         else:
