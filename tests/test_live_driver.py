@@ -103,7 +103,9 @@ def test_the_key_ends_a_demonstration_and_hands_over_to_review(tmp_path):
 def live_place(demos_dir, tmp_path_factory):
     """The first 13 s of `place` (the opening, "grasp" and "pick up" pauses) in real time."""
     session = Session.create(tmp_path_factory.mktemp("live") / "session")
-    src = FileSource(demos_dir / "place.webm", realtime=True, stop_s=13.0)
+    # lossless: paced like a camera, but waiting for a machine too loaded to keep up, so what
+    # is prompted and heard does not depend on the load of the machine running the tests
+    src = FileSource(demos_dir / "place.webm", realtime=True, stop_s=13.0, lossless=True)
     live = LiveTeaching(src, session, settings=quiet_settings())
     with src:
         result = live.run()

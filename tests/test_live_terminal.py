@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import shutil
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -23,10 +22,8 @@ REPO = Path(__file__).resolve().parent.parent
 
 def test_teach_replay_prompts_on_screen_and_hands_over_to_review(demos_dir, tmp_path):
     video = demos_dir / "place.webm"
-    env = (f"ITES_TTS__ENGINE=none ITES_PATHS__SESSIONS_DIR={tmp_path} TERM=xterm-256color "
-           "COLORTERM= HF_HUB_OFFLINE=1")
-    term = Tmux(f"cd {REPO} && env {env} {sys.executable} -m ites_agent.cli teach "
-                f"--source replay:{video} --speed 2 --lossless; sleep 2")
+    term = Tmux(f"{sys.executable} -m ites_agent.cli teach --source replay:{video} --speed 2 "
+                "--lossless", 80, 24, REPO, sessions=tmp_path)
     try:
         screen = term.wait_for("first step", timeout=90)  # the opening prompt, as it plays
         assert "Pause your hand" in screen or "step by step" in screen
@@ -36,11 +33,11 @@ def test_teach_replay_prompts_on_screen_and_hands_over_to_review(demos_dir, tmp_
         # "Grasp the spam." at the stop near 4 s (2 s at twice the speed): prompted, heard
         term.wait_for("Grasp", timeout=60)
         term.send("C-f")  # the end of the demonstration: on to the review
-        term.wait_for("Let us go through", timeout=60)
+        screen = term.wait_until(lambda screen: "transcript" in screen and "kept" in screen,
+                                 "the review table", timeout=120)
+        assert "Grasp" in screen  # the steps heard, on the review screen
         term.send("C-q")
-        deadline = time.monotonic() + 15
-        while term.alive() and time.monotonic() < deadline:
-            time.sleep(0.2)
+        term.wait_for("ITES-EXITED 0", timeout=30)
     finally:
         term.close()
     sessions = [p for p in tmp_path.iterdir() if p.name.startswith("replay-place-")]

@@ -16,7 +16,9 @@ actions it answered with (`LiveResult.pending`), for the review driver to carry 
 Segments are cut as `perception.segmentation` cuts a recording: between the stops of the pauses
 the streaming detector judges instruction pauses. A segment's instruction is the utterance
 heard in the pause that begins it, matched by time, so a recognizer slower than the teaching
-(whisper on a busy CPU) fills the segment in when it answers.
+(whisper on a busy CPU) fills the segment in when it answers. When the demonstration ends, its
+recording is heard again as batch encoding hears one (`_hear_again`), before the review: the
+live transcripts serve the conversation while teaching, the whole recording the task model.
 
 Why the instruction is searched from the stop on, not from the prompt: demonstrators start
 speaking as soon as the hand is still, often before any prompt could be heard (in the real
@@ -371,6 +373,8 @@ class LiveTeaching:
         self._timeline: AudioTimeline | None = None
         self._vad = None
         self._speech: list[tuple[float, float]] = []
+        self._speech_all: list[tuple[float, float]] = []
+        """Every stretch of the user's speech (recording seconds), for the second hearing."""
         self._speech_open: float | None = None
         self._heard_list: list[Instruction] = []
         self._listen: _ListenRequest | None = None
@@ -777,6 +781,9 @@ class LiveTeaching:
             self._cut_segment(self._bound, last, self._span, last)
         if self.session is None or not self.session.state.segments:
             return
+        if self.recorder is not None:
+            self.recorder.close()  # the demonstration is over: its recording is complete
+        self._hear_again()
         try:
             from ites_agent.pipeline import propose
 
@@ -786,6 +793,29 @@ class LiveTeaching:
         self.session.state.fps = self.fps
         self.session.state.segmentation_method = "live"
         self.session.advance("transcribed")
+
+    def _hear_again(self) -> None:
+        """The demonstration heard again as batch encoding hears a recording
+        (`pipeline.transcribe_session`): the whole recording decoded once per pass, each
+        segment given the words timed in its pause, the scene's object learnt from all the
+        steps and heard again where a step does not name it, the steps the task sequence does
+        not allow heard in variants. Why: each instruction was heard alone while teaching,
+        before the scene was known ("Move the shoes" for "Move the juice", "Rest the juice"
+        for "Grasp the juice"); the whole demonstration knows better. The segments stay the
+        live ones; the speech stretches are those the live voice detector found. Without the
+        recording's audio (no recorder and no input files) the live transcripts stand."""
+        from ites_agent.pipeline import transcribe_session
+
+        extra = self.session.state.extra
+        extra.setdefault("segmentation", {})["speech"] = [
+            [round(a, 3), round(b, 3)] for a, b in self._speech_all]
+        extra["transcription_pass"] = 0
+        self.session.state.fps = self.fps
+        try:
+            transcribe_session(self.session, self.settings, lambda *_: None)
+        except Exception as exc:  # the live transcripts stand; the review can correct them
+            log.warning("live: no second hearing (%s)", exc)
+        self.session.save()
 
     def _end(self, reason: str) -> None:
         from ites_agent.dialogue.events import KeyPressed
@@ -814,6 +844,7 @@ class LiveTeaching:
                 self._speech_to_detector(True, t)
             elif isinstance(event, SpeechStopped) and self._speech_open is not None:
                 self._speech.append((self._speech_open, t))
+                self._speech_all.append((self._speech_open, t))
                 self._speech = [s for s in self._speech if s[1] > t - 60.0]
                 self._speech_open = None
                 self._speech_to_detector(False, t)
