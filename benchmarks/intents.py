@@ -96,12 +96,17 @@ def latency(texts: list[str], repeats: int = 3) -> dict:
     started = time.perf_counter()
     it.parse_intent("merge 2 and 3")
     first = time.perf_counter() - started
-    times = []
+    times, again = [], []
     for _ in range(repeats):
-        for t in texts:
+        it._embedding.cache_clear()
+        for t in texts:  # a reply not heard before: the encoder runs
             s = time.perf_counter()
             it.parse_intent(t)
             times.append(time.perf_counter() - s)
+        for t in texts:  # the same reply again ("yes", "undo"): its embedding is cached
+            s = time.perf_counter()
+            it.parse_intent(t)
+            again.append(time.perf_counter() - s)
     from ites_agent.language.embedding import embed
 
     encoder = []
@@ -111,7 +116,8 @@ def latency(texts: list[str], repeats: int = 3) -> dict:
         encoder.append(time.perf_counter() - s)
     return {"first_s": first, "median_ms": 1000 * statistics.median(times),
             "p95_ms": 1000 * float(np.percentile(times, 95)),
-            "encoder_ms": 1000 * statistics.median(encoder)}
+            "encoder_ms": 1000 * statistics.median(encoder),
+            "again_ms": 1000 * statistics.median(again)}
 
 
 def main() -> None:
@@ -138,7 +144,8 @@ def main() -> None:
           f"right, {res['conf_wrong']:.2f} when wrong")
     print(f"latency: first call {lat['first_s']:.2f} s (loads the model and MiniLM), then "
           f"median {lat['median_ms']:.1f} ms, p95 {lat['p95_ms']:.1f} ms per reply "
-          f"(of which the MiniLM encoder alone: median {lat['encoder_ms']:.1f} ms)")
+          f"(of which the MiniLM encoder alone: median {lat['encoder_ms']:.1f} ms); a reply "
+          f"said before: median {lat['again_ms']:.2f} ms")
     errors = [(r, g) for r, g in res["rows"] if g.intent != r.intent or not slots_right(g, r)]
     confusion = Counter((r.intent, g.intent) for r, g in errors if g.intent != r.intent)
     print("confusion of the errors (expected -> got: count): "

@@ -354,6 +354,21 @@ def test_every_taught_phrase_does_what_it_says(phrase):
     assert got.confidence > 0.8, got
 
 
+def test_the_task_names_the_question_teaches():
+    """ "Which task is segment 2 then? For example grasping, ..." : each name sets that task."""
+    from ites_agent.dialogue.manager import task_from_words
+
+    say = tomllib.loads((PROJECT_ROOT / "prompts" / "dialogue.toml").read_text())["say"]
+    names = _examples(re.search(r"For example ([^.]+)\.", say["q_task_which"]).group(1),
+                      commas=True)
+    assert len(names) >= 4, names
+    for name in names:
+        got = parse_intent(name)
+        assert got.intent in ("CORRECT", "UNKNOWN"), (name, got)  # never an edit of its own
+        label = got.task if got.intent == "CORRECT" else task_from_words(name)
+        assert label and label == task_from_words(name), (name, got)
+
+
 # -- never raises ---------------------------------------------------------------------------
 ODD = ["", " ", "\n\t", "...", ",,,", "not", "not,", "not , ,", "instead", "no instead",
        "segment", "segment segment says", "segment 0 says", "segment 99999999999999999999 says x",

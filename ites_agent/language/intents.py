@@ -609,29 +609,34 @@ class IntentModel:
         return path.stat().st_size
 
     # -- inference ---------------------------------------------------------------------------
+    def tfidf(self, view: str) -> tuple[np.ndarray, np.ndarray]:
+        """(vocabulary indices, values) of one view's unit-length, scaled TF-IDF row."""
+        counts = Counter(self._index[f] for f in lexical_features(view) if f in self._index)
+        idx = np.fromiter(counts, dtype=np.int64, count=len(counts))
+        v = np.fromiter(counts.values(), dtype=np.float32, count=len(counts)) * self.idf[idx]
+        v /= float(np.linalg.norm(v)) or 1.0
+        return idx, v * self.lexical_weight
+
     def lexical_matrix(self, lexical: Sequence[str]):
-        """Unit-length TF-IDF rows (scipy CSR) of the lexical views, scaled."""
-        from scipy.sparse import csr_matrix
+        """The TF-IDF rows of many views as a scipy CSR matrix (for fitting)."""
+        from scipy.sparse import csr_matrix  # training only: inference needs plain numpy
 
         rows, cols, vals = [], [], []
         for r, view in enumerate(lexical):
-            counts = Counter(self._index[f] for f in lexical_features(view) if f in self._index)
-            if not counts:
-                continue
-            idx = np.fromiter(counts, dtype=np.int64)
-            v = np.fromiter(counts.values(), dtype=np.float32) * self.idf[idx]
-            v /= float(np.linalg.norm(v)) or 1.0
+            idx, v = self.tfidf(view)
             rows += [r] * len(idx)
             cols += idx.tolist()
-            vals += (v * self.lexical_weight).tolist()
+            vals += v.tolist()
         return csr_matrix((vals, (rows, cols)), shape=(len(lexical), len(self.vocabulary)),
                           dtype=np.float32)
 
     def logits(self, lexical: Sequence[str], embeddings: np.ndarray) -> np.ndarray:
         """Uncalibrated class scores, shape (n, classes)."""
-        lex = self.lexical_matrix(lexical)
         out = np.asarray(embeddings, dtype=np.float32) @ self.emb_weights + self.bias
-        return out + np.asarray(lex @ self.lex_weights)
+        for row, view in enumerate(lexical):
+            idx, v = self.tfidf(view)
+            out[row] += v @ self.lex_weights[idx]
+        return out
 
     def predict_proba(self, lexical: Sequence[str], embeddings: np.ndarray,
                       temperature: float | None = None) -> np.ndarray:
@@ -816,6 +821,17 @@ def default_model(path: Path | None = None) -> IntentModel:
 
 
 # ----------------------------------------------------------------------------- the entry point
+@lru_cache(maxsize=1024)
+def _embedding(view: str) -> np.ndarray:
+    """MiniLM vector of one reply's view; the same short replies ("yes", "undo") come again
+    and again, and a cached one costs microseconds instead of the encoder's milliseconds."""
+    from ites_agent.language.embedding import embed  # loads onnxruntime: on first use only
+
+    vector = embed([view])[0]
+    vector.setflags(write=False)
+    return vector
+
+
 def _range_problem(numbers: Sequence[int], segments: int | None) -> str | None:
     if segments is None:
         return None
@@ -841,9 +857,7 @@ def parse_intent(text: str, phrases: Phrases | None = None, *, segments: int | N
     slots = extract_slots(text, phrases, segments)
     lexical, embedded = views(text, phrases, slots)
     model = model or default_model()
-    from ites_agent.language.embedding import embed
-
-    probs = model.predict_proba([lexical], embed([embedded]))[0]
+    probs = model.predict_proba([lexical], _embedding(embedded)[None, :])[0]
     best = int(probs.argmax())
     intent, confidence = model.labels[best], float(probs[best])
     keep = _SLOTS_OF.get(intent, ())
