@@ -35,6 +35,7 @@ from ites_agent.dialogue.events import Event, UtteranceHeard
 from ites_agent.dialogue.jobs import run_job
 from ites_agent.dialogue.manager import DialogueManager, Turn
 from ites_agent.errors import ItesError
+from ites_agent.private_files import append_line, atomic_write_text, ensure_dir
 from ites_agent.session import Session
 from ites_agent.voice.dispatch import (
     EXIT_FAILED,
@@ -113,26 +114,28 @@ def load_replies(path: str | Path) -> list[Reply]:
 
 
 class DialogueLog:
-    """The dialogue log file: one JSON line per utterance, appended as the dialogue goes."""
+    """The dialogue log file: one JSON line per utterance, appended as the dialogue goes.
+
+    Private (mode 600: it holds what the user said) and crash-safe: each line is one write,
+    so a process killed mid-dialogue never leaves half a line (`ites_agent.private_files`).
+    """
 
     def __init__(self, path: Path, append: bool = False) -> None:
         self.path = Path(path)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
+        ensure_dir(self.path.parent)
         if not append or not self.path.exists():
-            self.path.write_text("", encoding="utf-8")
+            atomic_write_text(self.path, "")
         self._written = 0
 
     def write_new(self, turns: list[Turn]) -> None:
-        """Append the turns not written yet (flushed at once: a crash loses nothing)."""
+        """Append the turns not written yet (each at once: a crash loses nothing)."""
         new = turns[self._written:]
         if not new:
             return
         stamp = _dt.datetime.now(_dt.UTC).isoformat(timespec="milliseconds")
-        with open(self.path, "a", encoding="utf-8") as f:
-            for turn in new:
-                line = json.dumps({"at": stamp, **turn.to_json()}, ensure_ascii=False)
-                f.write(redact(line) + "\n")
-            f.flush()
+        for turn in new:
+            line = json.dumps({"at": stamp, **turn.to_json()}, ensure_ascii=False)
+            append_line(self.path, redact(line))
         self._written = len(turns)
 
 
