@@ -59,12 +59,13 @@ def test_task_model_follows_schema_and_nulls_have_reasons(encoded, name):
     model = encoded[name]
     jsonschema.validate(model.to_json(), taskmodel.json_schema())
     check_task_model(model)  # each value fits its type and meaning; each null says why
-    for task in model.tasks:  # the hand is in view at every stop of these demonstrations
-        for name_ in ("start_position", "end_position"):
+    grasps = [task for task in model.tasks if task.task == "GRASP"]
+    assert grasps
+    for task in grasps:  # the hand is on the object, in view, at a grasp's stops
+        for name_ in ("start_position", "end_position", "hand_laterality"):
             assert task.parameters[name_].value is not None, f"{task.task}.{name_}"
-        if task.task == "GRASP":  # no depth in these videos: the object is seen, not placed
-            p = task.parameters["target_object_position"]
-            assert p.value is None and p.reason.startswith("no depth"), p.reason
+        p = task.parameters["target_object_position"]  # no depth in these videos
+        assert p.value is None and p.reason.startswith("no depth"), p.reason
 
 
 # place is left out: whisper-base never hears its "spam" from this speaker (in any of the
