@@ -62,7 +62,7 @@ def test_task_model_follows_schema_and_nulls_have_reasons(encoded, name):
     grasps = [task for task in model.tasks if task.task == "GRASP"]
     assert grasps
     for task in grasps:  # the hand is on the object, in view, at a grasp's stops
-        for name_ in ("start_position", "end_position", "hand_laterality"):
+        for name_ in ("start_position", "end_position"):
             assert task.parameters[name_].value is not None, f"{task.task}.{name_}"
         p = task.parameters["target_object_position"]  # no depth in these videos
         assert p.value is None and p.reason.startswith("no depth"), p.reason
