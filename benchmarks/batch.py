@@ -6,7 +6,7 @@ speed-up over the same runner with one worker, and whether every mode wrote the 
 models. The recordings are the three real demonstrations plus `--copies` byte copies under other
 names (so two workers have an even share), encoded in full.
 
-    .venv/bin/python benchmarks/batch.py [--demos DIR] [--copies 1]
+    .venv/bin/python benchmarks/batch.py [--demos DIR] [--only place,shelf,throw] [--copies 1]
         [--modes local:1,local:2,ray:1,ray:2]
     .venv/bin/python benchmarks/batch.py --ray-address auto --modes ray:2,ray:8,ray:32
 
@@ -35,9 +35,8 @@ from ites_agent.batch import expand_inputs, make_runner, run_batch  # noqa: E402
 from ites_agent.config import load_settings  # noqa: E402
 
 
-def recordings(demos: Path, copies: int, folder: Path) -> list[Path]:
-    """The three demonstrations, and `copies` of them under other names."""
-    names = ["place", "shelf", "throw"]
+def recordings(demos: Path, names: list[str], copies: int, folder: Path) -> list[Path]:
+    """The demonstrations named, and `copies` of them under other names."""
     found = [demos / f"{n}.webm" for n in names]
     missing = [p for p in found if not p.is_file()]
     if missing:
@@ -84,9 +83,12 @@ def run_mode(mode: str, videos: list[Path], out: Path, ray_address: str | None,
 
 
 def main() -> int:
+    """Run every mode asked for and print the table."""
     parser = argparse.ArgumentParser(description=__doc__,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--demos", type=Path, default=REPO.parent / "shared" / "data" / "demos")
+    parser.add_argument("--only", default="place,shelf,throw",
+                        help="Which demonstrations (comma-separated).")
     parser.add_argument("--copies", type=int, default=1)
     parser.add_argument("--modes", default="local:1,local:2,ray:1,ray:2")
     parser.add_argument("--ray-address", default=None,
@@ -98,7 +100,7 @@ def main() -> int:
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
     settings = load_settings()
     work = Path(tempfile.mkdtemp(prefix="ites-batch-bench-", dir=args.out))
-    videos = recordings(args.demos, args.copies, work)
+    videos = recordings(args.demos, args.only.split(","), args.copies, work)
     print(f"{len(videos)} recordings ({', '.join(v.name for v in videos)}); "
           f"{os.cpu_count()} CPUs on this machine", flush=True)
     rows = []
