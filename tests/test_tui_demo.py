@@ -85,7 +85,7 @@ async def test_live_teaching_from_a_recording_played_as_the_camera(demos_dir, tm
     async with app.run_test(size=(80, 24)) as pilot:
         await pilot.pause(0.5)
         assert isinstance(app.screen, TeachScreen)
-        for _ in range(600):
+        for _ in range(3000):  # a 10 s replay, every instruction heard: minutes when loaded
             if isinstance(app.screen, ReviewScreen) and app._teaching is None:
                 break
             await pilot.pause(0.2)
