@@ -5,12 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ites_agent import pipeline
+from ites_agent import editing, pipeline
 from ites_agent.language.scene import worth_hearing_again
 from ites_agent.language.sequence import operations
 from ites_agent.pipeline.stage2 import steps
 from ites_agent.config import load_settings
-from ites_agent.errors import ItesError, MediaError
+from ites_agent.errors import ItesError, MediaError, TaskModelError
 from ites_agent.session import SegmentRecord, Session
 from ites_agent.taskmodel import inherit_parameters, new_task
 
@@ -159,3 +159,15 @@ def test_sequence_warnings_follow_the_task_the_user_set(tmp_path):
     editing.set_task(s, 1, "GRASP")
     assert pipeline.recognize_tasks(s, load_settings()) == []
     assert s.segment(1).task == "GRASP"
+
+
+def test_a_review_that_keeps_no_step_writes_no_task_model(tmp_path):
+    """Issue 16: an empty task model with exit 0 reads as success; it is a one-line error."""
+    s = _session(tmp_path, ["Grasp the cup.", "Release it."])
+    for seg in list(s.state.segments):
+        editing.ignore(s, seg.index)
+    with pytest.raises(TaskModelError, match="no step to write") as err:
+        pipeline.run_stage2(s, load_settings(), output=tmp_path / "out.json")
+    assert "\n" not in str(err.value)
+    assert not (tmp_path / "out.json").exists()
+    assert not s.path("taskmodel.json").exists()

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from ites_agent.config import Settings, get_settings
+from ites_agent.errors import TaskModelError
 from ites_agent.language.sequence import operations, recognize_sequence
 from ites_agent.perception import daemons
 from ites_agent.pipeline.inputs import (
@@ -193,6 +194,13 @@ def run_stage2(
     progress = progress or no_progress
     recognize_tasks(session, settings)
     session.advance("recognized")
+    if not any(seg.task in TASKS for seg in steps(session)):
+        # An empty task model with exit 0 reads as success to a script (issue 16); the session
+        # keeps every decision, so the user can review it again.
+        raise TaskModelError(
+            f"{session.state.inputs.video}: no step to write: none of the "
+            f"{len(session.state.segments)} segments is a kept, recognized task; nothing written "
+            f"(the session is kept: ites review {session.root})")
     skills = skill_parameters(session, settings, progress)
     model = build_task_model(session, skills)
     out = Path(output) if output else session.path("taskmodel.json")
