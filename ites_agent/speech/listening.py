@@ -160,7 +160,8 @@ def listen(
         utterance = turn.feed(chunk)
         if utterance is not None:
             return utterance
-        if timeout_s is not None and turn.started_s is None and turn._consumed / VAD_RATE >= timeout_s:
+        waited = turn._consumed / VAD_RATE
+        if timeout_s is not None and turn.started_s is None and waited >= timeout_s:
             return None
     return turn.finish()
 

@@ -21,7 +21,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ites_agent.dialogue.actions import Action, Emit, Finish, Listen, NoteInstruction, Run, Save, Say, Show
+from ites_agent.dialogue.actions import (
+    Action,
+    Emit,
+    Finish,
+    Listen,
+    NoteInstruction,
+    Run,
+    Save,
+    Say,
+    Show,
+)
 from ites_agent.dialogue.events import Event, Started, UtteranceHeard
 
 #: Exit codes of a synchronous dialogue.
@@ -103,7 +113,7 @@ def drive(
         barged = on_say(action) if on_say else None
         if barged is not None:
             # the user cut the read-back short: skip the rest of it, up to the question
-            while queue and isinstance(queue[0], (Say, Show, Save)):
+            while queue and isinstance(queue[0], Say | Show | Save):
                 queue.popleft()
             if queue and isinstance(queue[0], Listen):
                 queue.popleft()

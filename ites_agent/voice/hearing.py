@@ -108,8 +108,8 @@ def snapped(text: str, expect: Expect) -> str | None:
     """`text` with words foreign to the context replaced by the nearest words it knows: the
     scene's words for a heard object ("the stamp" -> "the spam"; only after an article, where
     an object is named, so a new verb such as "grab" stays), number words up to the segment
-    count for a heard "ive"; None when nothing was replaced. Only ever a hypothesis: it is read back when
-    it decides the action."""
+    count for a heard "ive"; None when nothing was replaced. Only ever a hypothesis: it is
+    read back when it decides the action."""
     scene = [w.lower() for w in expect.words if len(w) > 2]
     numbers = NUMBER_WORDS[: expect.segments or len(NUMBER_WORDS)]
     tasks = {w for t in expect.tasks for w in t.lower().split()}

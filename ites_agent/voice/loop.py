@@ -154,9 +154,9 @@ class VoiceLoop:
 
     def listen(self, timeout_s: float | None = None,
                stop: Callable[[], bool] | None = None) -> Utterance | None:
-        """The user's next turn (times on the stream clock); None after `timeout_s` (`asr.listen_timeout_s`) of no speech,
-        when the source has ended, or when `stop()` says the answer is no longer wanted (the
-        user typed it) before anyone spoke."""
+        """The user's next turn (times on the stream clock); None after `timeout_s`
+        (`asr.listen_timeout_s`) of no speech, when the source has ended, or when `stop()`
+        says the answer is no longer wanted (the user typed it) before anyone spoke."""
         timeout = self.settings.asr.listen_timeout_s if timeout_s is None else timeout_s
         self.listener.reset()
         opened = self.time_s
