@@ -118,3 +118,13 @@ def test_a_copy_with_the_same_name_and_content_is_encoded_once(files):
     jobs = make_jobs(expand_inputs([str(files / "a" / "one.webm"), str(files / "c")]),
                      files / "out", load_settings())
     assert [Path(j.video).parent.name for j in jobs] == ["a"]
+
+
+@pytest.mark.slow
+def test_copies_under_other_names_are_reported_each(files):
+    (files / "b2.mkv").write_bytes((files / "b.mkv").read_bytes())
+    report = run_batch(expand_inputs([str(files / "b.mkv"), str(files / "b2.mkv")]),
+                       files / "out", load_settings(), make_runner("serial"), retries=0)
+    assert [Path(r.video).name for r in report.results] == ["b.mkv", "b2.mkv"]
+    assert report.results[0].key == report.results[1].key
+    assert report.results[0].folder != report.results[1].folder

@@ -115,12 +115,12 @@ class RayRunner:
         try:
             for row in dataset.iter_rows():
                 result = JobResult.from_json(json.loads(row["result"]))
-                returned.add(result.key)
+                returned.add(result.folder)
                 yield result
         except Exception as exc:  # noqa: BLE001 - the cluster lost them; the batch retries
             line = f"the Ray run stopped: {one_line(exc)}"
             log.warning(line)
             for job in jobs:
-                if job.key not in returned:
+                if job.folder not in returned:
                     yield JobResult(video=job.video, key=job.key, folder=job.folder,
                                     status="failed", error=line)

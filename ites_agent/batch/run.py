@@ -85,8 +85,8 @@ def run_batch(
     out = ensure_dir(Path(out).resolve())
     jobs = make_jobs(recordings, out, settings)
     notify = on_result or (lambda result, finished, total: None)
-    settled: dict[str, JobResult] = {}
-    first = {job.key: attempts(job) for job in jobs}
+    settled: dict[str, JobResult] = {}  # by folder: copies under other names share a key
+    first = {job.folder: attempts(job) for job in jobs}
     todo: list[Job] = []
     for job in jobs:
         done = done_result(job)
@@ -94,30 +94,30 @@ def run_batch(
             todo.append(job)
             continue
         done.status, done.attempts = "skipped", 0
-        settled[job.key] = done
+        settled[job.folder] = done
         notify(done, len(settled), len(jobs))
     rounds = 0
     last: dict[str, JobResult] = {}
     while todo and rounds < (retries + 1) * _ROUNDS_PER_ATTEMPT:
         rounds += 1
-        by_key = {job.key: job for job in todo}
+        by_folder = {job.folder: job for job in todo}
         for result in runner.run(todo, settings):
-            job = by_key[result.key]
-            result = _settle(job, result, first[job.key])
-            last[job.key] = result
+            job = by_folder[result.folder]
+            result = _settle(job, result, first[job.folder])
+            last[job.folder] = result
             if result.status == "done" or result.attempts > retries:
-                settled[job.key] = result
+                settled[job.folder] = result
                 notify(result, len(settled), len(jobs))
-        todo = [job for job in todo if job.key not in settled]
+        todo = [job for job in todo if job.folder not in settled]
     for job in todo:  # out of rounds: report what the last attempt said
-        result = last.get(job.key) or JobResult(
+        result = last.get(job.folder) or JobResult(
             video=job.video, key=job.key, folder=job.folder, status="failed",
             error="no worker could run it")
-        settled[job.key] = _settle(job, result, first[job.key])
-        notify(settled[job.key], len(settled), len(jobs))
+        settled[job.folder] = _settle(job, result, first[job.folder])
+        notify(settled[job.folder], len(settled), len(jobs))
     report = BatchReport(out=str(out), runner=runner.name, workers=runner.workers,
                          seconds=time.perf_counter() - started,
-                         results=[settled[job.key] for job in jobs])
+                         results=[settled[job.folder] for job in jobs])
     report.dataset = str(write_dataset(report.results, out))
     atomic_write_text(out / SUMMARY_FILE, json.dumps(report.to_json(), indent=2) + "\n")
     return report
