@@ -219,3 +219,20 @@ def test_a_pause_past_the_end_of_the_audio_gets_no_words():
     heard, _ = assign_words([w("Bring", 9.6, 9.8), w("it.", 9.9, 10.3)],
                             [(9.0, 9.8), (11.0, 10.2)], speech)
     assert heard[0].text == "Bring it." and heard[1].words == []
+
+
+def test_a_segment_the_whole_decode_skipped_is_heard_alone(tmp_path):
+    import numpy as np
+
+    from ites_agent import media
+    from ites_agent.pipeline import stage1
+
+    session = _session(tmp_path)
+    seg = session.state.segments[2]
+    seg.audio_file = "audio/segment_03.wav"
+    media.write_wav(session.path(seg.audio_file), np.zeros(16000, np.float32), 16000)
+    skipped = _pass1(0.95)[:7]  # "Bring it." (speech at 9.6-10.3 s) is missing
+    engine = TimedWords([skipped, [w("Bring", 0.2, 0.5), w("it.", 0.5, 0.9)], []])
+    assert stage1.hear_in_context(session, get_settings(), engine, lambda *_: None)
+    assert session.state.segments[2].transcript == "Bring it."
+    assert session.state.segments[3].transcript == ""  # no speech there: not heard alone

@@ -159,6 +159,15 @@ def hear_in_context(
             return False  # an engine without word timings: its words cannot be placed
         for seg, h in zip(segs, heard, strict=True):
             _keep_heard(session, seg, h, first.engine, [], "context")
+        for i, seg in enumerate(segs):
+            spoken = any(e > spans[i][0] and s < spans[i][1] for s, e in speech)
+            if spoken and not heard[i].words and seg.audio_file:
+                # the whole decode skipped speech (whisper's long form can drop a sentence
+                # like the one before it): this segment's clip alone is heard instead
+                alone = recognizer.transcribe(
+                    media.read_audio(session.path(seg.audio_file), AUDIO_RATE), AUDIO_RATE)
+                heard[i] = Heard(list(alone.words))
+                _keep_heard(session, seg, heard[i], alone.engine, [], "clip", alone)
         extra["transcription_pass"] = 1
         session.save()
     if not settings.asr.domain_biasing:
