@@ -131,12 +131,20 @@ def test_guard_removes_a_real_leak(whisper, demos_dir: Path, ground_truth) -> No
     lo, hi = step["speech_start"] / 30 - 0.5, step["speech_end"] / 30 + 0.5
     clip = audio[int(lo * RATE) : int(hi * RATE)]
     prompt = "Grasp, pick up, move, bring, place, release the juice; move your hand here."
+    said = ["grasp", "the", "juice"]
     prompted = whisper._decode_long(clip, prompt)
-    assert "pick" in normalize(words_text(prompted.words))  # the leak happens
+    heard = normalize(words_text(prompted.words))
+    # Which words leak depends on the CPU's floating point (CTranslate2 dispatches its kernels
+    # by CPU): one machine's pass says "Grasp, pick juice.", another's "Grasp the juice. I'm
+    # sorry, I'm sorry, I". Whatever leaked, the guard must drop exactly it.
+    if heard == said:
+        pytest.skip("whisper's prompted pass did not leak on this CPU; nothing to guard")
     speech = vad.speech_intervals(clip, RATE)
     guarded = guard_words(prompted.words, speech, whisper._decode_long(clip, None).words)
-    assert [w.text.strip() for w, _ in guarded.dropped] == ["pick"]
-    assert normalize(guarded.text) == ["grasp", "the", "juice"]
+    assert guarded.dropped, f"the guard kept the leak: {heard}"
+    assert not [w.text for w, _ in guarded.dropped if normalize(w.text) and
+                normalize(w.text)[0] in said], "the guard dropped a word that was said"
+    assert normalize(guarded.text) == said
 
 
 # ----------------------------------------------------------------------------- pocketsphinx
