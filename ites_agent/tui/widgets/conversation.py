@@ -43,6 +43,12 @@ class ConversationLog(VerticalScroll):
         """The widgets, top to bottom."""
         yield Static("", id="conversation-text")
 
+    def on_mount(self) -> None:
+        """Stay scrolled to the newest turn as turns come (Textual's anchor). Why not
+        `scroll_end` after each update: it could run against the height of a layout that was
+        about to re-wrap the text, and leave the panel scrolled past its end, blank."""
+        self.anchor()
+
     def sync(self, turns: list[Turn]) -> None:
         """Show `turns` (redrawn only when there are new ones)."""
         if len(turns) == self.shown:
@@ -50,4 +56,3 @@ class ConversationLog(VerticalScroll):
         self.query_one("#conversation-text", Static).update(
             Text("\n").join(turn_text(t) for t in turns))
         self.shown = len(turns)
-        self.call_after_refresh(self.scroll_end, animate=False)
