@@ -53,9 +53,13 @@ def encoder_dir(cache_dir: Path | None = None) -> Path:
 
 
 def source_stamp(source: Path) -> dict:
-    """What an export is made from, cheap to compare at every start (no 90 MB re-hash)."""
+    """What an export is made from, cheap to compare at every start (no 90 MB re-hash).
+
+    The weights' file name and size, not their path: two checkouts with their own venvs (a
+    developer's and CI's on one machine) share the cache, and a path in the stamp made each
+    re-export over the other's, so a first recognition imported torch to export again."""
     weights = source / "model.safetensors"
-    return {"format": EXPORT_FORMAT, "weights": str(weights), "size": weights.stat().st_size}
+    return {"format": EXPORT_FORMAT, "weights": weights.name, "size": weights.stat().st_size}
 
 
 def file_sha256(path: Path) -> str:
