@@ -27,14 +27,12 @@ from __future__ import annotations
 
 import difflib
 import hashlib
-import io
 import json
 import math
 import re
 import threading
 import time
 import tomllib
-import zipfile
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass, field
@@ -45,6 +43,7 @@ from typing import Literal
 import numpy as np
 
 from ites_agent.errors import ConfigError, ItesError, ModelFileError
+from ites_agent.language.model_files import write_arrays
 
 INTENTS: tuple[str, ...] = (
     "CONFIRM", "REJECT", "MERGE", "IGNORE", "KEEP", "SPLIT", "REDO", "REPEAT", "CORRECT",
@@ -73,7 +72,6 @@ EMBEDDING_DECIMALS = 5
 """Embeddings are rounded before fitting, so thread noise cannot change the trained bytes."""
 GUESSED_NUMBER_CAP = 0.5
 """Confidence ceiling of a reply whose segment number was recovered from a non-number word."""
-_FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 _NUM = "num"
 _SOMETHING = "something"
 SLOTS = ("segment", "segment2", "new_text", "task", "direction")
@@ -597,16 +595,7 @@ class IntentModel:
             "labels": np.array(self.labels, dtype=np.str_),
             "meta": np.array(json.dumps(meta, sort_keys=True), dtype=np.str_),
         }
-        tmp = path.with_name(path.name + ".tmp")
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-            for name, arr in arrays.items():
-                buf = io.BytesIO()
-                np.lib.format.write_array(buf, arr, allow_pickle=False)
-                info = zipfile.ZipInfo(f"{name}.npy", date_time=_FIXED_ZIP_TIME)
-                info.compress_type = zipfile.ZIP_DEFLATED
-                zf.writestr(info, buf.getvalue())
-        tmp.replace(path)
-        return path.stat().st_size
+        return write_arrays(path, arrays)
 
     # -- inference ---------------------------------------------------------------------------
     def tfidf(self, view: str) -> tuple[np.ndarray, np.ndarray]:

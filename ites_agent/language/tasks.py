@@ -23,11 +23,9 @@ embeddings are rounded before fitting, so the same corpus gives the same bytes).
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import re
 import time
-import zipfile
 from collections import Counter
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
@@ -37,6 +35,7 @@ import numpy as np
 
 from ites_agent.catalogue import TASK_LABELS
 from ites_agent.errors import ItesError, ModelFileError
+from ites_agent.language.model_files import write_arrays
 
 # TASK_LABELS: the tasks of the catalogue (ites_agent/catalogue.toml), in its order.
 NONE = "NONE"
@@ -64,7 +63,6 @@ MIN_FEATURE_COUNT = 2
 EMBEDDING_DECIMALS = 5
 """Embeddings are rounded to this many decimals before fitting, so thread-count noise in the
 encoder's float sums cannot change the trained bytes."""
-_FIXED_ZIP_TIME = (1980, 1, 1, 0, 0, 0)
 
 _WORD = re.compile(r"[a-z0-9]+(?:'[a-z]+)?")
 
@@ -251,16 +249,7 @@ class TaskRecognizer:
             "char_idf": self.char_idf.astype(np.float32),
             "meta": np.array(json.dumps(meta, sort_keys=True), dtype=np.str_),
         }
-        tmp = path.with_name(path.name + ".tmp")
-        with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-            for name, arr in arrays.items():
-                buf = io.BytesIO()
-                np.lib.format.write_array(buf, arr, allow_pickle=False)
-                info = zipfile.ZipInfo(f"{name}.npy", date_time=_FIXED_ZIP_TIME)
-                info.compress_type = zipfile.ZIP_DEFLATED
-                zf.writestr(info, buf.getvalue())
-        tmp.replace(path)
-        return path.stat().st_size
+        return write_arrays(path, arrays)
 
     # ----------------------------------------------------------------- inference
     def _threshold(self) -> float:
