@@ -159,7 +159,8 @@ def test_teach_session_dir(tmp_path, video, size):
         assert "Segments 3 and 4 sound like one step" in now_line(screen)
         term.send("h")  # help is shown, not only said
         screen = term.wait_for("escape closes")
-        assert "merge 2 and 3" in screen
+        words = " ".join(screen.replace("█", " ").split())  # the help re-wraps to its width
+        assert "merge 2 and 3" in words
         term.send("Escape")
         term.wait_until(lambda s: "escape closes" not in s, "the help closed", 20)
         term.quit_and_check("C-c")  # ctrl+c ends the app the same way
