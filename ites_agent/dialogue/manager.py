@@ -54,6 +54,7 @@ from ites_agent.dialogue.events import (
     UtteranceHeard,
 )
 from ites_agent.dialogue.prompts import Prompts
+from ites_agent.dialogue.unsure import MAX_ANSWER_WORDS, answer_word, bare, replace_word, to_ask
 from ites_agent.errors import SessionError
 from ites_agent.session import SegmentRecord, Session
 from ites_agent.taskmodel import NON_TASK_LABELS, TASKS
@@ -103,6 +104,10 @@ class Question:
     segment: int | None = None
     other: int | None = None
     token: str = ""
+    word: str = ""
+    """The transcript word a word question asks about ("Rasp")."""
+    probability: float | None = None
+    """How sure the recognizer was of that word."""
 
 
 @dataclass(frozen=True)
@@ -122,11 +127,17 @@ class Turn:
     """For a spoken reply: `sure` (carried out as heard), `asked` (read back as a question),
     `confirmed` (this "yes" confirmed the read-back), `cancelled` (this "no" dropped it),
     `replaced` (another command was given instead)."""
+    word: str | None = None
+    """The unsure word a word question asks about ("Did you say "Rasp"?"), on the question
+    and on the reply to it, so the log tells which word each answer was about."""
+    probability: float | None = None
+    """The probability the recognizer heard that word with (on the question)."""
 
     def to_json(self) -> dict[str, Any]:
         """The log line, without empty fields."""
         out: dict[str, Any] = {"speaker": self.speaker, "text": self.text}
-        for name in ("key", "via", "confidence", "source", "engine", "confirmation"):
+        for name in ("key", "via", "confidence", "source", "engine", "confirmation", "word",
+                     "probability"):
             value = getattr(self, name)
             if value not in (None, ""):
                 out[name] = value
@@ -144,6 +155,7 @@ class _Mark:
     which: int | None
     what_change: bool
     what: str
+    word_which: int | None = None
 
 
 @dataclass(frozen=True)
@@ -252,6 +264,8 @@ class DialogueManager:
         """Questions answered "leave it as it is"; kept in the session, so a reopened session
         does not ask them again."""
         self._which: int | None = None
+        self._word_which: int | None = None
+        """The segment whose unsure word was answered "no": asked next which word it is."""
         self._what_change = False
         self._history: list[_Mark] = []
         self._declined: set[str] = set()
@@ -284,7 +298,8 @@ class DialogueManager:
             self.turns.append(Turn("user", event.text, key=self.question.key if self.question
                                    else "", via=event.via, confidence=event.confidence,
                                    source=event.source, engine=event.engine,
-                                   alternatives=tuple(event.alternatives)))
+                                   alternatives=tuple(event.alternatives),
+                                   word=self._asked_word()))
             return self._utterance(event)
         if isinstance(event, KeyPressed):
             return self._key(event)
@@ -318,7 +333,8 @@ class DialogueManager:
         """What the answer to a question of `kind` may hold (hearing in context): the segment
         numbers that exist, the task names, the scene's words, the kind of answer."""
         answers = {"instruction": ("instruction",), "what_change": ("command",),
-                   "task_unknown": ("yesno", "task"), "task_which": ("yesno", "task")
+                   "task_unknown": ("yesno", "task"), "task_which": ("yesno", "task"),
+                   "word": ("yesno", "word"), "word_which": ("yesno", "word"),
                    }.get(kind, ("yesno",))
         words: dict[str, None] = dict.fromkeys(self.object_hints(most=8))
         for seg in self.session.state.segments:
@@ -429,7 +445,8 @@ class DialogueManager:
             return self._run("recognize")
         self.question = q
         say = Say(q.text, q.key)
-        self.turns.append(Turn("agent", q.text, key=q.key))
+        self.turns.append(Turn("agent", q.text, key=q.key, word=q.word or None,
+                               probability=q.probability))
         return [say, Show("review", q.segment), self._listen(q)]
 
     def _open_question(self) -> Question | None:
@@ -457,6 +474,9 @@ class DialogueManager:
                                                          text=_end(text or "no speech")), a, b)
             return Question("split", "q_split", p.say("q_split", n=s.index,
                                                      text=_end(s.transcript or "")), s.index)
+        word_q = self._word_question()
+        if word_q is not None:
+            return word_q
         if self._stale:
             return None
         for s in session.kept_segments():
@@ -553,6 +573,8 @@ class DialogueManager:
             label = cmd.task or task_from_words(text)
             if label:
                 cmd = Command("CORRECT", self.question.segment, task=label, text=text)
+        if self.question and self.question.kind in ("word", "word_which"):
+            cmd, sure = self._word_reply(cmd, event, sure)
         return self._checked(cmd, event, sure)
 
     def _checked(self, cmd: Command, event: UtteranceHeard, sure: float) -> list[Action]:
@@ -675,6 +697,7 @@ class DialogueManager:
         if intent in ("CONFIRM", "REJECT") and q is not None:
             yes = intent == "CONFIRM"
             m = q.other
+            said = f'"{bare(q.word)}"'
             effect = {
                 "ignore": (f"leave {seg} out", f"keep {seg}"),
                 "merge": (f"join segments {n} and {m}", f"keep segments {n} and {m} apart"),
@@ -682,6 +705,8 @@ class DialogueManager:
                 "warning": ("keep the steps as they are", "change the steps"),
                 "save": ("write the task model", "change something first"),
                 "what_change": ("write the task model as it is", "change something first"),
+                "word": (f"you said {said}", f"you did not say {said}"),
+                "word_which": (f"keep {said}", f"you did not say {said}"),
             }.get(q.kind, (f"the task of {seg} is right", f"the task of {seg} is wrong"))
             return ("yes, " if yes else "no, ") + effect[0 if yes else 1]
         return _mid(cmd.text) or intent.lower()
@@ -695,7 +720,9 @@ class DialogueManager:
         if intent in ("CONFIRM", "REJECT"):
             segment = None
         self.turns.append(Turn("user", f"[{key}] {intent.lower()}"
-                               + (f" segment {segment}" if segment else ""), via="key"))
+                               + (f" segment {segment}" if segment else ""), via="key",
+                               key=self.question.key if self.question else "",
+                               word=self._asked_word()))
         if self.job is not None:
             return [self._say("busy")]
         return self._command(Command(intent, segment, direction=direction, text=f"[{key}]"))
@@ -749,7 +776,7 @@ class DialogueManager:
 
     def _mark(self, what: str) -> None:
         self._history.append(_Mark(len(self.session.state.decisions), frozenset(self._acks),
-                                   self._which, self._what_change, what))
+                                   self._which, self._what_change, what, self._word_which))
 
     def _answer(self, q: Question, yes: bool) -> list[Action]:
         n = q.segment
@@ -775,6 +802,8 @@ class DialogueManager:
             else:
                 self._which = n
             return self._next()
+        if q.kind in ("word", "word_which"):
+            return self._answer_word(q, yes)
         if q.kind == "task_which":
             if not yes:
                 return [self._say("need_task", n=n), *self._reask()]
@@ -794,6 +823,70 @@ class DialogueManager:
             self._what_change = True
             return self._next()
         return self._reask()
+
+    def _answer_word(self, q: Question, yes: bool) -> list[Action]:
+        """Yes to "did you say X?": the word stays and is not asked again; no: which word
+        it is, then (the word itself answers, `_word_reply`)."""
+        n = q.segment
+        if not yes and q.kind == "word_which":
+            return self._reask()
+        self._mark(f"your answer about segment {n}")
+        if not yes:
+            self._word_which = n
+            return self._next()
+        self._word_which = None
+        self._acks.add(q.token)
+        self._save_acks()
+        return [self._say("done_ack"), *self._next()]
+
+    def _word_question(self) -> Question | None:
+        """The first open word question (`dialogue.unsure`): "Segment 1: did you say "Rasp"
+        in "Rasp the juice"?", or after a no, which word it is."""
+        words = to_ask(self.session, self._acks)
+        if not words:
+            return None
+        u = next((w for w in words if w.segment == self._word_which), words[0])
+        seg = self.session.segment(u.segment)
+        fields = {"n": u.segment, "word": u.bare}
+        if self._word_which == u.segment:
+            return Question("word_which", "q_word_which", self.prompts.say(
+                "q_word_which", **fields), u.segment, token=u.token, word=u.word,
+                probability=u.probability)
+        return Question("word", "q_word", self.prompts.say(
+            "q_word", text=_mid(seg.transcript or ""), **fields), u.segment, token=u.token,
+            word=u.word, probability=u.probability)
+
+    def _asked_word(self) -> str | None:
+        q = self.question
+        return q.word if q is not None and q.kind in ("word", "word_which") else None
+
+    def _word_reply(self, cmd: Command, event: UtteranceHeard,
+                    sure: float) -> tuple[Command, float]:
+        """A reply to a word question read as the word said: "door", "no, door", "I said
+        door" become the correction of that word in the transcript ("drawer" or "yes,
+        drawer" a yes; "no, grasp" the word "grasp", not the task). Only replies the reply
+        parser reads as a yes, a no, a correction or nothing else; any other command ("ignore
+        segment 2", "undo") stays what it is, and so does a whole new transcript ("no, it
+        says open the door"). A spoken word is as sure as its hearing: the reply parser
+        cannot know a word, only that it is no command."""
+        q = self.question
+        assert q is not None and q.segment is not None
+        if (cmd.intent not in ("CONFIRM", "REJECT", "CORRECT", "UNKNOWN")
+                or cmd.segment not in (None, q.segment) or cmd.segment2 is not None
+                or (cmd.task and cmd.segment is not None)):  # "step 1 is grasping"
+            return cmd, sure
+        if cmd.new_text and len(cmd.new_text.split()) > MAX_ANSWER_WORDS:
+            return cmd, sure
+        word = answer_word(event.text, q.word)
+        if word is None:
+            return cmd, sure
+        heard = 1.0 if event.via != "speech" or event.confidence is None else float(
+            event.confidence)
+        if word.lower() == bare(q.word).lower():
+            return Command("CONFIRM", text=cmd.text), heard
+        transcript = self.session.segment(q.segment).transcript or ""
+        return Command("CORRECT", q.segment, new_text=replace_word(transcript, q.word, word),
+                       text=cmd.text), heard
 
     def _save_acks(self) -> None:
         self.session.state.extra[ACKS_KEY] = sorted(self._acks)
@@ -866,6 +959,8 @@ class DialogueManager:
                 if cmd.new_text:
                     text = sentence(cmd.new_text)
                     editing.correct(self.session, n, text)
+                    if self._word_which == n:
+                        self._word_which = None
                     out.append(self._say("done_correct", n=n, text=text))
                 if cmd.task:
                     editing.set_task(self.session, n, cmd.task)
@@ -897,6 +992,7 @@ class DialogueManager:
             self._acks = set(mark.acks)
             self._save_acks()
             self._which, self._what_change = mark.which, mark.what_change
+            self._word_which = mark.word_which
             self._declined.clear()  # a warning answered "no" is asked again after its undo
             what = mark.what
         else:

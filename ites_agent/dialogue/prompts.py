@@ -38,6 +38,8 @@ FIELDS: dict[str, frozenset[str]] = {
         "q_task_unsure": "n text task confidence",
         "q_task_which": "n",
         "q_task_none": "n text",
+        "q_word": "n word text",
+        "q_word_which": "n word",
         "q_warning": "warning",
         "q_save": "k steps",
         "q_what_change": "",

@@ -51,7 +51,7 @@ from ites_agent.dialogue.events import (
 )
 from ites_agent.dialogue.manager import DialogueManager, Turn
 from ites_agent.dialogue.prompts import Prompts
-from ites_agent.errors import ItesError
+from ites_agent.errors import ItesError, StorageError
 from ites_agent.session import Session
 from ites_agent.tui.formatting import short_path
 from ites_agent.tui.screens.help_screen import HelpScreen
@@ -250,6 +250,8 @@ class ItesApp(App):
         self._voice_lock = threading.Lock()
         self._microphone: Any = None
         self._log = None
+        self._error_status = ""
+        """The status line an error of the manager set (cleared by the next event it takes)."""
 
     # -- start -----------------------------------------------------------------------------
 
@@ -336,13 +338,16 @@ class ItesApp(App):
         try:
             with self._manager_lock:  # the live driver's thread talks to the manager too
                 actions = self.manager.handle(event)
-        except ItesError as exc:  # a save failed (disk full, read-only): one line, not a crash
-            self.status = f"not saved: {exc}"
+        except ItesError as exc:  # one line, not a crash: a save that failed (disk full,
+            # read-only) says "not saved"; any other problem says what it is
+            self.status = f"not saved: {exc}" if isinstance(exc, StorageError) else str(exc)
+            self._error_status = self.status
             self.notify(str(exc), severity="error", timeout=30)
             self.sync_screen()
             return
-        if self.status.startswith("not saved"):  # saved again: the note is no longer true
-            self.status = ""
+        if self._error_status and self.status == self._error_status:
+            self.status = ""  # the next event went through: the note is no longer true
+        self._error_status = ""
         self.perform(actions)
 
     # -- live teaching -----------------------------------------------------------------------
@@ -425,7 +430,7 @@ class ItesApp(App):
             elif isinstance(action, Listen):
                 self.listening = action
                 self.listen_hands_free(action)
-            elif isinstance(action, (Run, Emit)):
+            elif isinstance(action, Run | Emit):
                 self.progress = ("working", 0, 0)
                 self.run_job(action)
             elif isinstance(action, Finish):

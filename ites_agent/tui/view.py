@@ -50,6 +50,8 @@ class SegmentRow:
     style: str
     unsure: tuple[str, ...] = ()
     """Words of the transcript the recognizer was unsure of (marked in the cell)."""
+    asked: str = ""
+    """The unsure word the open question asks about ("did you say ...?"), marked apart."""
 
     @property
     def task(self) -> str:
@@ -92,9 +94,9 @@ class AppView:
     """This session's task model file, once written."""
 
 
-def segment_row(seg: SegmentRecord, unsure: tuple[str, ...] = ()) -> SegmentRow:
+def segment_row(seg: SegmentRecord, unsure: tuple[str, ...] = (), asked: str = "") -> SegmentRow:
     """The row of one segment: number, time span, transcript, task, state (and the words
-    of the transcript heard with a low probability, to mark)."""
+    of the transcript heard with a low probability, to mark; the one asked about now)."""
     style = _STATE_STYLE.get(seg.state, "")
     state = seg.state if seg.state != "merged" else f"→{seg.merged_into}"
     if seg.state == "kept" and seg.proposal:
@@ -105,7 +107,7 @@ def segment_row(seg: SegmentRecord, unsure: tuple[str, ...] = ()) -> SegmentRow:
     if seg.task_from_user:
         task += "*"
     return SegmentRow(seg.index, (str(seg.index), f"{seg.start_s:5.1f}-{seg.end_s:5.1f}", text,
-                                  task, state), style, unsure)
+                                  task, state), style, unsure, asked)
 
 
 def question_first(text: str) -> str:
@@ -186,7 +188,10 @@ def build_view(app: ViewSource) -> AppView:
         return AppView(title=title_line(app), now=now, asking=asking, note=note,
                        progress=app.progress)
     extra = session.state.extra
-    rows = tuple(segment_row(s, tuple(unsure_words(extra, s.index, s.transcript)))
+    q = app.manager.question if app.manager is not None and app.manager.job is None else None
+    asked = (q.segment, q.word) if q is not None and q.word else (None, "")
+    rows = tuple(segment_row(s, tuple(unsure_words(extra, s.index, s.transcript)),
+                             asked[1] if s.index == asked[0] else "")
                  for s in session.state.segments)
     steps = tuple(StepRow(s.index, " ".join((s.transcript or "").split()) or "-",
                           s.task or "") for s in session.kept_segments())

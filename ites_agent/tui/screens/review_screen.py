@@ -14,7 +14,6 @@ from textual.binding import Binding
 from textual.containers import Horizontal
 from textual.widgets import DataTable, Input, Static
 
-from ites_agent.tui.formatting import show_text
 from ites_agent.tui.screens.base import ViewScreen
 from ites_agent.tui.screens.confirm_modal import ConfirmModal
 from ites_agent.tui.screens.task_picker_modal import TaskPickerModal
@@ -79,12 +78,7 @@ class ReviewScreen(ViewScreen):
 
     def draw(self, view: AppView) -> None:
         """The title, the question, the rows, the conversation and the preview of `view`."""
-        show_text(self.query_one("#title", Static), view.title)
-        self.query_one(NowLine).show(view.now, view.asking)
-        reply = self.query_one("#reply", Input)
-        placeholder = f"{view.note} (or {REPLY_HINT})" if view.note else REPLY_HINT
-        if reply.placeholder != placeholder:
-            reply.placeholder = placeholder
+        self.draw_header(view, REPLY_HINT)
         self.table.show_rows(view.rows)
         self.query_one(ConversationLog).sync(list(view.turns))
         focus = self.app.take_focus_segment()

@@ -72,7 +72,7 @@ class TaskScreen(ViewScreen):
     def draw(self, view: AppView) -> None:
         """The task model of `view` (or the steps before it is written) and the warnings."""
         app = self.app
-        show_text(self.query_one("#title", Static), view.title)
+        self.draw_header(view)
         model = app.task_model()
         key = (view.taskmodel, id(model), view.steps)
         if key != self._shown:  # the tables are rebuilt only when what they show changed

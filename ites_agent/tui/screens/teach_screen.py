@@ -11,7 +11,6 @@ from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.widgets import DataTable, Input, Label, ProgressBar, Static
 
-from ites_agent.tui.formatting import show_text
 from ites_agent.tui.screens.base import ViewScreen
 from ites_agent.tui.view import AppView
 from ites_agent.tui.widgets.conversation import ConversationLog
@@ -62,12 +61,7 @@ class TeachScreen(ViewScreen):
 
     def draw(self, view: AppView) -> None:
         """The question, the steps heard, the conversation and the progress of `view`."""
-        show_text(self.query_one("#title", Static), view.title)
-        self.query_one(NowLine).show(view.now, view.asking)
-        reply = self.query_one("#reply", Input)
-        placeholder = f"{view.note} (or {REPLY_HINT})" if view.note else REPLY_HINT
-        if reply.placeholder != placeholder:
-            reply.placeholder = placeholder
+        self.draw_header(view, REPLY_HINT)
         self.query_one("#log", ConversationLog).sync(list(view.turns))
         if view.steps != self._rows:  # rebuilt only when a step changed
             self._rows = view.steps

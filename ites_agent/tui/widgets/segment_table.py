@@ -13,6 +13,8 @@ from ites_agent.tui.view import SegmentRow
 
 UNSURE_STYLE = "underline yellow"
 """How a word heard with a low probability is marked in a transcript cell."""
+ASKED_STYLE = "bold black on yellow"
+"""How the unsure word the agent asks about now is marked ("did you say ...?")."""
 
 
 class SegmentTable(DataTable):
@@ -77,7 +79,8 @@ class SegmentTable(DataTable):
     @staticmethod
     def _cells(row: SegmentRow) -> tuple[Text, ...]:
         """The cells of one row, in the row's style; the transcript cut with "…" and its
-        unsure words underlined in yellow (the recognizer heard them with a low probability)."""
+        unsure words underlined in yellow (the recognizer heard them with a low probability),
+        the one the open question asks about in black on yellow."""
         cells = []
         for i, cell in enumerate(row.cells):
             if i != 2:
@@ -86,6 +89,8 @@ class SegmentTable(DataTable):
             text = Text(cell, style=row.style, overflow="ellipsis", no_wrap=True)
             if row.unsure:
                 text.highlight_words(row.unsure, style=UNSURE_STYLE)
+            if row.asked:
+                text.highlight_words([row.asked], style=ASKED_STYLE)
             cells.append(text)
         return tuple(cells)
 
