@@ -13,7 +13,8 @@ mode it starts from the region of the previous frame's pose. So when detection f
 a frame of the same video where it succeeded (a seed; the demonstrator stands in one place) is
 fed to a tracking graph first, then the wanted frame; the landmark model then refines the
 pose on the wanted frame from the seed's region, and reports whether a person is there. Seeds
-are searched near the wanted frames and remembered per video.
+are frames of a fixed grid near the wanted frame (so a frame's pose does not depend on which
+frames were asked for before), and the detector's answers on them are remembered per video.
 
 Why a pose can come out mirrored: without the face the model cannot always tell front from
 back, and then it swaps the body's sides. `Pose.mirrored_against(hands)`
@@ -196,15 +197,17 @@ def default_pose_estimator() -> PooledPose:
 
 
 class SeedBank:
-    """Frames of each video where a person was found (small; the most recent videos only).
+    """What the pose detector found on frames of each video (the most recent videos only).
 
-    A seed is `good` when its pose also passed the caller's plausibility check; good seeds are
-    tried first, because tracking starts from the seed pose's region.
+    A cache, never an input: the detector's answer on a frame depends on that frame alone, so
+    remembering it changes no result, only the time. Per video it holds the detector's pose (or
+    None) on each frame tried, and the RGB of the most recent frames where a person was found
+    (`max_seeds`; a seed that fell out is read again from the video).
     """
 
     def __init__(self, max_videos: int = 4, max_seeds: int = 32) -> None:
-        self._videos: OrderedDict[str, dict[int, tuple[np.ndarray, bool]]] = OrderedDict()
-        self._tried: dict[str, set[int]] = {}
+        self._found: OrderedDict[str, dict[int, Pose | None]] = OrderedDict()
+        self._rgb: dict[str, OrderedDict[int, np.ndarray]] = {}
         self.max_videos, self.max_seeds = max_videos, max_seeds
         self._lock = threading.Lock()
 
@@ -218,43 +221,55 @@ class SeedBank:
         except OSError:
             return str(p)
 
-    def seeds(self, video: str | Path | None) -> dict[int, tuple[np.ndarray, bool]]:
-        """Frame index -> (RGB frame, good) of the video's seeds."""
-        if video is None:
-            return {}
+    def tried(self, video: str | Path, index: int) -> bool:
+        """Whether the detector has been run on frame `index`."""
         with self._lock:
-            return dict(self._videos.get(self.key(video), {}))
+            return int(index) in self._found.get(self.key(video), {})
 
-    def tried(self, video: str | Path | None) -> set[int]:
-        """Frames of the video the detector has already been run on."""
-        if video is None:
-            return set()
+    def found(self, video: str | Path, index: int) -> Pose | None:
+        """The detector's pose on frame `index` (None: no person, or not tried)."""
         with self._lock:
-            return set(self._tried.get(self.key(video), set()))
+            return self._found.get(self.key(video), {}).get(int(index))
 
-    def record(self, video: str | Path | None, index: int, rgb: np.ndarray | None,
-               good: bool = False) -> None:
-        """Remember that `index` was tried, and its frame if a person was found in it."""
-        if video is None:
-            return
+    def frame(self, video: str | Path, index: int) -> np.ndarray | None:
+        """The remembered RGB of a frame where a person was found, if still held."""
+        with self._lock:
+            return self._rgb.get(self.key(video), {}).get(int(index))
+
+    def record(self, video: str | Path, index: int, rgb: np.ndarray | None,
+               pose: Pose | None) -> None:
+        """Remember the detector's answer on frame `index` (its RGB is kept when `pose` is)."""
         k = self.key(video)
         with self._lock:
-            self._tried.setdefault(k, set()).add(int(index))
-            if rgb is None:
-                return
-            seeds = self._videos.setdefault(k, {})
-            self._videos.move_to_end(k)
-            old = seeds.get(int(index))
-            seeds[int(index)] = (rgb, good or bool(old and old[1]))
-            while len(seeds) > self.max_seeds:
-                drop = next((i for i, (_, g) in seeds.items() if not g), next(iter(seeds)))
-                seeds.pop(drop)
-            while len(self._videos) > self.max_videos:
-                gone, _ = self._videos.popitem(last=False)
-                self._tried.pop(gone, None)
+            self._found.setdefault(k, {})[int(index)] = pose
+            self._found.move_to_end(k)
+            if pose is not None and rgb is not None:
+                held = self._rgb.setdefault(k, OrderedDict())
+                held[int(index)] = rgb
+                held.move_to_end(int(index))
+                while len(held) > self.max_seeds:
+                    held.popitem(last=False)
+            while len(self._found) > self.max_videos:
+                gone, _ = self._found.popitem(last=False)
+                self._rgb.pop(gone, None)
 
 
 SEEDS = SeedBank()
+
+
+def seed_grid(index: int, window: int, step: int, n_frames: int | None = None) -> list[int]:
+    """The frames tried as seeds for frame `index`, nearest first: every `step`-th frame of the
+    video within `window` frames, the frame itself left out.
+
+    Why a fixed grid: the seeds of a frame must not depend on which frames were asked for
+    before or alongside it (segments are analysed on several threads and ahead of time), or one
+    recording gives different poses from run to run; on a grid shared by all frames the
+    detector's answers are also reused between neighbouring frames.
+    """
+    lo = max(0, index - window)
+    hi = index + window if n_frames is None else min(index + window, n_frames - 1)
+    grid = [g for g in range(lo + (-lo) % step, hi + 1, step) if g != index]
+    return sorted(grid, key=lambda g: (abs(g - index), g))
 
 
 def estimate_poses(
@@ -271,60 +286,52 @@ def estimate_poses(
 ) -> dict[int, Pose | None]:
     """The pose in each of `frames` (index -> RGB): detected, else tracked from a seed frame.
 
-    `accept(index, pose)` (optional) is the caller's plausibility check: a pose it refuses
-    counts as not found (tracking is tried instead), and seeds whose pose it accepted are tried
-    first. Seeds are the frames among `frames` where a person was found, seeds remembered for
-    `video`, and up to `seed_attempts` more frames of the video (every `seed_step`-th, spread
-    over `seed_window` frames around the failures) read through `load_frames`. Each failed frame
-    is tracked from its `tries_per_frame` best seeds (good ones first, then the nearest).
+    Each frame's answer depends on that frame and its video alone, never on the other frames
+    asked for or on what the process did before. `accept(index, pose)` (optional) is the
+    caller's plausibility check: a pose it refuses counts as not found. A frame whose detection
+    fails is tracked from seeds: frames of the video's seed grid (`seed_grid`: every
+    `seed_step`-th frame within `seed_window`, spaced so that about `seed_attempts` frames
+    span the window) where the detector finds a person, read through `load_frames`; the
+    nearest `tries_per_frame` of them are tried, those whose pose `accept` passes first.
     """
     est = estimator or default_pose_estimator()
     ok = accept or (lambda _i, _p: True)
     if seed_attempts is None:
         seed_attempts = get_settings().perception.pose_seed_attempts
     out: dict[int, Pose | None] = {}
-    seeds: dict[int, tuple[np.ndarray, bool]] = SEEDS.seeds(video)
     for i, rgb in sorted(frames.items()):
         pose = est.detect(rgb)
-        good = pose is not None and ok(i, pose)
-        out[i] = pose if good else None
-        if pose is not None:
-            seeds[i] = (rgb, good)
-        SEEDS.record(video, i, rgb if pose is not None else None, good)
+        out[i] = pose if pose is not None and ok(i, pose) else None
+        if video is not None:
+            SEEDS.record(video, i, rgb, pose)
     failed = [i for i, p in out.items() if p is None]
-    if not failed:
+    if not failed or video is None or load_frames is None or seed_attempts <= 0:
         return out
-    near = [s for s in seeds if min(abs(s - f) for f in failed) <= seed_window]
-    if len(near) < tries_per_frame and load_frames is not None and seed_attempts > 0:
-        tried = SEEDS.tried(video) | set(frames)
-        lo = max(0, min(failed) - seed_window)
-        hi = max(failed) + seed_window
-        if n_frames is not None:
-            hi = min(hi, n_frames - 1)
-        grid = [g for g in range(lo - lo % seed_step, hi + 1, seed_step) if g not in tried]
-        # spread over the window: the detector works in stretches (when the head dips into
-        # view), so frames next to a failure are no likelier to work than frames further away
-        pick = np.unique(np.linspace(0, len(grid) - 1, min(seed_attempts, len(grid))).round())
-        candidates = [grid[int(k)] for k in pick] if grid else []
-        if candidates:
-            for i, rgb in sorted(load_frames(candidates).items()):
-                pose = est.detect(rgb)
-                if pose is not None:
-                    seeds[i] = (rgb, False)
-                SEEDS.record(video, i, rgb if pose is not None else None)
-    if not seeds:
-        return out
-    # nearest failures first; a frame tracked and accepted then seeds the others (the landmark
-    # model re-estimates every frame, so a chain does not accumulate the seed's pose)
-    pending = sorted(failed, key=lambda i: min(abs(s - i) for s in seeds))
-    for i in pending:
-        order = sorted(seeds, key=lambda s: (not seeds[s][1], abs(s - i)))[:tries_per_frame]
-        for s in order:
-            pose = est.track(seeds[s][0], frames[i])
+    # spaced so that the window holds about `seed_attempts` grid frames
+    step = seed_step * max(1, -(-2 * seed_window // (seed_step * seed_attempts)))
+    for i in failed:
+        seeds: list[tuple[int, np.ndarray, Pose]] = []
+        for g in seed_grid(i, seed_window, step, n_frames):
+            if len(seeds) >= tries_per_frame:
+                break
+            if SEEDS.tried(video, g) and SEEDS.found(video, g) is None:
+                continue
+            seed_pose, rgb = SEEDS.found(video, g), SEEDS.frame(video, g)
+            if rgb is None:
+                rgb = load_frames([g]).get(g)
+                if rgb is None:
+                    SEEDS.record(video, g, None, None)
+                    continue
+                if seed_pose is None:
+                    seed_pose = est.detect(rgb)
+                SEEDS.record(video, g, rgb, seed_pose)
+            if seed_pose is not None:
+                seeds.append((g, rgb, seed_pose))
+        seeds.sort(key=lambda s: (not ok(s[0], s[2]), abs(s[0] - i), s[0]))
+        for _g, seed_rgb, _p in seeds:
+            pose = est.track(seed_rgb, frames[i])
             if pose is not None and ok(i, pose):
                 out[i] = pose
-                seeds[i] = (frames[i], True)
-                SEEDS.record(video, i, frames[i], True)
                 break
     return out
 
