@@ -166,7 +166,8 @@ def answer_word(text: str, asked: str, phrases: Phrases | None = None) -> str | 
     """The word a reply says was said instead of `asked`, or None when it names none.
 
     "door", "no, door", "I said door", "it's the door", "door, not drawer", "not drawer but
-    door" -> "door"; "drawer" or "yes" -> `asked` as it is (a yes); "no" -> None; a reply of
+    door" -> "door"; "drawer" or "yes, drawer" -> "drawer" (a yes); "yes" or "no" alone ->
+    None (the reply parser's yes or no); a reply of
     more than `MAX_ANSWER_WORDS` words ("no, it says open the door") -> None (it is a whole
     transcript, for the reply parser's correction).
     """
@@ -194,7 +195,7 @@ def answer_word(text: str, asked: str, phrases: Phrases | None = None) -> str | 
                           key=lambda p: (-len(p.split()), p)))
     kept = _strip_front(kept, frames + ("the", "a", "an"))
     if not kept:
-        return asked if had_asked and not said_no else None
+        return bare(asked) if had_asked and not said_no else None
     if len(kept) > MAX_ANSWER_WORDS or any(w.isdigit() for w in kept):
         return None
     return " ".join(kept)
