@@ -60,12 +60,13 @@ DEMO_WORDS = {
 }
 
 
-def heard_session(root, words_per_segment, proposals=None) -> Session:
+def heard_session(root, words_per_segment, proposals=None, video=None) -> Session:
     """A session whose transcripts are the heard words, with the words kept as stage 1
     keeps them (`context.words_json`)."""
     proposals = proposals or {}
     texts = [" ".join(w for w, _ in words) for words in words_per_segment]
-    session = make_session(root, [(t, proposals.get(i + 1)) for i, t in enumerate(texts)])
+    session = make_session(root, [(t, proposals.get(i + 1)) for i, t in enumerate(texts)],
+                           video=video)
     for i, words in enumerate(words_per_segment, start=1):
         heard = Heard([Word(w, float(k), float(k) + 0.5, p) for k, (w, p) in enumerate(words)])
         session.state.extra.setdefault("heard_words", {})[str(i)] = {

@@ -13,10 +13,13 @@ from textual.containers import VerticalScroll
 from textual.widgets import Static
 
 from ites_agent.dialogue.manager import Turn
+from ites_agent.dialogue.unsure import bare
+from ites_agent.tui.widgets.segment_table import ASKED_STYLE
 
 
 def turn_text(turn: Turn) -> Text:
-    """One turn: `agent:` in the accent colour, `you:` (and how it came in) in green."""
+    """One turn: `agent:` in the accent colour, `you:` (and how it came in) in green; the
+    word a word question asks about marked as the table marks it."""
     line = Text()
     if turn.speaker == "agent":
         line.append("agent: ", style="bold cyan")
@@ -24,6 +27,8 @@ def turn_text(turn: Turn) -> Text:
         via = f" ({turn.via})" if turn.via and turn.via != "typed" else ""
         line.append(f"you{via}: ", style="bold green")
     line.append(turn.text)
+    if turn.word and turn.speaker == "agent":  # "did you say "Rasp"?": the word, as marked
+        line.highlight_words([f'"{bare(turn.word)}"'], style=ASKED_STYLE)  # in the table
     return line
 
 
