@@ -1,5 +1,5 @@
-"""Capture figures: frames dropped while recording at 30 Hz, the stop-prompt delay in live
-teaching, and audio/video drift over a session.
+"""Capture figures: frames dropped while recording at 30 Hz, and audio/video drift over a session.
+(Live teaching's figures, the stop-to-prompt delay among them, are `benchmarks/live.py`'s.)
 
 Run: `.venv/bin/python benchmarks/capture.py` (about 4 minutes on 2 cores; timing figures on a
 shared machine are noisy: say so when quoting them).
@@ -9,12 +9,8 @@ shared machine are noisy: say so when quoting them).
    (x264, in a temporary folder). Frames the source lost (the reader was late by more than its
    one-second ring), frames the writer's queue dropped, frames repeated to fill gaps, the
    writer's time per frame, and the largest queue.
-2. Live teaching on the real demonstrations (whole, in real time; their own audio track is the
-   microphone, whisper recognizes, no speaker): the delay from the hand stopping (the annotated
-   `pause_start` of each step that follows a movement) to the agent's prompt, in the
-   recording's time; how many instructions were heard inside their annotated speech; the
-   recognizer's latency; frames dropped by the whole live loop.
-3. Drift: in each live session's recording, the WAV's length against the video's, and the
+2. Drift: each whole demonstration played in real time as a camera into the recorder; in the
+   recording, the WAV's length against the video's, and the
    offset of the recorded audio against the original track (cross-correlation) near the first
    and near the last instruction: their difference is the drift over the session. With a file
    source both streams come from one clock, so this measures what capture, chunking, the 16 kHz
@@ -22,7 +18,7 @@ shared machine are noisy: say so when quoting them).
    `AudioClock.drift_s` and cannot be measured without a device.
 
 `--seconds N` sets the length played for (1) (default 20); `--only NAME` runs one
-demonstration in (2); `--skip-live` runs (1) only.
+demonstration in (2); `--skip-drift` runs (1) only.
 """
 
 from __future__ import annotations
@@ -44,7 +40,6 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 
 from ites_agent.capture.files import FileSource  # noqa: E402
 from ites_agent.capture.recorder import Recorder  # noqa: E402
-from ites_agent.config import Settings  # noqa: E402
 
 
 def demos_dir() -> Path:
@@ -77,9 +72,11 @@ def upscale(video: Path, out: Path, seconds: float, size=(1280, 720)) -> Path:
     return out
 
 
-def record_realtime(video: Path, audio: Path | None, folder: Path, seconds: float) -> dict:
-    """Play `video` in real time into a recorder; the figures of (1)."""
-    src = FileSource(video, audio=audio, realtime=True, stop_s=seconds)
+def record_realtime(video: Path, audio: Path | None, folder: Path,
+                    seconds: float | None) -> dict:
+    """Play `video` in real time into a recorder, as a camera (frames the reader is late for
+    are dropped); the figures of (1)."""
+    src = FileSource(video, audio=audio, realtime=True, stop_s=seconds, lossless=False)
     t0 = time.perf_counter()
     with src:
         rec = Recorder.for_source(folder, src)
@@ -141,53 +138,13 @@ def drift(original_path: Path, recording, steps: list[dict]) -> dict:
     }
 
 
-def live_demo(name: str, video: Path, truth: dict, settings: Settings, work: Path) -> dict:
-    """One whole demonstration taught live in real time; the figures of (2) and (3)."""
-    from ites_agent.drivers.live import Heard, LiveTeaching, Prompted
-    from ites_agent.session import Session
+def drift_demo(name: str, video: Path, truth: dict, work: Path) -> dict:
+    """A whole demonstration played in real time as a camera into the recorder; the drift (2)."""
+    from ites_agent.capture.recorder import open_recording
 
-    session = Session.create(work / f"live-{name}")
-    src = FileSource(video, realtime=True)
-    live = LiveTeaching(src, session, settings=settings)
-    with src:
-        result = live.run()
-    fps = 30.0
-    prompts = [p for p in result.of(Prompted) if p.key == "prompt_step"]
-    delays = []
-    missed = 0
-    for step in truth["steps"]:
-        if step["pause_start"] == 0:
-            continue  # the opening stretch: asked for before anything moved
-        start, end = step["pause_start"] / fps, (step["pause_end"] + 1) / fps
-        hits = [p for p in prompts if start - 0.5 <= p.t_s <= end]
-        if hits:
-            delays.append(hits[0].t_s - start)
-        else:
-            missed += 1
-    heard = result.of(Heard)
-    matched = 0
-    for step in truth["steps"]:
-        a, b = step["speech_start"] / fps, (step["speech_end"] + 1) / fps
-        if any(h.start_s < b and h.end_s > a and h.text for h in heard):
-            matched += 1
-    latencies = [h.latency_s for h in heard]
-    return {
-        "name": name,
-        "steps": len(truth["steps"]),
-        "prompted": len(delays),
-        "missed": missed,
-        "prompts_total": len(prompts),
-        "delay_mean_s": round(float(np.mean(delays)), 3) if delays else None,
-        "delay_median_s": round(float(np.median(delays)), 3) if delays else None,
-        "delay_max_s": round(float(np.max(delays)), 3) if delays else None,
-        "under_0_7_s": f"{sum(d < 0.7 for d in delays)}/{len(delays)}",
-        "heard_in_speech": f"{matched}/{len(truth['steps'])}",
-        "asr_latency_mean_s": round(float(np.mean(latencies)), 2) if latencies else None,
-        "asr_latency_max_s": round(float(np.max(latencies)), 2) if latencies else None,
-        "frames_dropped": result.dropped_frames,
-        "segments": len(result.session.state.segments),
-        "drift": drift(video, result.recording, truth["steps"]),
-    }
+    row = record_realtime(video, None, work / f"whole-{name}", None)
+    return {"name": name, "frames": row["frames"], "dropped": row["source_dropped"],
+            "drift": drift(video, open_recording(work / f"whole-{name}"), truth["steps"])}
 
 
 def main() -> int:
@@ -195,7 +152,7 @@ def main() -> int:
     parser.add_argument("--demos", type=Path, default=demos_dir())
     parser.add_argument("--seconds", type=float, default=20.0)
     parser.add_argument("--only", default=None)
-    parser.add_argument("--skip-live", action="store_true")
+    parser.add_argument("--skip-drift", action="store_true")
     args = parser.parse_args()
     gt_file = args.demos / "ground_truth.json"
     if not gt_file.is_file():
@@ -218,31 +175,15 @@ def main() -> int:
                   f"repeated {row['repeated']}; writer {row['write_ms_mean']} ms/frame "
                   f"(max {row['write_ms_max']}), queue max {row['max_queue']}, "
                   f"{row['mb']} MB, {row['wall_s']} s")
-        if args.skip_live:
+        if args.skip_drift:
             return 0
-        settings = Settings()
-        settings.tts.engine = "none"
         names = [args.only] if args.only else ["place", "shelf", "throw"]
-        print("(2) live teaching in real time on the real demonstrations (whisper, no speaker)")
-        rows = []
+        print("(2) audio/video drift in whole recordings made in real time")
         for name in names:
-            row = live_demo(name, args.demos / truth[name]["file"], truth[name], settings, work)
-            rows.append(row)
-            print(f"  {name:6}: stop-prompt delay mean {row['delay_mean_s']} s, median "
-                  f"{row['delay_median_s']} s, max {row['delay_max_s']} s, under 0.7 s "
-                  f"{row['under_0_7_s']}, stops without a prompt {row['missed']} "
-                  f"({row['prompts_total']} prompts in all); instructions heard "
-                  f"{row['heard_in_speech']}; recognizer latency mean "
-                  f"{row['asr_latency_mean_s']} s (max {row['asr_latency_max_s']}); "
-                  f"frames dropped {row['frames_dropped']}; {row['segments']} segments")
-        all_delays = [r["delay_mean_s"] for r in rows if r["delay_mean_s"] is not None]
-        if all_delays:
-            print(f"  mean of the demonstrations' mean delays: {np.mean(all_delays):.3f} s "
-                  f"(aim: under 0.7 s)")
-        print("(3) audio/video drift in the live recordings")
-        for row in rows:
+            row = drift_demo(name, args.demos / truth[name]["file"], truth[name], work)
             d = row["drift"]
-            print(f"  {row['name']:6}: WAV - video {d['wav_minus_video_ms']} ms "
+            print(f"  {name:6}: {row['frames']} frames ({row['dropped']} lost by the source); "
+                  f"WAV - video {d['wav_minus_video_ms']} ms "
                   f"(WAV - original audio {d['wav_minus_original_ms']} ms); offset against the "
                   f"original {d['offset_first_ms']} ms at the first instruction, "
                   f"{d['offset_last_ms']} ms at the last ({d['span_s']} s later): drift "

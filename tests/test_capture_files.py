@@ -58,23 +58,40 @@ def test_file_source_delivers_every_frame_audio_and_depth_flat_out(clip):
 
 
 def test_file_source_plays_a_part_at_recorded_speed(clip):
+    """Paced by the recording's time stamps: no frame comes before a camera would deliver it,
+    and each carries that time (`host_t`), whatever the load (only lower bounds on time)."""
     src = FileSource(clip["video"], audio=clip["wav"], realtime=True, start_s=0.5, stop_s=1.5)
     with src:
         t0 = time.monotonic()
-        frames = [p for p in src if isinstance(p, FramePacket)]
+        frames = [(p, time.monotonic()) for p in src if isinstance(p, FramePacket)]
         elapsed = time.monotonic() - t0
-    assert [f.index for f in frames] == list(range(15, 45))
-    assert elapsed == pytest.approx(1.0, abs=0.3)
-    lags = sorted(f.host_t - (src.t0_host + f.t - 0.5) for f in frames)
-    # Never early (the pacing is the source's); lateness is the machine's load (a busy CI
-    # core delayed single frames by 0.16 s), so it is held to the median, not every frame.
-    assert lags[0] > -0.02
-    assert lags[len(lags) // 2] < 0.1
+    assert [f.index for f, _ in frames] == list(range(15, 45))
+    assert elapsed >= 44 / 30 - 0.5 - 0.02
+    for frame, received in frames:
+        assert frame.host_t == pytest.approx(src.t0_host + frame.t - 0.5, abs=1e-6)
+        assert received >= frame.host_t - 0.02  # never early
     assert src.dropped == 0
 
 
-def test_realtime_source_drops_frames_a_slow_reader_misses(clip):
+def test_a_replay_waits_for_a_slow_reader_and_keeps_the_camera_time(clip):
+    """A recording can wait where a camera cannot (the default): a reader that stalls for a
+    second loses no frame, and the frames it took late still say when a camera would have
+    delivered them, so the reader can tell how late it is."""
     src = FileSource(clip["video"], realtime=True, buffer_frames=4, use_video_audio=False)
+    with src:
+        first = src.read(timeout=1.0)
+        time.sleep(1.0)
+        frames = [first] + [p for p in src if isinstance(p, FramePacket)]
+        taken = time.monotonic()
+    assert [f.index for f in frames] == list(range(60)) and src.dropped == 0
+    assert all(f.host_t == pytest.approx(src.t0_host + f.t, abs=1e-6) for f in frames)
+    assert taken - frames[10].host_t >= 0.5  # frame 10 was taken after the stall: late
+
+
+def test_realtime_source_drops_frames_a_slow_reader_misses(clip):
+    """Played as a camera (`lossless=False`): the ring drops the oldest frames, counted."""
+    src = FileSource(clip["video"], realtime=True, buffer_frames=4, use_video_audio=False,
+                     lossless=False)
     with src:
         first = src.read(timeout=1.0)  # the playback clock starts at the first read
         time.sleep(1.0)  # then a reader that stalls for a second

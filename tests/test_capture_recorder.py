@@ -273,3 +273,24 @@ def test_a_recording_is_private_from_its_first_frame(tmp_path):
         rec.close()
     assert {"color.mkv", "audio.wav", "depth.npy", "frames.csv"} <= set(modes)
     assert all(mode & 0o077 == 0 for mode in modes.values()), modes
+
+
+def test_a_recording_keeps_the_microphones_rate_and_refuses_a_second_one(tmp_path):
+    """No resampling in capture: a 44.1 kHz microphone is recorded at 44.1 kHz (the speech
+    layer resamples when it hears it); a chunk at another rate is a one-line error."""
+    rec = Recorder(tmp_path / "rec", fps=30, frame_size=SIZE, intrinsics=intrinsics(),
+                   lossless=True, sample_rate=44100)
+    with rec:
+        for p in packets_with_audio(30, rate=44100, chunk=1411):
+            rec.write(p)
+    result = rec.close()
+    with wave.open(str(result.audio)) as wav:
+        assert wav.getframerate() == 44100 and wav.getnframes() == 44100
+    assert result.sample_rate == 44100 and open_recording(result.folder).sample_rate == 44100
+    bad = Recorder(tmp_path / "bad", fps=30, frame_size=SIZE, intrinsics=intrinsics(),
+                   lossless=True, sample_rate=48000)
+    bad.start()
+    for p in packets_with_audio(3, rate=16000, chunk=512):
+        bad.write(p)
+    with pytest.raises(MediaError, match="audio chunk at 16000 Hz in a recording at 48000 Hz"):
+        bad.close()

@@ -62,16 +62,18 @@ def test_replay_plays_a_recording_folder_as_a_live_camera_and_microphone(tmp_pat
         began = time.monotonic()
         for packet in source:
             if isinstance(packet, FramePacket):
-                frames.append((packet.index, packet.t, packet.host_t - began, packet.depth_mm))
+                frames.append((packet.index, packet.t, time.monotonic() - began,
+                               packet.depth_mm))
             else:
                 audio += len(packet.samples)
         wall = time.monotonic() - began
     assert [f[0] for f in frames] == list(range(60)) and source.dropped == 0
     assert all(f[3] is not None and int(f[3][0, 0]) == 900 + f[0] for f in frames)
     assert audio == pytest.approx(2.0 * source.sample_rate, abs=2 * 1536)
-    # paced like a camera four times as fast: never early, and done in about 2 s / 4
+    # paced like a camera four times as fast: never early (lower bounds only: a loaded
+    # machine can make a replay late, never early)
     assert all(f[2] >= f[1] / 4 - 0.005 for f in frames)
-    assert 0.45 <= wall < 1.5
+    assert wall >= 59 / 30 / 4 - 0.005
 
 
 def test_replay_refuses_a_bad_speed_and_a_missing_file_in_one_line(tmp_path):
@@ -165,8 +167,9 @@ def test_the_agent_speaks_through_the_voice_loop_which_reads_the_room(tmp_path):
     """With a loudspeaker in the room (gate_own_voice), the agent's words are synthesized by
     piper and played by the voice loop, which reads the microphone for as long as it speaks
     (echo gating, barge-in); the live run ends cleanly when the source does."""
-    from ites_agent.drivers.live import AgentSaid, LiveTeaching
+    from ites_agent.drivers.live import LiveTeaching
     from ites_agent.speech.speakers import make_speaker
+    from ites_agent.voice.events import Spoke
 
     folder = write_recording(tmp_path / "rec", 90)
     settings = quiet_settings()
@@ -179,8 +182,8 @@ def test_the_agent_speaks_through_the_voice_loop_which_reads_the_room(tmp_path):
                         gate_own_voice=True, record=False)
     with source:
         result = live.run()
-    said = result.of(AgentSaid)
-    assert said and said[0].text.startswith("Show me the task")
+    said = result.of(Spoke)
+    assert said and said[0].text.startswith("Show me the task") and said[0].duration_s > 0
     loop = live.voice_loop()
     assert loop.speaker is speaker and loop.samples_seen > 0  # it read the room while speaking
     assert result.reason == "source ended" and not live.speaking

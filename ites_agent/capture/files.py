@@ -4,7 +4,8 @@ Why files are a `Source` like the devices: live teaching, the recorder and their
 on the real demonstrations exactly as they would in front of a camera. With `realtime=True` a
 producer thread releases every frame at its recorded time (and every audio chunk when its last
 sample would have been captured), into a ring (`capture.buffer_frames`) that drops the oldest
-frame when the reader falls behind, as a camera does; the clock starts at the first `read()`,
+frame when the reader falls behind, as a camera does, or (`lossless`, a rehearsal's replay)
+waits for the reader; the clock starts at the first `read()`,
 so models loaded between `open()` and reading cost no frames. With `realtime=False` packets
 come as fast as they are decoded and none is dropped.
 
@@ -121,14 +122,18 @@ class RecordedSource(Source):
         chunk_s: float = 0.032,
         buffer_frames: int = 30,
         settings=None,
-        lossless: bool = False,
+        lossless: bool = True,
     ) -> None:
         super().__init__()
         self.live = bool(realtime)
         self.lossless = bool(lossless)
-        """Realtime playback that waits for a reader too slow to keep up instead of dropping its
-        frames (the clock falls behind and catches up): results that do not depend on how
-        loaded the machine is, for tests; a camera cannot do this."""
+        """Realtime playback paced by its reader: a reader too slow to keep up makes it wait
+        instead of losing frames, and the frames held back are released as soon as it is
+        ready (the clock does not move: it catches up). Every packet keeps the host time at
+        which a camera would have delivered it (`host_t`), so a reader's delays are measured
+        on the camera's clock and say how late it is; only no frame is lost. The result then
+        does not depend on how loaded the machine is. A camera cannot wait: without
+        `lossless` the oldest frame is dropped, as a camera's ring buffer does."""
         self.speed = float(speed)
         if self.speed <= 0:
             raise ValueError("speed must be positive")
@@ -194,12 +199,15 @@ class RecordedSource(Source):
         self.t0_host = t0
         try:
             for packet in self._gen:
-                wait = t0 + (self.due(packet) - self.start_s) / self.speed - time.monotonic()
+                due = t0 + (self.due(packet) - self.start_s) / self.speed
+                wait = due - time.monotonic()
                 if wait > 0 and self._stop.wait(wait):
                     break
                 if self._stop.is_set():
                     break
-                buffer.put(_stamped(packet), block=self.lossless)
+                # stamped with the time a camera would have delivered it, not the time it got
+                # into the buffer: a reader that made the replay wait sees how late it is
+                buffer.put(_stamped(packet, due), block=self.lossless)
         except BaseException as exc:  # carried to the reader, raised by read()
             buffer.close(exc)
             return
@@ -356,9 +364,9 @@ class FileSource(RecordedSource):
             self._cap = None
 
 
-def _stamped(packet: Packet) -> Packet:
-    """The packet with `host_t` set to now (when it became available)."""
-    now = time.monotonic()
+def _stamped(packet: Packet, at: float | None = None) -> Packet:
+    """The packet with `host_t` set to `at` (when it became available), or to now."""
+    now = time.monotonic() if at is None else at
     if isinstance(packet, FramePacket):
         return FramePacket(packet.index, packet.t, packet.color_bgr, packet.depth_mm, now)
     return AudioChunk(packet.t, packet.samples, packet.sample_rate, now)

@@ -3,7 +3,7 @@
 Layout (inside `<session>/recording/`)::
 
     color.mkv         colour video (H.264, constant frame rate; frame i is at i / fps)
-    audio.wav         mono 16-bit PCM at 48 kHz, sample 0 at frame 0
+    audio.wav         mono 16-bit PCM at the microphone's rate (48 kHz), sample 0 at frame 0
     depth.npy         (n, height, width) uint16 millimetres aligned to colour (when there is depth)
     intrinsics.json   the colour camera (`Intrinsics.to_json`)
     frames.csv        per written frame: index, source_index, t_s, host_s, repeated
@@ -61,6 +61,7 @@ INTRINSICS_FILE = "intrinsics.json"
 FRAMES_FILE = "frames.csv"
 META_FILE = "recording.json"
 WAV_RATE = 48000
+"""The WAV's rate when the source names none (a microphone's usual rate)."""
 
 
 # --------------------------------------------------------------------------- depth .npy
@@ -195,6 +196,7 @@ class Recorder:
         has_depth: bool = False,
         source_name: str = "",
         lossless: bool = False,
+        sample_rate: int = WAV_RATE,
         settings=None,
     ) -> None:
         from ites_agent.config import get_settings
@@ -210,6 +212,9 @@ class Recorder:
         self.source_name = source_name
         self.lossless = lossless
         """Wait for the writer instead of dropping (sources that are not live: files)."""
+        self.sample_rate = int(sample_rate)
+        """The WAV's rate: the microphone's own, so a recording is never resampled here (the
+        one resampler is the speech layer's, `speech.audio`, used when it is heard)."""
         self.codec = cap.recorder_codec
         self.flush_interval_s = float(cap.flush_interval_s)
         self.stats = RecorderStats()
@@ -234,7 +239,8 @@ class Recorder:
         return cls(
             folder, fps=source.fps, frame_size=source.frame_size, intrinsics=source.intrinsics,
             has_audio=source.has_audio, has_depth=source.has_depth, source_name=source.name,
-            lossless=not source.live or getattr(source, "lossless", False), settings=settings,
+            lossless=not source.live or getattr(source, "lossless", False),
+            sample_rate=source.sample_rate if source.has_audio else WAV_RATE, settings=settings,
         )
 
     @property
@@ -334,7 +340,7 @@ class Recorder:
             self._wav = wave.open(self._wav_file, "wb")
             self._wav.setnchannels(1)
             self._wav.setsampwidth(2)
-            self._wav.setframerate(WAV_RATE)
+            self._wav.setframerate(self.sample_rate)
         self._depth = (
             NpyAppender(self.folder / DEPTH_FILE, (height, width)) if self.has_depth else None
         )
@@ -378,7 +384,7 @@ class Recorder:
             "fps": self.fps,
             "frame_size": list(self.frame_size),
             "n_frames": self._next_index,
-            "sample_rate": WAV_RATE if self.has_audio else None,
+            "sample_rate": self.sample_rate if self.has_audio else None,
             "has_audio": self.has_audio,
             "has_depth": self.has_depth,
             "codec": self.codec,
@@ -398,6 +404,7 @@ class Recorder:
             depth=self.folder / DEPTH_FILE if self.has_depth else None,
             intrinsics=self.folder / INTRINSICS_FILE, frames_csv=self.folder / FRAMES_FILE,
             first_source_index=self._first_index or 0, first_t=self._first_t, stats=self.stats,
+            sample_rate=self.sample_rate,
         )
 
     # -- writer thread --------------------------------------------------------------------
@@ -481,25 +488,22 @@ class Recorder:
             self._early_audio.append(chunk)
             return
         samples = np.asarray(chunk.samples, dtype=np.float32)
-        if chunk.sample_rate != WAV_RATE:
-            from math import gcd
-
-            from scipy.signal import resample_poly
-
-            g = gcd(int(chunk.sample_rate), WAV_RATE)
-            samples = resample_poly(samples, WAV_RATE // g, int(chunk.sample_rate) // g)
-        position = int(round((chunk.t - self._first_t) * WAV_RATE))
+        rate = self.sample_rate
+        if int(chunk.sample_rate) != rate:
+            raise MediaError(self.folder / AUDIO_FILE, f"an audio chunk at {chunk.sample_rate} Hz "
+                             f"in a recording at {rate} Hz (one microphone has one rate)")
+        position = int(round((chunk.t - self._first_t) * rate))
         written = self.stats.audio_samples
         offset = position - written
-        self.stats.audio_offset_max_s = max(self.stats.audio_offset_max_s, abs(offset) / WAV_RATE)
-        tolerance = int(0.002 * WAV_RATE)
+        self.stats.audio_offset_max_s = max(self.stats.audio_offset_max_s, abs(offset) / rate)
+        tolerance = int(0.002 * rate)
         if offset > tolerance:
             self._append_pcm(np.zeros(offset, np.float32))
-            self.stats.audio_padded_s += offset / WAV_RATE
+            self.stats.audio_padded_s += offset / rate
         elif offset < -tolerance:
             cut = min(-offset, len(samples))
             samples = samples[cut:]
-            self.stats.audio_trimmed_s += cut / WAV_RATE
+            self.stats.audio_trimmed_s += cut / rate
         if len(samples):
             self._append_pcm(samples)
 
@@ -508,10 +512,11 @@ class Recorder:
         stopped before the last frame, so both files last as long."""
         if self._wav is None or self._first_index is None:
             return
-        missing = int(round(self._next_index / self.fps * WAV_RATE)) - self.stats.audio_samples
+        rate = self.sample_rate
+        missing = int(round(self._next_index / self.fps * rate)) - self.stats.audio_samples
         if missing > 0:
             self._append_pcm(np.zeros(missing, np.float32))
-            self.stats.audio_padded_s += missing / WAV_RATE
+            self.stats.audio_padded_s += missing / rate
 
     def _append_pcm(self, samples: np.ndarray) -> None:
         pcm = (np.clip(samples, -1.0, 1.0) * 32767.0).astype("<i2")
@@ -574,6 +579,7 @@ def open_recording(folder: str | Path) -> Recording:
         frames_csv=folder / FRAMES_FILE,
         first_source_index=int(meta.get("first_source_index") or 0),
         first_t=float(meta.get("first_t") or 0.0),
+        sample_rate=int(meta.get("sample_rate") or WAV_RATE),
     )
 
 

@@ -14,10 +14,15 @@ What can be replayed (`recorded_source` decides, also for a bare `--source FILE`
 - an Azure Kinect MKV (k4arecorder), through pyk4a playback, depth aligned to colour.
 
 `speed` > 1 plays faster in real time (2 = twice as fast, for tests); time stamps stay those
-of the recording, so frame numbers and annotations apply unchanged. `lossless` makes the replay
-wait for a reader that falls behind instead of dropping frames (a camera cannot wait): the
-result then does not depend on how loaded the machine is, which tests on a shared machine need;
-the benchmark plays without it and counts what is dropped.
+of the recording, so frame numbers and annotations apply unchanged.
+
+A replay is paced by its reader (`lossless`, the default): a file can wait where a camera
+cannot, so a live driver that falls behind (a model answering, a loaded machine) loses no frame
+and the stop detector sees every frame the batch encoder sees. Nothing is hidden by it: each
+packet carries the host time a camera would have delivered it at (`host_t`), so the driver's
+clock, and the delay from a stop to the agent's prompt, include how late the driver is
+(`benchmarks/live.py` reports that lag). `lossless=False` (`--drop-late`) plays as a camera
+does: the oldest frame is dropped when the reader falls behind, counted in `dropped`.
 """
 
 from __future__ import annotations
@@ -85,12 +90,15 @@ def recorded_source(path: Path, settings, **options) -> Source:
     return FileSource(path, **file_options)
 
 
-def replay_source(path: Path, settings, speed: float = 1.0, **options) -> Source:
+def replay_source(path: Path, settings, speed: float = 1.0, lossless: bool = True,
+                  **options) -> Source:
     """The recording at `path` as a live camera and microphone: always paced in real time (times
-    `speed`), named `replay:PATH` in logs and on screen."""
+    `speed`), by its reader unless not `lossless` (see the module docstring), named
+    `replay:PATH` in logs and on screen."""
     if not speed or speed <= 0:
         raise MediaError(path, f"--speed must be positive, got {speed}")
     options["realtime"] = True
-    source = recorded_source(Path(path), settings, speed=float(speed), **options)
+    source = recorded_source(Path(path), settings, speed=float(speed), lossless=lossless,
+                             **options)
     source.name = f"replay:{path}"
     return source

@@ -8,9 +8,10 @@ teaching: `Say` (spoken through the voice loop, `voice.loop.VoiceLoop`, in a wor
 `Listen` (the next utterance is cut from the microphone stream and heard by the voice loop's
 `Hearing` in a worker thread). Every action also goes to
 `on_action` (a screen shows `Say`, `Show`, `Save`), and typed `LiveEvent`s (stop seen,
-prompted, heard, segment cut, ended) go to `on_event`, for the app's status line, the tests and
-the benchmark. When the demonstration ends ("that's all", the `finish()` key, the end of a file)
-the segments are in the session and the manager has moved to review: `run()` returns the
+prompted, heard, segment cut, ended) with the voice loop's own events (`voice.events.Spoke`:
+what the agent said; `Heard` is its `HeardSpeech` placed on the recording) go to `on_event`,
+for the app's status line, the tests and the benchmark. When the demonstration ends ("that's
+all", the `finish()` key, the end of a file) the segments are in the session and the manager has moved to review: `run()` returns the
 actions it answered with (`LiveResult.pending`), for the review driver to carry on.
 
 Segments are cut as `perception.segmentation` cuts a recording: between the stops of the pauses
@@ -43,8 +44,8 @@ import time
 from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field, replace
 from functools import partial
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -53,6 +54,7 @@ from ites_agent.capture.base import AudioChunk, FramePacket, Source
 from ites_agent.dialogue.actions import Emit, Finish, Listen, NoteInstruction, Run, Save, Say, Show
 from ites_agent.speech.audio import RATE, StreamResampler
 from ites_agent.voice.dispatch import Dispatcher, ignore
+from ites_agent.voice.events import HeardSpeech, Spoke, VoiceEvent
 
 log = logging.getLogger(__name__)
 
@@ -63,7 +65,8 @@ class AudioTimeline:
     trimmed, so sample `i` is at `origin + i / 16000` s and VAD times are recording times.
     """
 
-    def __init__(self, origin_t: float, keep_s: float = 60.0) -> None:
+    def __init__(self, origin_t: float, keep_s: float = 60.0,
+                 resamplers: dict[int, Any] | None = None) -> None:
         self.origin_t = origin_t
         self.keep = int(keep_s * RATE)
         self._parts: deque[np.ndarray] = deque()
@@ -72,7 +75,9 @@ class AudioTimeline:
         """Samples placed so far (also the stream position of the next one)."""
         self.padded = 0
         """Samples of silence put into gaps: microphone audio that never came (lost)."""
-        self._resamplers: dict[int, Any] = {}
+        self._resamplers: dict[int, Any] = dict(resamplers or {})
+        """Per input rate, its resampler: made before the clock runs (`LiveTeaching`), as its
+        first making imports scipy (5.8 s measured on a loaded machine)."""
 
     def _to_16k(self, chunk: AudioChunk) -> np.ndarray:
         """The chunk at the speech rate, through the audio room's one streaming resampler
@@ -177,24 +182,19 @@ class Prompted(LiveEvent):
 
 
 @dataclass(frozen=True)
-class AgentSaid(LiveEvent):
-    text: str
-    key: str
-    t_s: float
+class Heard(HeardSpeech, LiveEvent):
+    """The voice loop's `HeardSpeech` (one definition of a turn heard), placed on the
+    recording: the utterance lay at `start_s`..`end_s` and answers pause `pause_no`; `t_s` is
+    when its words reached the dialogue. What the agent says is the voice loop's `Spoke`."""
 
-
-@dataclass(frozen=True)
-class Heard(LiveEvent):
-    """An utterance was cut and recognized: `start_s`..`end_s`, for pause `pause_no`."""
-
-    text: str
-    confidence: float
-    engine: str
     start_s: float
     end_s: float
     pause_no: int
-    latency_s: float
-    """From the end of speech to the result reaching the dialogue (recording time)."""
+
+    @property
+    def latency_s(self) -> float:
+        """From the end of speech to the result reaching the dialogue (recording time)."""
+        return max(0.0, self.t_s - self.end_s)
 
 
 @dataclass(frozen=True)
@@ -266,7 +266,7 @@ class LiveResult:
     recording: Any | None
     pending: list = field(default_factory=list)
     """The manager's actions after the demonstration (review starts): for the review driver."""
-    events: list[LiveEvent] = field(default_factory=list)
+    events: list[LiveEvent | VoiceEvent] = field(default_factory=list)
     n_frames: int = 0
     first_source_index: int = 0
     dropped_frames: int = 0
@@ -275,6 +275,13 @@ class LiveResult:
     """Microphone audio that never reached the driver (gaps filled with silence), seconds."""
     spent: list = field(default_factory=list)
     """The scheduled replies (`schedule`) given to the dialogue during the demonstration."""
+    gap_frames: int = 0
+    """Frame slots the stop detector got no picture for (lost before the driver took them:
+    its motion is shared out over the gap). 0 when nothing was lost."""
+    lags_s: list[float] = field(default_factory=list)
+    """Per frame the driver took: how late it took it after a camera would have delivered
+    it (recording seconds). A replay paced by its reader loses nothing; this says what it
+    cost."""
 
     def of(self, kind: type) -> list:
         """The events of one kind, in order."""
@@ -312,7 +319,7 @@ class LiveTeaching:
         detector=None,
         record: bool = True,
         settings=None,
-        on_event: Callable[[LiveEvent], None] | None = None,
+        on_event: Callable[[LiveEvent | VoiceEvent], None] | None = None,
         on_action: Callable[[Any], None] | None = None,
         listen_timeout_s: float = 10.0,
         lead_s: float = 1.0,
@@ -351,7 +358,7 @@ class LiveTeaching:
         self.fps = 30.0
         self._finish = threading.Event()
         self._results: queue.Queue = queue.Queue()
-        self._events: list[LiveEvent] = []
+        self._events: list[LiveEvent | VoiceEvent] = []
         self._hearing = None
         # the picture
         self._first_index: int | None = None
@@ -394,6 +401,10 @@ class LiveTeaching:
         self._voice_loop = None
         self._room = None
         self._dropped_at_end: int | None = None
+        self._resamplers: dict[int, Any] = {}
+        self._lags: list[float] = []
+        """Per frame taken: how long after a camera would have delivered it (recording s)."""
+        self._gap_frames = 0
         # NoteInstruction: the utterance is already kept with its time (`_utterance`); Show
         # and Save concern a screen (`on_action`); jobs are the review's (after the demo)
         self._actions = Dispatcher({
@@ -475,9 +486,7 @@ class LiveTeaching:
             from ites_agent.speech.listening import turn_vad
 
             self._vad = turn_vad(self.end_of_turn_s)
-            # Load the recognizer now: its model takes seconds to load, which the frame loop
-            # cannot spare once the camera runs.
-            self.hearing_for("instruction")
+            self._warm_up()
         if self.record and self.session is not None:
             from ites_agent.capture.recorder import recorder_for_session
 
@@ -514,6 +523,7 @@ class LiveTeaching:
             dropped_audio_s=(self._timeline.padded / RATE if self._timeline is not None
                              else 0.0),
             spent=[tag for _, _, tag in self._spent],
+            gap_frames=self._gap_frames, lags_s=list(self._lags),
         )
 
     # -- the loop -----------------------------------------------------------------------
@@ -580,7 +590,7 @@ class LiveTeaching:
         if self._first_index is None:
             self._first_index = packet.index
             self._first_t = packet.t
-            self._timeline = AudioTimeline(packet.t)
+            self._timeline = AudioTimeline(packet.t, resamplers=self._resamplers)
             self._emit(LiveStarted(self.source.name, self.fps, tuple(self.source.frame_size),
                                    self.source.has_audio, packet.index))
         slot = packet.index - self._first_index
@@ -590,7 +600,10 @@ class LiveTeaching:
         self._last_frame = packet.color_bgr
         self._last_frame_t = packet.t
         self._last_frame_host = packet.host_t or time.monotonic()
+        speed = float(getattr(self.source, "speed", 1.0) or 1.0)
+        self._lags.append(max(0.0, time.monotonic() - self._last_frame_host) * speed)
         if missing:
+            self._gap_frames += missing
             self._push_gap(packet.color_bgr, missing)
         else:
             current = self._next_frame
@@ -880,6 +893,7 @@ class LiveTeaching:
         listen.captured = True
         origin = self._first_t
         samples = self._timeline.cut(origin + start - self.preroll_s, origin + end + 0.15)
+        detected = self._timeline.time_s() - origin  # the turn taken: recognition starts
         self._speech = [s for s in self._speech if s[0] > end]
         hearing = self.hearing_for(listen.purpose)
 
@@ -888,7 +902,7 @@ class LiveTeaching:
 
         def deliver(result) -> None:
             self._pending_recognition -= 1
-            self._heard(listen, result, samples, start, end)
+            self._heard(listen, result, samples, start, end, detected)
 
         self._pending_recognition += 1
         if self.synchronous:
@@ -905,6 +919,21 @@ class LiveTeaching:
             self._results.put(lambda: deliver(result))
 
         future.add_done_callback(done)
+
+    def _warm_up(self) -> None:
+        """Load now every model the demonstration will need: the recognizers of instructions
+        and of commands (with whisper's reply pass) and the reply parser's classifier. Each
+        takes seconds to load, and loaded on first use in the frame loop it stalled the loop
+        (measured: 5.4 s for the command recognizer, 4.1 s for the parser's first reply on a
+        loaded 2-core machine), during which a camera loses its frames and a replay falls
+        behind. The clock of a replay starts at its first frame, after this."""
+        rate = int(self.source.sample_rate)
+        if rate != RATE:
+            self._resamplers[rate] = StreamResampler(rate)
+        hearing = self.hearing_for("instruction")
+        hearing.get("command")
+        hearing.free_reply()
+        hearing.parse("ignore segment one")
 
     def hearing_for(self, purpose: str):
         """The voice loop's `Hearing` (one recognizer per purpose, in the question's context),
@@ -926,21 +955,22 @@ class LiveTeaching:
         return self._hearing
 
     def _heard(self, listen: _ListenRequest, result, samples: np.ndarray, start: float,
-               end: float) -> None:
+               end: float, detected: float) -> None:
         if self._listen is listen:
             self._listen = None
         text = result.text.strip() if result is not None else ""
         confidence = float(result.confidence) if result is not None else 0.0
         engine = result.engine if result is not None else "none"
         self._utterance(text, confidence, engine, samples, start, end, listen.pause_no,
-                        max(0.0, self._now_s() - end), heard=result)
+                        max(0.0, self._now_s() - end), heard=result,
+                        end_of_turn_s=detected - end)
 
     def _open_pause_no(self) -> int:
         return self._open_pause.no if self._open_pause is not None else len(self._pauses)
 
     def _utterance(self, text: str, confidence: float | None, engine: str | None, samples,
                    start: float, end: float, pause_no: int, latency_s: float,
-                   via: str = "speech", heard=None) -> None:
+                   via: str = "speech", heard=None, end_of_turn_s: float = 0.0) -> None:
         """What the user said (heard, or a scripted reply) from `start` to `end`: the end of
         the demonstration when it is a finish phrase, else an instruction kept with its time
         (for the segment of its pause), and in any case the dialogue's next event."""
@@ -948,8 +978,11 @@ class LiveTeaching:
 
         self._heard_since_prompt = True
         text = (text or "").strip()
-        self._emit(Heard(text, float(confidence or 0.0), engine or "none", start, end,
-                         pause_no, latency_s))
+        waited = min(max(0.0, end_of_turn_s), max(0.0, latency_s))
+        self._emit(Heard(t_s=end + latency_s, text=text, confidence=float(confidence or 0.0),
+                         engine=engine or "none", end_of_turn_s=waited,
+                         recognize_s=max(0.0, latency_s - waited), start_s=start, end_s=end,
+                         pause_no=pause_no))
         if self._done_reason is not None or self._in_review:
             return
         if _is_finish(text, self.manager):
@@ -993,7 +1026,8 @@ class LiveTeaching:
     def _say(self, say, stop_frame: int | None) -> None:
         now = self._now_s()
         key = getattr(say, "key", "")
-        self._emit(AgentSaid(say.text, key, now))
+        if self.speaker is None:  # shown, not voiced (with a voice, the loop reports `Spoke`)
+            self._emit(Spoke(t_s=now, text=say.text, duration_s=0.0))
         if key.startswith("prompt_"):
             delay = None if stop_frame is None else now - stop_frame / self.fps
             self._emit(Prompted(say.text, key, now, stop_frame, delay))
@@ -1032,14 +1066,21 @@ class LiveTeaching:
             room = self._room if self._room is not None else Recording(
                 np.zeros(0, np.float32), room=False)  # a replay: no loudspeaker in it
             self._voice_loop = VoiceLoop(room, self.hearing_for("command"), speaker=self.speaker,
-                                         player=make_player(), settings=self.settings)
+                                         player=make_player(), settings=self.settings,
+                                         on_event=self._from_voice)
         return self._voice_loop
+
+    def _from_voice(self, event: VoiceEvent) -> None:
+        """What the voice loop reports (its thread), passed on from the driver's thread with
+        its time on the recording's clock (the loop's is its room's stream)."""
+        self._results.put(lambda: self._emit(replace(event, t_s=self._now_s())))
 
     def _spoken(self, barged=None) -> None:
         """The agent has finished saying something; `barged`: the user's command that cut it
         short (the voice loop heard it over the agent's voice), carried out as heard."""
         self._speaking -= 1
-        self._speaking_until = self._now_s() + 0.2
+        # the echo tail of the one voice loop's gate (asr.echo_tail_s), on this stream too
+        self._speaking_until = self._now_s() + float(self.settings.asr.echo_tail_s)
         if barged is not None:
             now = self._now_s()
             self._utterance(barged.text, barged.confidence, barged.engine, barged.audio, now,
@@ -1062,7 +1103,7 @@ class LiveTeaching:
         )
         self._check_listen()
 
-    def _emit(self, event: LiveEvent) -> None:
+    def _emit(self, event: LiveEvent | VoiceEvent) -> None:
         if isinstance(event, Ended):  # what a camera lost after the end does not count
             self._dropped_at_end = self.source.dropped
         self._events.append(event)
