@@ -2,23 +2,36 @@
 
 Contract (docs/ARCHITECTURE.md): machine-readable output goes to stdout as JSON, progress and logs
 to stderr. A user error prints one line `ites: error: ...` and exits 1 (2 for usage errors and
-commands whose engine is not built yet); it never prints a traceback. Each command imports its
-stage lazily so that `ites --help` starts in a fraction of a second.
+commands whose engine is not built yet); it never prints a traceback.
+
+The settings are read once, by the callback (`--config`), and passed down from here to every
+stage (`_settings(ctx)`); nothing below the command line needs to look them up.
+
+Why the command bodies import their stage inside the function: every stage module pulls in
+pydantic, numpy, OpenCV, spaCy or Textual (0.3-2.5 s of imports on this machine), and a
+module-top import would make `ites --help` and each command's `--help` pay for all of them
+(`benchmarks/startup.py` measures it). Only the standard library, typer and the cheap
+`errors`/`native_logs` are imported at the top.
 """
 
 from __future__ import annotations
 
+import datetime as dt
 import json
 import logging
+import os
 import sys
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import TYPE_CHECKING, Annotated, Optional
 
 import typer
-from typer._click import exceptions as click  # typer 0.29's own copy of Click's errors
 
 from ites_agent import __version__
 from ites_agent.errors import ItesError, NotBuiltYet
+from ites_agent.native_logs import NATIVE_LOG, filter_native_stderr, native_logs_to
+
+if TYPE_CHECKING:
+    from ites_agent.config import Settings
 
 app = typer.Typer(
     name="ites",
@@ -56,6 +69,11 @@ def _emit(obj: object) -> None:
     sys.stdout.flush()
 
 
+def _settings(ctx: typer.Context) -> Settings:
+    """The settings `main_options` read (subcommands of `export` inherit them)."""
+    return ctx.find_root().obj
+
+
 def _version(value: bool) -> None:
     if value:
         typer.echo(f"ites {__version__}")
@@ -64,6 +82,7 @@ def _version(value: bool) -> None:
 
 @app.callback()
 def main_options(
+    ctx: typer.Context,
     config: Annotated[
         Optional[Path], typer.Option("--config", help="Settings file (TOML).", metavar="FILE")
     ] = None,
@@ -72,10 +91,14 @@ def main_options(
         bool, typer.Option("--version", callback=_version, is_eager=True, help="Print version.")
     ] = False,
 ) -> None:
-    """Read the settings once, before any command runs."""
+    """Read the settings once, before any command runs; the commands pass them down."""
+    # deferred: pydantic-settings costs ~0.3 s, which `ites --help` does not need
     from ites_agent.config import install_redaction, load_settings, set_settings
 
     settings = load_settings(config)
+    ctx.obj = settings
+    # For the library code that still falls back to the process's settings when a caller
+    # passes none (issue 14 is removing those fallbacks): the same settings, not a second read.
     set_settings(settings)
     level = logging.DEBUG if verbose > 1 else logging.INFO if verbose else settings.log_level
     logging.basicConfig(level=level, stream=sys.stderr, format="ites: %(levelname)s: %(message)s")
@@ -88,6 +111,7 @@ def main_options(
 
 @app.command()
 def demo(
+    ctx: typer.Context,
     output_dir: Annotated[
         Optional[Path], typer.Option("--out", "-o", help="Folder for the demo's session.")
     ] = None,
@@ -98,17 +122,15 @@ def demo(
 
     The sample is replayed as a live camera and microphone; its own voice says each step, a
     scripted user corrects one and says yes to the rest. Prints the task model's path."""
-    import datetime as dt
-
+    # deferred: the live drivers pull numpy, OpenCV, whisper's and the voice's libraries
     from ites_agent import taskmodel
     from ites_agent.capture import open_source_or_fail
-    from ites_agent.config import get_settings
     from ites_agent.drivers.rehearsal import rehearse
     from ites_agent.drivers.script import Reply
     from ites_agent.sample import demo_lines, demo_replies, ensure_sample
     from ites_agent.session import Session
 
-    settings = get_settings()
+    settings = _settings(ctx)
     typer.echo("ites: rendering the sample demonstration (first run only)...", err=True)
     video = ensure_sample(settings.paths.cache_dir)
     stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
@@ -134,6 +156,7 @@ def demo(
 
 @app.command()
 def encode(
+    ctx: typer.Context,
     video: Annotated[Optional[Path], typer.Argument(help="The demonstration video.")] = None,
     audio: Annotated[Optional[Path], typer.Option(help="Separate audio (WAV, any rate).")] = None,
     depth: Annotated[Optional[Path], typer.Option(help="Depth frames (.npy, millimetres).")] = None,
@@ -144,14 +167,15 @@ def encode(
     resume: Annotated[Optional[Path], typer.Option(help="Continue this session folder.")] = None,
 ) -> None:
     """Encode a recorded demonstration into a task model (batch, no app)."""
-    path, root = _encode(video, audio, depth, intrinsics, yes, output, session, resume)
+    path, root = _encode(_settings(ctx), video, audio, depth, intrinsics, yes, output, session,
+                         resume)
     _emit({"taskmodel": str(path), "session": str(root)})
 
 
 def _progress_printer():
     """A progress callback for stderr: a bar on a terminal, a line per step otherwise."""
     if sys.stderr.isatty():
-        from rich.progress import Progress
+        from rich.progress import Progress  # deferred: rich costs ~0.2 s, only for a terminal
 
         bar = Progress(transient=True, console=None)
         tasks: dict[str, int] = {}
@@ -174,16 +198,17 @@ def _progress_printer():
     return line
 
 
-def _encode(video, audio, depth, intrinsics, yes, output, session_dir, resume) -> tuple[Path, Path]:
+def _encode(settings: Settings, video, audio, depth, intrinsics, yes, output, session_dir,
+            resume) -> tuple[Path, Path]:
     """Stage 1, review (proposals accepted or asked), stage 2; summary on stderr."""
+    # deferred: the pipeline pulls numpy, OpenCV, MediaPipe, whisper and spaCy
     from ites_agent import editing
-    from ites_agent.config import get_settings
     from ites_agent.pipeline.encode import encode_recording
     from ites_agent.terminal_review import review_proposals
 
     path, session = encode_recording(
         video, audio, depth, intrinsics, output=output, session_dir=session_dir,
-        resume=resume, settings=get_settings(), progress=_progress_printer(),
+        resume=resume, settings=settings, progress=_progress_printer(),
         review=editing.accept_proposals if yes else review_proposals,
         say=lambda line: typer.echo(line, err=True),
     )
@@ -196,17 +221,18 @@ def _encode(video, audio, depth, intrinsics, yes, output, session_dir, resume) -
 
 @app.command()
 def segment(
+    ctx: typer.Context,
     video: Annotated[Path, typer.Argument(help="The demonstration video.")],
     as_json: Annotated[bool, typer.Option("--json", help="Print the segments as JSON.")] = False,
     plot: Annotated[Optional[Path], typer.Option(help="Write a picture of the signal (PNG).")] = None,
 ) -> None:
     """Find the hand's stops and cut the demonstration into segments."""
-    from ites_agent.config import get_settings
+    # deferred: stop finding pulls numpy, OpenCV and silero-vad's ONNX Runtime
     from ites_agent.perception.segmentation import segment_video
 
-    result = segment_video(video, settings=get_settings().segmentation)
+    result = segment_video(video, settings=_settings(ctx).segmentation)
     if plot is not None:
-        from ites_agent.perception.plot import plot_segmentation
+        from ites_agent.perception.plot import plot_segmentation  # deferred: matplotlib
 
         plot_segmentation(result, plot, title=f"{video.name}: {len(result.segments)} segments")
         typer.echo(f"ites: plot written to {plot}", err=True)
@@ -223,15 +249,17 @@ def segment(
 
 @app.command()
 def transcribe(
+    ctx: typer.Context,
     media: Annotated[Path, typer.Argument(help="A WAV file or a video with audio.")],
     start: Annotated[Optional[float], typer.Option(help="Start, in seconds.")] = None,
     end: Annotated[Optional[float], typer.Option(help="End, in seconds.")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """Transcribe speech in a media file (or a part of it)."""
+    # deferred: the recognizers pull numpy, PyAV and faster-whisper
     from ites_agent.speech.recognizers.media import transcribe_media, transcript_json
 
-    transcript = transcribe_media(media, start, end)
+    transcript = transcribe_media(media, start, end, _settings(ctx))
     if as_json:
         _emit(transcript_json(transcript))
     else:
@@ -247,14 +275,16 @@ def _texts(texts: list[str] | None) -> list[str]:
 
 @app.command(cls=_WordsHelp)
 def recognize(
+    ctx: typer.Context,
     texts: Annotated[Optional[list[str]], typer.Argument(help="Instructions (else stdin).",
                                                          metavar="TEXT")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="One JSON object per line.")] = False,
 ) -> None:
     """Recognize the task, object and attribute of each instruction."""
-    from ites_agent.language.tasks import TaskRecognizer
+    # deferred: the recognizer pulls numpy, ONNX Runtime's MiniLM and spaCy
+    from ites_agent.language.tasks import recognizer_for
 
-    recognizer = TaskRecognizer.load()
+    recognizer = recognizer_for(_settings(ctx))
     lines = _texts(texts)
     for rec in recognizer.recognize_many(lines) if lines else []:
         if as_json:
@@ -267,13 +297,15 @@ def recognize(
 
 @app.command(cls=_WordsHelp)
 def intent(
+    ctx: typer.Context,
     texts: Annotated[Optional[list[str]], typer.Argument(help="Replies (else stdin).",
                                                          metavar="TEXT")] = None,
     as_json: Annotated[bool, typer.Option("--json", help="One JSON object per line.")] = False,
 ) -> None:
     """Say what the agent understands from each reply."""
-    from ites_agent.language.intents import parse_intent
+    from ites_agent.language.intents import intent_parser  # deferred: numpy, MiniLM
 
+    parse_intent = intent_parser(_settings(ctx))
     for line in _texts(texts):
         parsed = parse_intent(line)
         if as_json:
@@ -286,18 +318,21 @@ def intent(
 
 @app.command()
 def train(
+    ctx: typer.Context,
     intents: Annotated[bool, typer.Option(
         "--intents", help="Rebuild the reply-intent classifier (models/intents/) instead.")] = False,
 ) -> None:
     """Rebuild the task recognizer (or with --intents the reply parser) from models/."""
+    # deferred: training pulls numpy, scikit-learn and MiniLM's ONNX Runtime
+    from ites_agent.language import intents as intent_model
     from ites_agent.language.tasks import train as train_recognizer
 
+    settings = _settings(ctx)
     if intents:
-        from ites_agent.language.intents import train as train_intents
-
         typer.echo("ites: training the reply-intent classifier (embedding the corpus, "
                    "5 folds for the calibration)...", err=True)
-        got = train_intents()
+        got = intent_model.train(phrases=intent_model.load_phrases(settings.language.intents_file),
+                                 cache_dir=settings.paths.cache_dir)
         typer.echo(f"ites: {got.n_replies} replies, {got.n_features} lexical features, "
                    f"{got.size_bytes / 1024:.0f} KiB in {got.seconds:.1f} s -> {got.out}", err=True)
         _emit({"model": str(got.out), "replies": got.n_replies, "per_intent": got.per_intent,
@@ -305,7 +340,8 @@ def train(
                "temperature": got.temperature, "corpus_sha256": got.corpus_sha256})
         return
     typer.echo("ites: training the task recognizer (embedding the corpus)...", err=True)
-    report = train_recognizer()
+    report = train_recognizer(settings.language.corpus_dir, settings.language.model_file,
+                              settings.paths.cache_dir)
     typer.echo(f"ites: {report.n_sentences} sentences, {report.n_word_features} word features, "
                f"{report.size_bytes / 1024:.0f} KiB in {report.seconds:.1f} s -> {report.out}",
                err=True)
@@ -318,7 +354,7 @@ def train(
 @app.command()
 def schema() -> None:
     """Print the task model's JSON Schema."""
-    from ites_agent.taskmodel import json_schema
+    from ites_agent.taskmodel import json_schema  # deferred: pydantic
 
     sys.stdout.write(json.dumps(json_schema(), indent=2) + "\n")
 
@@ -328,7 +364,7 @@ def devices(
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON.")] = False,
 ) -> None:
     """List the cameras and microphones found."""
-    from ites_agent.capture.devices import devices_report
+    from ites_agent.capture.devices import devices_report  # deferred: numpy, OpenCV, PortAudio
 
     report = devices_report()
     if as_json:
@@ -353,6 +389,7 @@ def devices(
 
 @app.command()
 def teach(
+    ctx: typer.Context,
     source: Annotated[str, typer.Option(help="kinect, webcam, replay:FILE (a recording played as a live camera), or a recorded FILE.",
                                         metavar="SOURCE")] = "webcam",
     replies: Annotated[
@@ -368,19 +405,17 @@ def teach(
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Task model file.")] = None,
 ) -> None:
     """Teach interactively: demonstrate, talk it through, review."""
-    from ites_agent.config import get_settings
+    # deferred: capture and the session pull numpy and pydantic; the app (below) Textual
+    from ites_agent.capture import LIVE_KINDS, open_source_or_fail, parse_spec
     from ites_agent.session import SESSION_FILE, Session
 
-    settings = get_settings()
-    from ites_agent.capture import LIVE_KINDS, parse_spec
-
+    settings = _settings(ctx)
     kind = parse_spec(source)[0]
     if kind == "replay" and (headless or replies is not None):
         _rehearse(source, speed, replies, output, session_dir, settings, lossless)
         return
     if kind in LIVE_KINDS:
-        from ites_agent.capture import open_source_or_fail
-        from ites_agent.tui.app import ItesApp
+        from ites_agent.tui.app import ItesApp  # deferred: Textual and the voice, ~2 s
 
         if headless or replies is not None:
             raise ItesError("--headless --replies runs on replay:FILE, a recorded FILE or a "
@@ -401,7 +436,7 @@ def teach(
         raise ItesError(f"{src}: no such file (give a video, a session folder, webcam or kinect)")
 
     def open_source() -> Session:
-        from ites_agent.pipeline import open_or_create_session
+        from ites_agent.pipeline import open_or_create_session  # deferred: the pipeline's libs
 
         if src.is_dir():
             return Session.open(src, lock=True)
@@ -410,7 +445,7 @@ def teach(
     if not headless:
         if replies is not None:
             raise ItesError("--replies drives the headless dialogue: add --headless")
-        from ites_agent.tui.app import ItesApp
+        from ites_agent.tui.app import ItesApp  # deferred: Textual and the voice, ~2 s
 
         if not src.is_dir():
             typer.echo(f"ites: opening {src.name}...", err=True)
@@ -421,6 +456,7 @@ def teach(
         return
     if replies is None:
         raise ItesError("ites teach --headless needs --replies FILE (JSON lines)")
+    # deferred: the scripted runner pulls the pipeline's and the voice's libraries
     from ites_agent.drivers.script import dialogue_log_path, load_replies, run_script
 
     script = load_replies(replies)
@@ -439,7 +475,7 @@ def teach(
 
 def _script_exit(result, session) -> None:
     """The end of a scripted dialogue: why it stopped (on stderr), and its exit code."""
-    from ites_agent.drivers.script import EXIT_NO_END, EXIT_REPLIES_RAN_OUT
+    from ites_agent.drivers.script import EXIT_NO_END, EXIT_REPLIES_RAN_OUT  # deferred: as above
 
     if result.code == EXIT_REPLIES_RAN_OUT:
         sys.stderr.write(f"ites: replies ran out; unanswered question: {result.unanswered}\n"
@@ -455,8 +491,7 @@ def _script_exit(result, session) -> None:
 def _live_session(source: str, session_dir: Path | None, settings):
     """The session of a live run: `session_dir` (resumed when it holds one), else a new folder
     named after the source and the time."""
-    import datetime as _dt
-
+    # deferred: capture and the session pull numpy and pydantic
     from ites_agent.capture import parse_spec
     from ites_agent.session import SESSION_FILE, Session
 
@@ -466,7 +501,7 @@ def _live_session(source: str, session_dir: Path | None, settings):
         return Session.create(session_dir, lock=True)
     kind, arg = parse_spec(source)
     name = f"replay-{Path(str(arg)).stem}" if kind == "replay" else source.replace(":", "")
-    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     return Session.create(settings.paths.sessions_dir / f"{name}-{stamp}", lock=True)
 
 
@@ -479,6 +514,7 @@ def _rehearse(source: str, speed: float, replies: Path | None, output: Path | No
               session_dir: Path | None, settings, lossless: bool = False) -> None:
     """`ites teach --source replay:FILE --headless`: live teaching on the recording played in
     real time, answered by the recording's own voice and the timed --replies."""
+    # deferred: the live drivers pull numpy, OpenCV, whisper's and the voice's libraries
     from ites_agent.capture import open_source_or_fail
     from ites_agent.drivers.rehearsal import rehearse
     from ites_agent.drivers.script import load_replies
@@ -507,6 +543,7 @@ def _rehearse(source: str, speed: float, replies: Path | None, output: Path | No
 
 @app.command()
 def record(
+    ctx: typer.Context,
     out: Annotated[Path, typer.Argument(help="The recording folder to write.", metavar="OUT")],
     source: Annotated[str, typer.Option(help="kinect, kinect:N, webcam or webcam:N.",
                                         metavar="SOURCE")] = "webcam",
@@ -514,11 +551,11 @@ def record(
         help="Stop after this many seconds (else ctrl+c).", metavar="S")] = None,
 ) -> None:
     """Record a demonstration from a camera and microphone, to replay with --source replay:OUT."""
+    # deferred: capture pulls numpy, OpenCV and PortAudio
     from ites_agent.capture import open_source_or_fail, parse_spec
     from ites_agent.capture.recorder import record_source
-    from ites_agent.config import get_settings
 
-    settings = get_settings()
+    settings = _settings(ctx)
     if parse_spec(source)[0] not in ("kinect", "webcam"):
         raise ItesError(f"--source {source}: ites record records a camera (kinect or webcam); "
                         "a file is a recording already")
@@ -535,14 +572,14 @@ def record(
 
 @app.command(cls=_WordsHelp)
 def review(
+    ctx: typer.Context,
     session_dir: Annotated[Path, typer.Argument(help="A saved session folder.",
                                                 metavar="SESSION")],
 ) -> None:
     """Reopen a saved session on the review screen."""
-    from ites_agent.config import get_settings
-    from ites_agent.session import Session
+    from ites_agent.session import Session  # deferred: pydantic
 
-    settings = get_settings()
+    settings = _settings(ctx)
     session = Session.open(_session_folder(session_dir), lock=True)  # refused before the app
     from ites_agent.tui.app import ItesApp  # deferred: the app's libraries take a second
 
@@ -553,7 +590,7 @@ def review(
 def _session_folder(path: Path) -> Path:
     """The session folder a user means: the folder, or the one holding a given session.json;
     any other file is refused naming what it is."""
-    from ites_agent.session import SESSION_FILE
+    from ites_agent.session import SESSION_FILE  # deferred: pydantic
 
     if path.is_file():
         if path.name == SESSION_FILE:
@@ -569,8 +606,6 @@ def _run_app(app_, session) -> None:
     native.log (on the terminal they would paint over the screen); Textual's own shutdown
     then restores the terminal on every way out. A crash inside the app (Textual has printed
     its traceback once the terminal is back) exits with the app's return code."""
-    from ites_agent.native_logs import NATIVE_LOG, native_logs_to
-
     with native_logs_to(session.path(NATIVE_LOG)):
         app_.run()
     if app_.return_code:
@@ -583,6 +618,7 @@ def _run_app(app_, session) -> None:
 
 @app.command(cls=_WordsHelp)
 def batch(
+    ctx: typer.Context,
     inputs: Annotated[list[str], typer.Argument(
         help="Recordings: files, folders, globs, or list files (.txt, one a line).",
         metavar="INPUTS")],
@@ -602,10 +638,10 @@ def batch(
              "a recording without one is encoded as with --yes.", metavar="DIR")] = None,
 ) -> None:
     """Encode many recordings as `ites encode --yes` does; resumable, a summary at the end."""
+    # deferred: the batch pulls the pipeline's libraries, rich and (with --ray) Ray
     from ites_agent.batch import expand_inputs, make_runner, run_batch
     from ites_agent.batch.report import BatchProgress, print_summary
     from ites_agent.batch.runners import LOCAL_CLUSTER
-    from ites_agent.config import get_settings
 
     recordings = expand_inputs(inputs, replies_dir)
     if ray_address is None:
@@ -613,7 +649,7 @@ def batch(
     else:
         runner = make_runner("ray", workers, None if ray_address == LOCAL_CLUSTER else ray_address)
     with BatchProgress(len(recordings)) as progress:
-        report = run_batch(recordings, out, get_settings(), runner, retries, progress.update)
+        report = run_batch(recordings, out, _settings(ctx), runner, retries, progress.update)
     print_summary(report)
     _emit(report.to_json())
     if report.counts()["failed"]:
@@ -631,6 +667,7 @@ def export_bt(
                                          metavar="FILE")],
 ) -> None:
     """A BehaviorTree.CPP v4 tree: one action per task, its skill parameters as ports."""
+    # deferred: pydantic (the task model) and behaviortreepy
     from ites_agent import taskmodel
     from ites_agent.export.bt import export_bt as write_tree
 
@@ -642,42 +679,47 @@ def export_bt(
 
 def _quiet_native_logs() -> None:
     """Keep MediaPipe/TensorFlow Lite's C++ chatter off stderr, which carries our progress."""
-    import os
-
     os.environ.setdefault("GLOG_minloglevel", "2")
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "3")
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")  # FFmpeg's own chatter off stderr
 
 
+def _command_line_error(exc: typer.TyperException) -> None:
+    """Exit on an error of the command line itself: `ites` (or `ites export`) alone prints its
+    help; a usage error is one line with the command to ask for help, not Click's four-line
+    block; any other is one line. Typer's public API names only `TyperException`, so a usage
+    error is told by the command context it carries."""
+    ctx = getattr(exc, "ctx", None)
+    message = exc.format_message()
+    if ctx is not None and message == ctx.get_help():  # no arguments: the help, as asked
+        typer.echo(message, err=True, color=ctx.color)
+    elif hasattr(exc, "ctx"):
+        where = ctx.command_path if ctx is not None else "ites"
+        sys.stderr.write(f"ites: error: {message} (see {where} --help)\n")
+    else:
+        sys.stderr.write(f"ites: error: {message}\n")
+    sys.exit(exc.exit_code)
+
+
 def main() -> None:
     """Entry point: run the app, turning user errors into one line on stderr."""
     _quiet_native_logs()
     if len(sys.argv) > 1 and sys.argv[1] not in ("--help", "--version", "schema"):
-        from ites_agent.native_logs import filter_native_stderr
-
         filter_native_stderr()
     if len(sys.argv) > 1 and sys.argv[1] == "batch":
-        from ites_agent.batch.runners import normalize_ray_flag
+        from ites_agent.batch.runners import normalize_ray_flag  # deferred: pydantic, numpy
 
         sys.argv[2:] = normalize_ray_flag(sys.argv[2:])  # `--ray` with its address left out
     try:
         code = app(standalone_mode=False)
-    except click.NoArgsIsHelpError as exc:  # `ites` alone: the help, as before
-        exc.show()
-        sys.exit(exc.exit_code)
-    except click.UsageError as exc:  # one line, not Click's four-line block
-        where = exc.ctx.command_path if exc.ctx is not None else "ites"
-        sys.stderr.write(f"ites: error: {exc.format_message()} (see {where} --help)\n")
-        sys.exit(exc.exit_code)
-    except click.ClickException as exc:
-        sys.stderr.write(f"ites: error: {exc.format_message()}\n")
-        sys.exit(exc.exit_code)
+    except typer.TyperException as exc:  # typer's public base of its usage and other errors
+        _command_line_error(exc)
     except typer.Abort:
         sys.stderr.write("ites: interrupted\n")
         sys.exit(130)
     except ItesError as exc:
-        from ites_agent.config import redact
+        from ites_agent.config import redact  # deferred: pydantic-settings, see main_options
 
         sys.stderr.write(f"ites: error: {redact(str(exc))}\n")
         sys.exit(exc.exit_code)

@@ -53,3 +53,27 @@ def test_azure_key_never_printed(tmp_path):
     for args in (("--help",), ("schema",), ("-vv", "review", str(tmp_path / "x"))):
         r = run(*args, env=env)
         assert SECRET not in r.stdout and SECRET not in r.stderr
+
+
+def test_settings_of_config_reach_the_command(tmp_path):
+    """The command uses the settings the command line read (`--config`), passed down to the
+    recognizer; no module looks up other settings of its own."""
+    text = "Pick up the spam."
+    r = run("recognize", "--json", text)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["task"] == "PTG11"
+    strict = tmp_path / "strict.toml"
+    strict.write_text("[language]\nabstain_below = 0.99999\n")
+    r = run("--config", str(strict), "recognize", "--json", text)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["task"] == "UNKNOWN"
+
+
+def test_command_line_errors_without_click_internals():
+    r = run()  # `ites` alone: the help on stderr, exit 2
+    assert r.returncode == 2 and "Usage: " in r.stderr and "encode" in r.stderr
+    r = run("encode", "--bogus")
+    assert r.returncode == 2
+    line = r.stderr.strip()
+    assert line.startswith("ites: error: No such option: --bogus (see ")
+    assert line.endswith(" encode --help)") and len(line.splitlines()) == 1

@@ -14,7 +14,7 @@ import sys
 import numpy as np
 import pytest
 
-from ites_agent.config import PROJECT_ROOT, get_settings
+from ites_agent.config import PROJECT_ROOT, LanguageSettings, Settings
 from ites_agent.errors import ItesError, ModelFileError
 from ites_agent.language import tasks
 from ites_agent.language.tasks import (
@@ -63,7 +63,7 @@ def test_every_label_is_covered_by_the_list():
 def test_every_label(recognizer, text, label):
     rec = recognizer.recognize(text)
     assert rec.task == label, (text, rec.task, rec.confidence)
-    assert rec.confidence >= get_settings().language.abstain_below
+    assert rec.confidence >= LanguageSettings().abstain_below
     assert set(rec.scores) == set(CLASS_LABELS)
     assert sum(rec.scores.values()) == pytest.approx(1.0, abs=1e-3)
 
@@ -145,17 +145,21 @@ def test_recognize_many_matches_recognize(recognizer):
 def test_abstains_when_unsure(recognizer):
     rec = recognizer.recognize("the juice")  # no verb: no task can be told from the words
     assert rec.task == UNKNOWN
-    assert rec.confidence < get_settings().language.abstain_below
+    assert rec.confidence < LanguageSettings().abstain_below
     assert rec.best_guess in CLASS_LABELS
 
 
-def test_abstain_threshold_comes_from_settings(recognizer, monkeypatch):
+def test_abstain_threshold_comes_from_the_settings_passed(recognizer):
     text = "Pick up the spam."
     assert recognizer.recognize(text).task == "PTG11"
-    monkeypatch.setattr(get_settings().language, "abstain_below", 0.99999)
-    rec = recognizer.recognize(text)
+    strict = Settings(language=LanguageSettings(abstain_below=0.99999))
+    configured = tasks.recognizer_for(strict)
+    rec = configured.recognize(text)
     assert rec.task == UNKNOWN
     assert rec.best_guess == "PTG11"
+    assert configured.weights is tasks.load_cached(LanguageSettings().model_file).weights  # shared
+    assert recognizer.recognize(text).task == "PTG11"  # the bundled defaults are untouched
+    assert tasks.recognizer_for(Settings()).recognize(text).task == "PTG11"
 
 
 def test_empty_text_is_unknown(recognizer):

@@ -99,18 +99,20 @@ class Embedder:
         path: Path | None = None,
         batch_size: int = 64,
         encoder_file: Path | None = None,
+        cache_dir: Path | None = None,
     ) -> None:
         """Load the tokenizer of `path` (the bundled MiniLM) and the ONNX export.
 
         `encoder_file` is an export to use as it is (its marker must sit beside it); None takes
-        the cache's, exporting it first if needed.
+        the one in `cache_dir` (None: the built-in cache folder), exporting it first if needed.
         """
         os.environ.setdefault("TOKENIZERS_PARALLELISM", "false")
         import onnxruntime as ort  # deferred: the heavy runtime loads only to embed
 
         self.path = path or model_dir()
         self.batch_size = batch_size
-        self.encoder_file = Path(encoder_file) if encoder_file else ensure_encoder(source=self.path)
+        self.encoder_file = Path(encoder_file) if encoder_file else ensure_encoder(
+            cache_dir, source=self.path)
         self._tokenizer = load_tokenizer(self.path)
         options = ort.SessionOptions()
         options.log_severity_level = 3  # errors only; its warnings are not the user's business
@@ -162,22 +164,23 @@ class Embedder:
         return out
 
 
-_embedder: Embedder | None = None
+_embedders: dict[Path, Embedder] = {}
 _lock = threading.Lock()
 
 
-def get_embedder() -> Embedder:
-    """The process's one encoder, loaded on first use (about 0.5 s on a quiet 2-core machine)."""
-    global _embedder
+def get_embedder(cache_dir: Path | None = None) -> Embedder:
+    """The process's encoder of the export in `cache_dir` (None: the built-in cache folder),
+    loaded on first use (about 0.5 s on a quiet 2-core machine)."""
+    key = encoder_dir(cache_dir)
     with _lock:
-        if _embedder is None:
-            _embedder = Embedder()
-        return _embedder
+        if key not in _embedders:
+            _embedders[key] = Embedder(cache_dir=cache_dir)
+        return _embedders[key]
 
 
-def embed(texts: Sequence[str]) -> np.ndarray:
-    """Shorthand for `get_embedder().embed(texts)`."""
-    return get_embedder().embed(list(texts))
+def embed(texts: Sequence[str], cache_dir: Path | None = None) -> np.ndarray:
+    """Shorthand for `get_embedder(cache_dir).embed(texts)`."""
+    return get_embedder(cache_dir).embed(list(texts))
 
 
 __all__ = [

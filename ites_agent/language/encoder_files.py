@@ -11,7 +11,7 @@ import hashlib
 import json
 from pathlib import Path
 
-from ites_agent.config import get_settings
+from ites_agent.config import PathSettings
 from ites_agent.errors import EngineUnavailable
 
 MAX_TOKENS = 128
@@ -46,9 +46,10 @@ def model_dir() -> Path:
 
 
 def encoder_dir(cache_dir: Path | None = None) -> Path:
-    """Where the ONNX export lives: `<cache_dir>/models/minilm-l6-v2-onnx`."""
+    """Where the ONNX export lives: `<cache_dir>/models/minilm-l6-v2-onnx` (None: the built-in
+    cache folder; a command passes its settings' `paths.cache_dir`)."""
     if cache_dir is None:
-        cache_dir = get_settings().paths.cache_dir
+        cache_dir = PathSettings().cache_dir
     return Path(cache_dir) / "models" / ENCODER_DIRNAME
 
 

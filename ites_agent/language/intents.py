@@ -20,7 +20,9 @@ a classifier cannot give. So:
   by its frame and not by its words.
 
 The model is a `.npz` of plain arrays read with `allow_pickle=False` (loading runs no code),
-loaded once per process beside the task recognizer's encoder.
+loaded once per process beside the task recognizer's encoder. Settings come from the caller:
+`intent_parser(settings)` parses with the settings' phrase file and encoder cache; without
+them the built-in ones are used (nothing here reads the process's settings).
 """
 
 from __future__ import annotations
@@ -34,15 +36,17 @@ import threading
 import time
 import tomllib
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field
-from functools import lru_cache
+from functools import lru_cache, partial
 from pathlib import Path
 from typing import Literal
 
 import numpy as np
 
+from ites_agent.config import LanguageSettings, Settings
 from ites_agent.errors import ConfigError, ItesError, ModelFileError
+from ites_agent.language.embedding import embed
 from ites_agent.language.model_files import write_arrays
 
 INTENTS: tuple[str, ...] = (
@@ -140,13 +144,14 @@ def _longest_first(items) -> tuple[str, ...]:
     return tuple(sorted({clean_words(i) for i in items}, key=lambda p: (-len(p.split()), p)))
 
 
-@lru_cache(maxsize=4)
 def load_phrases(path: Path | None = None) -> Phrases:
-    """Read and compile the phrase file (cached); a broken file raises `ConfigError`."""
-    if path is None:
-        from ites_agent.config import get_settings
+    """Read and compile the phrase file (None: the bundled prompts/intents.toml; cached); a
+    broken file raises `ConfigError`."""
+    return _load_phrases(Path(path) if path is not None else LanguageSettings().intents_file)
 
-        path = Path(get_settings().language.intents_file)
+
+@lru_cache(maxsize=4)
+def _load_phrases(path: Path) -> Phrases:
     try:
         data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
         task_names = {
@@ -686,19 +691,17 @@ def corpus_views(texts: Sequence[str],
     return [a for a, _ in pairs], [b for _, b in pairs]
 
 
-def embed_views(embedded: Sequence[str]) -> np.ndarray:
+def embed_views(embedded: Sequence[str], cache_dir: Path | None = None) -> np.ndarray:
     """MiniLM vectors of the embedded views (rounded, so training is deterministic)."""
-    from ites_agent.language.embedding import embed
-
-    return np.round(embed(list(embedded)), EMBEDDING_DECIMALS)
+    return np.round(embed(list(embedded), cache_dir=cache_dir), EMBEDDING_DECIMALS)
 
 
 def fit(lexical: Sequence[str], labels: Sequence[str], embeddings: np.ndarray,
         c: float = REGULARIZATION_C, lexical_weight: float = LEXICAL_WEIGHT,
         use_embedding: bool = True) -> IntentModel:
     """Fit the classifier on given views (the benchmark's cross-validation calls this)."""
-    from scipy.sparse import csr_matrix, hstack
-    from sklearn.linear_model import LogisticRegression
+    from scipy.sparse import csr_matrix, hstack  # deferred: training only
+    from sklearn.linear_model import LogisticRegression  # deferred: training only
 
     classes = [lab for lab in CLASS_LABELS if lab in set(labels)]
     df = Counter(f for view in lexical for f in set(lexical_features(view)))
@@ -774,14 +777,16 @@ class TrainReport:
     corpus_sha256: str
 
 
-def train(corpus: Path | str | None = None, out: Path | str | None = None) -> TrainReport:
-    """Rebuild the reply-intent classifier from the corpus and save it (deterministic)."""
+def train(corpus: Path | str | None = None, out: Path | str | None = None,
+          phrases: Phrases | None = None, cache_dir: Path | None = None) -> TrainReport:
+    """Rebuild the reply-intent classifier from the corpus and save it (deterministic);
+    `ites train --intents` passes the settings' phrases and encoder cache."""
     started = time.perf_counter()
     replies = load_replies(corpus or TRAIN_FILE)
     out = Path(out) if out is not None else MODEL_FILE
-    lexical, embedded = corpus_views([r.text for r in replies])
+    lexical, embedded = corpus_views([r.text for r in replies], phrases)
     labels = [r.intent for r in replies]
-    embeddings = embed_views(embedded)
+    embeddings = embed_views(embedded, cache_dir)
     oof = out_of_fold_logits(lexical, labels, embeddings, folds=5)
     classes = [lab for lab in CLASS_LABELS if lab in set(labels)]
     temperature = fit_temperature(oof, labels, classes)
@@ -811,12 +816,10 @@ def default_model(path: Path | None = None) -> IntentModel:
 
 # ----------------------------------------------------------------------------- the entry point
 @lru_cache(maxsize=1024)
-def _embedding(view: str) -> np.ndarray:
+def _embedding(view: str, cache_dir: Path | None = None) -> np.ndarray:
     """MiniLM vector of one reply's view; the same short replies ("yes", "undo") come again
     and again, and a cached one costs microseconds instead of the encoder's milliseconds."""
-    from ites_agent.language.embedding import embed  # loads onnxruntime: on first use only
-
-    vector = embed([view])[0]
+    vector = embed([view], cache_dir=cache_dir)[0]
     vector.setflags(write=False)
     return vector
 
@@ -832,11 +835,13 @@ def _range_problem(numbers: Sequence[int], segments: int | None) -> str | None:
 
 
 def parse_intent(text: str, phrases: Phrases | None = None, *, segments: int | None = None,
-                 model: IntentModel | None = None) -> Intent:
+                 model: IntentModel | None = None, cache_dir: Path | None = None) -> Intent:
     """Understand one reply; `intent` is UNKNOWN when it is none of the dialogue's intents.
 
     `segments` is the number of segments the reply can name: a number outside 1..segments
     sets `problem`, so a driver does not carry out "merge 2 and 3" with two segments.
+    `phrases` (None: the bundled phrase file) and `cache_dir` (the encoder export's folder,
+    None: the built-in one) are the settings' when the parser comes from `intent_parser`.
     """
     text = "" if text is None else str(text)
     phrases = phrases or load_phrases()
@@ -846,7 +851,7 @@ def parse_intent(text: str, phrases: Phrases | None = None, *, segments: int | N
     slots = extract_slots(text, phrases, segments)
     lexical, embedded = views(text, phrases, slots)
     model = model or default_model()
-    probs = model.predict_proba([lexical], _embedding(embedded)[None, :])[0]
+    probs = model.predict_proba([lexical], _embedding(embedded, cache_dir)[None, :])[0]
     best = int(probs.argmax())
     intent, confidence = model.labels[best], float(probs[best])
     keep = _SLOTS_OF.get(intent, ())
@@ -867,6 +872,13 @@ def parse_intent(text: str, phrases: Phrases | None = None, *, segments: int | N
     return Intent(text, intent, confidence=round(confidence, 4), problem=problem, **fields)
 
 
+def intent_parser(settings: Settings) -> Callable[..., Intent]:
+    """`parse_intent` with the settings' phrase file (`language.intents_file`) and encoder
+    cache (`paths.cache_dir`): call it as `parser(text, segments=N)`."""
+    return partial(parse_intent, phrases=load_phrases(settings.language.intents_file),
+                   cache_dir=Path(settings.paths.cache_dir))
+
+
 __all__ = ["CLASS_LABELS", "INTENTS", "Intent", "IntentModel", "Phrases", "Reply",
-           "UNKNOWN_INTENT", "default_model", "extract_slots", "fit", "load_phrases",
-           "load_replies", "parse_intent", "train"]
+           "UNKNOWN_INTENT", "default_model", "extract_slots", "fit", "intent_parser",
+           "load_phrases", "load_replies", "parse_intent", "train"]

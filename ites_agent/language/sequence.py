@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from ites_agent.catalogue import GRASP, MOVE, RELEASE, TASK_LABELS, TASKS, label_of
-from ites_agent.config import get_settings
+from ites_agent.config import LanguageSettings
 from ites_agent.language.objects import get_nlp, object_from_doc
 from ites_agent.language.tasks import NONE, UNKNOWN, Recognition, default_recognizer
 
@@ -136,10 +136,10 @@ def _decide(scores: dict[str, float], allowed: frozenset[str], prior: dict[str, 
 
 
 def _threshold(recognizer, abstain_below: float | None) -> float:
-    """The recognizer's own threshold, else the caller's, else the process's settings'."""
+    """The recognizer's own threshold, else the caller's, else the built-in default."""
     if getattr(recognizer, "abstain_below", None) is not None:
         return recognizer.abstain_below
-    return abstain_below if abstain_below is not None else get_settings().language.abstain_below
+    return abstain_below if abstain_below is not None else LanguageSettings().abstain_below
 
 
 def recognize_sequence(
@@ -152,7 +152,8 @@ def recognize_sequence(
 
     `fixed`: step position -> the task the user set for it ("step 2 is grasping"). Such a step
     keeps its task (decided by "user"), and the sequence, its warnings included, follows it.
-    `abstain_below`: the command's `language.abstain_below` (None reads the process's).
+    `abstain_below`: the command's `language.abstain_below` (None: the recognizer's own, which
+    `recognizer_for(settings)` sets; else the built-in default).
     """
     recognizer = recognizer or default_recognizer()
     texts = list(texts)

@@ -11,8 +11,11 @@ slip ("grapss", "drawr", "releese") land near the word it spoils, where a word f
 unseen and MiniLM's word pieces scatter. One multinomial logistic regression over the three
 blocks; its logits are divided by a temperature fitted on out-of-fold predictions of the corpus
 (`fit_temperature`), so a confidence of 0.8 is right about 80 % of the time, and the
-recognizer abstains (UNKNOWN) below `get_settings().language.abstain_below`, so the dialogue
+recognizer abstains (UNKNOWN) below the settings' `language.abstain_below`, so the dialogue
 can ask.
+
+Settings come from the caller (`recognizer_for(settings)`); nothing here reads the process's
+settings. A default (a path or threshold left out) is the built-in one of `LanguageSettings`.
 
 The trained model is a `.npz` of plain arrays (weights, bias, vocabulary, labels) plus a JSON
 metadata string, read with `allow_pickle=False`: loading it runs no code. `train()` rebuilds it
@@ -22,9 +25,11 @@ embeddings are rounded before fitting, so the same corpus gives the same bytes).
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import re
+import threading
 import time
 from collections import Counter
 from collections.abc import Iterable, Sequence
@@ -34,8 +39,11 @@ from pathlib import Path
 import numpy as np
 
 from ites_agent.catalogue import TASK_LABELS
+from ites_agent.config import LanguageSettings, Settings
 from ites_agent.errors import ItesError, ModelFileError
+from ites_agent.language.embedding import embed
 from ites_agent.language.model_files import write_arrays
+from ites_agent.language.objects import extract_objects
 
 # TASK_LABELS: the tasks of the catalogue (ites_agent/catalogue.toml), in its order.
 NONE = "NONE"
@@ -65,6 +73,8 @@ EMBEDDING_DECIMALS = 5
 encoder's float sums cannot change the trained bytes."""
 
 _WORD = re.compile(r"[a-z0-9]+(?:'[a-z]+)?")
+_DEFAULTS = LanguageSettings()
+"""The built-in model file, corpus and threshold (defaults only: no file or variable read)."""
 
 
 @dataclass
@@ -188,17 +198,17 @@ class TaskRecognizer:
         self.temperature = float(temperature)
         """Logits are divided by it before the softmax (fitted by `calibrate_temperature`)."""
         self.abstain_below: float | None = None
-        """Override of the settings' threshold (None reads `get_settings()` at each call)."""
+        """Abstain below this confidence; None: the built-in default (`recognizer_for` sets
+        the settings' `language.abstain_below`)."""
+        self.cache_dir: Path | None = None
+        """Cache folder of the sentence encoder's export; None: the built-in default."""
 
     # ----------------------------------------------------------------- file format
     @classmethod
     def load(cls, path: Path | str | None = None) -> TaskRecognizer:
-        """Read a model file written by `save()`; missing or corrupt raises `ModelFileError`."""
-        if path is None:
-            from ites_agent.config import get_settings
-
-            path = get_settings().language.model_file
-        path = Path(path)
+        """Read a model file written by `save()` (None: the bundled one); missing or corrupt
+        raises `ModelFileError`."""
+        path = Path(path) if path is not None else _DEFAULTS.model_file
         if not path.is_file():
             raise _model_error(path, "task recognizer model not found")
         try:
@@ -253,11 +263,7 @@ class TaskRecognizer:
 
     # ----------------------------------------------------------------- inference
     def _threshold(self) -> float:
-        if self.abstain_below is not None:
-            return self.abstain_below
-        from ites_agent.config import get_settings
-
-        return get_settings().language.abstain_below
+        return self.abstain_below if self.abstain_below is not None else _DEFAULTS.abstain_below
 
     def features(self, texts: Sequence[str], embeddings: np.ndarray) -> np.ndarray:
         """The classifier's input: embeddings beside scaled, unit-length word indicators and
@@ -287,9 +293,7 @@ class TaskRecognizer:
         """Class probabilities, shape (len(texts), len(labels)); embeds when not given."""
         texts = list(texts)
         if embeddings is None:
-            from ites_agent.language.embedding import embed
-
-            embeddings = embed(texts)
+            embeddings = embed(texts, cache_dir=self.cache_dir)
         logits = self.logits(texts, embeddings) / self.temperature
         logits -= logits.max(axis=1, keepdims=True)
         probs = np.exp(logits)
@@ -319,8 +323,6 @@ class TaskRecognizer:
 
     def recognize_many(self, texts: Sequence[str]) -> list[Recognition]:
         """`recognize` for many texts with one batched embedding pass."""
-        from ites_agent.language.objects import extract_objects
-
         texts = list(texts)
         results = self.classify(texts)
         objects = extract_objects(texts)
@@ -332,12 +334,9 @@ class TaskRecognizer:
 
 # --------------------------------------------------------------------- training
 def load_corpus(corpus_dir: Path | str | None = None) -> list[tuple[str, str]]:
-    """(text, label) pairs from every `*.jsonl` in the corpus folder, in a stable order."""
-    if corpus_dir is None:
-        from ites_agent.config import get_settings
-
-        corpus_dir = get_settings().language.corpus_dir
-    corpus_dir = Path(corpus_dir)
+    """(text, label) pairs from every `*.jsonl` in the corpus folder (None: the bundled
+    models/corpus), in a stable order."""
+    corpus_dir = Path(corpus_dir) if corpus_dir is not None else _DEFAULTS.corpus_dir
     files = sorted(corpus_dir.glob("*.jsonl"))
     if not files:
         raise ItesError(f"{corpus_dir}: no training corpus (*.jsonl) found")
@@ -370,7 +369,7 @@ def fit(
 
     Uncalibrated (temperature 1); `train` fits the temperature afterwards.
     """
-    from sklearn.linear_model import LogisticRegression
+    from sklearn.linear_model import LogisticRegression  # deferred: only training needs sklearn
 
     classes = [lab for lab in CLASS_LABELS if lab in set(labels)]
     vocabulary = build_vocabulary(texts)
@@ -414,7 +413,7 @@ def out_of_fold_logits(
 ) -> tuple[np.ndarray, list[str]]:
     """Each sentence's logits from a classifier fitted without its fold (stratified, seeded),
     in the class order of the full corpus; and that order."""
-    from sklearn.model_selection import StratifiedKFold
+    from sklearn.model_selection import StratifiedKFold  # deferred: only training needs sklearn
 
     texts = list(texts)
     y = np.asarray(labels)
@@ -469,17 +468,16 @@ def corpus_digest(pairs: Sequence[tuple[str, str]]) -> str:
     return h.hexdigest()
 
 
-def train(corpus_dir: Path | str | None = None, out: Path | str | None = None) -> TrainReport:
-    """Rebuild the task recognizer from the corpus and save it (what `ites train` runs)."""
-    from ites_agent.config import get_settings
-    from ites_agent.language.embedding import embed
-
+def train(corpus_dir: Path | str | None = None, out: Path | str | None = None,
+          cache_dir: Path | None = None) -> TrainReport:
+    """Rebuild the task recognizer from the corpus and save it (what `ites train` runs, with
+    the settings' corpus, model file and cache folder; None: the built-in ones)."""
     started = time.perf_counter()
-    out = Path(out) if out is not None else get_settings().language.model_file
+    out = Path(out) if out is not None else _DEFAULTS.model_file
     pairs = load_corpus(corpus_dir)
     texts = [t for t, _ in pairs]
     labels = [lab for _, lab in pairs]
-    embeddings = embed(texts)
+    embeddings = embed(texts, cache_dir=cache_dir)
     recognizer = fit(texts, labels, embeddings)
     folds = min(CALIBRATION_FOLDS, min(Counter(labels).values()))
     if folds >= 2:  # a toy corpus with a single sentence of some label stays uncalibrated
@@ -506,21 +504,38 @@ def train(corpus_dir: Path | str | None = None, out: Path | str | None = None) -
 
 
 _default: dict[Path, TaskRecognizer] = {}
+_configured: dict[tuple[Path, float, Path], TaskRecognizer] = {}
+_cache_lock = threading.Lock()
 
 
 def load_cached(path: Path | str) -> TaskRecognizer:
     """The recognizer of the model file `path`, loaded once per process (about a second)."""
     path = Path(path)
-    if path not in _default:
-        _default[path] = TaskRecognizer.load(path)
-    return _default[path]
+    with _cache_lock:
+        if path not in _default:
+            _default[path] = TaskRecognizer.load(path)
+        return _default[path]
+
+
+def recognizer_for(settings: Settings) -> TaskRecognizer:
+    """The recognizer the settings ask for: the model of `language.model_file` (loaded once
+    per process), abstaining below `language.abstain_below`, embedding with the encoder export
+    in `paths.cache_dir`. Views of one loaded model share its arrays."""
+    key = (Path(settings.language.model_file), settings.language.abstain_below,
+           Path(settings.paths.cache_dir))
+    shared = load_cached(key[0])
+    with _cache_lock:
+        if key not in _configured:
+            view = copy.copy(shared)
+            view.abstain_below, view.cache_dir = key[1], key[2]
+            _configured[key] = view
+        return _configured[key]
 
 
 def default_recognizer() -> TaskRecognizer:
-    """The recognizer of the configured model file, loaded once per process."""
-    from ites_agent.config import get_settings
-
-    return load_cached(get_settings().language.model_file)
+    """The recognizer of the bundled model file, loaded once per process (benchmarks, tests;
+    a command uses `recognizer_for(settings)`)."""
+    return load_cached(_DEFAULTS.model_file)
 
 
 __all__ = [
@@ -539,6 +554,7 @@ __all__ = [
     "load_cached",
     "load_corpus",
     "normalize_text",
+    "recognizer_for",
     "train",
     "word_features",
 ]

@@ -18,9 +18,11 @@ import shutil
 import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from importlib.util import find_spec
 from pathlib import Path
 
 from ites_agent.cache_folders import publish_folder
+from ites_agent.config import PathSettings
 from ites_agent.errors import ModelFileError
 
 log = logging.getLogger(__name__)
@@ -59,8 +61,6 @@ class WeightSet:
 
 def _package_data(package: str) -> Path:
     """The `data/` folder of an installed package, found without importing anything heavy."""
-    from importlib.util import find_spec
-
     spec = find_spec(package)
     if spec is None or not spec.submodule_search_locations:
         dist = package.replace("_", "-")
@@ -194,8 +194,6 @@ def assemble(weights: WeightSet, dest: Path) -> Path:
 
 def whisper_base_dir(cache_dir: Path | None = None) -> Path:
     """The verified faster-whisper-base folder, assembling it on first use."""
-    if cache_dir is None:
-        from ites_agent.config import get_settings
-
-        cache_dir = get_settings().paths.cache_dir
+    if cache_dir is None:  # a command passes its settings' paths.cache_dir
+        cache_dir = PathSettings().cache_dir
     return assemble(whisper_base_weights(), Path(cache_dir) / "models" / WHISPER_BASE_DIRNAME)
