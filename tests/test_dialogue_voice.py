@@ -173,3 +173,33 @@ def test_a_correction_no_grammar_holds_is_heard_in_one_short_pass(speaker, recog
     intent = parse_intent(event.text)
     assert (intent.intent, intent.segment) == ("CORRECT", 5)
     assert intent.new_text.lower().strip(" .") == "put down the spam"
+
+
+def test_a_spoken_word_answers_the_word_question(tmp_path, speaker, settings, recognizers):
+    """"Segment 1: did you say "Rasp"?" answered by a recorded "grasp": heard in the
+    question's context, read back when heard without certainty and done after the spoken
+    yes; the transcript and the task are corrected, and the log names the word asked about."""
+    from test_dialogue_unsure import DEMO_WORDS, heard_session
+
+    session = heard_session(tmp_path / "shelf", DEMO_WORDS["shelf"])
+    folder = tmp_path / "replies"
+    folder.mkdir()
+    grasp = media.write_wav(folder / "grasp.wav", spoken(speaker, "grasp"), 16000)
+    yes = media.write_wav(folder / "yes.wav", spoken(speaker, "yes"), 16000)
+    replies = [Reply(wav=grasp), Reply(say="yes", repeat=True)]
+    answers = Confirming(replies, settings, recognizers, yes=yes)
+    result = run_script(session, replies, output=tmp_path / "shelf.json", settings=settings,
+                        execute=RealRecognitionExecutor(session), answers=answers)
+    assert result.code == 0, result.messages
+    assert session.segment(1).transcript == "Grasp the juice."
+    assert session.segment(1).task == "GRASP"
+    log = read_dialogue_log(tmp_path / "shelf.dialogue.jsonl")
+    heard = next(line for line in log if line["speaker"] == "user")
+    assert heard["key"] == "q_word" and heard["word"] == "Rasp" and heard["via"] == "speech"
+    assert heard["source"].endswith("grasp.wav")
+    if answers.confirmed:  # heard unsure: "Did you mean: segment 1 says ...?", then yes
+        assert heard["confirmation"] == "asked"
+        asked = log[log.index(heard) + 1]["text"]
+        assert asked == 'Did you mean: segment 1 says "Grasp the juice"?'
+    else:
+        assert heard["confirmation"] == "sure"
