@@ -482,18 +482,20 @@ class LiveTeaching:
             from ites_agent.capture.files import RecordedSource
 
             self.gate_own_voice = self.speaker is not None and not isinstance(source, RecordedSource)
+        self._workers = ThreadPoolExecutor(max_workers=1, thread_name_prefix="recognize",
+                                           initializer=_yield_to_the_camera)
         if source.has_audio:
             from ites_agent.speech.listening import turn_vad
 
             self._vad = turn_vad(self.end_of_turn_s)
-            self._warm_up()
+            # loaded in the recognizer's thread: the engine's own threads inherit its priority
+            self._workers.submit(self._warm_up).result()
         if self.record and self.session is not None:
             from ites_agent.capture.recorder import recorder_for_session
 
             self.recorder = recorder_for_session(self.session, source, settings=self.settings)
             self.recorder.start()
         dropped_before = source.dropped  # a camera opened earlier lost frames while models loaded
-        self._workers = ThreadPoolExecutor(max_workers=1, thread_name_prefix="recognize")
         self._voice = ThreadPoolExecutor(max_workers=1, thread_name_prefix="speak")
         recording = None
         try:
@@ -1109,6 +1111,26 @@ class LiveTeaching:
         self._events.append(event)
         if self.on_event is not None:
             self.on_event(event)
+
+
+#: How much lower the recognizer's threads run than the frame loop (nice steps).
+RECOGNIZER_NICENESS = 5
+
+
+def _yield_to_the_camera() -> None:
+    """Lower the priority of the calling thread (the recognizer's worker), and so of the
+    threads an engine starts from it (CTranslate2 starts whisper's when its model loads).
+
+    Why: on a 2-core machine whisper decoding an instruction competes with the frame loop,
+    and every frame the loop takes late delays the next stop prompt (measured: 1 s behind the
+    camera at a load of 10). An instruction's words may come a little later; the prompt at a
+    stop may not. Linux sets niceness per thread; elsewhere nothing changes."""
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid,
+                       min(19, os.getpriority(os.PRIO_PROCESS, tid) + RECOGNIZER_NICENESS))
+    except (AttributeError, OSError):  # not Linux, or not allowed: equal priorities
+        pass
 
 
 def _is_finish(text: str, manager) -> bool:
