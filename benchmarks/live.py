@@ -49,6 +49,7 @@ from ites_agent.config import Settings  # noqa: E402
 from ites_agent.drivers.live import Ended, LiveStarted, Prompted  # noqa: E402
 from ites_agent.drivers.rehearsal import rehearse  # noqa: E402
 from ites_agent.drivers.script import Reply  # noqa: E402
+from ites_agent.native_logs import filter_native_stderr  # noqa: E402
 from ites_agent.session import Session  # noqa: E402
 
 
@@ -126,6 +127,7 @@ def main() -> int:
     parser.add_argument("--drop-late", action="store_true",
                         help="play as a camera: drop the frames the driver is too late for")
     args = parser.parse_args()
+    filter_native_stderr()  # MediaPipe's log lines (the review's skills) off the figures
     gt = args.demos / "ground_truth.json"
     if not gt.is_file():
         print(f"no demonstrations in {args.demos} (ground_truth.json missing)", file=sys.stderr)

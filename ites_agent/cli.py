@@ -401,7 +401,8 @@ def teach(
     session_dir: Annotated[Optional[Path], typer.Option(
         "--session", help="replay: the session folder to create, or to resume.")] = None,
     lossless: Annotated[bool, typer.Option(
-        "--lossless", help="replay: wait for a slow machine instead of dropping frames.")] = False,
+        "--lossless/--drop-late", help="replay: wait for a slow machine (the delays then say "
+        "how late it is), or drop the frames it is late for, as a camera does.")] = True,
     output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Task model file.")] = None,
 ) -> None:
     """Teach interactively: demonstrate, talk it through, review."""
@@ -511,7 +512,7 @@ def _conversation_line(speaker: str, text: str) -> None:
 
 
 def _rehearse(source: str, speed: float, replies: Path | None, output: Path | None,
-              session_dir: Path | None, settings, lossless: bool = False) -> None:
+              session_dir: Path | None, settings, lossless: bool = True) -> None:
     """`ites teach --source replay:FILE --headless`: live teaching on the recording played in
     real time, answered by the recording's own voice and the timed --replies."""
     # deferred: the live drivers pull numpy, OpenCV, whisper's and the voice's libraries
