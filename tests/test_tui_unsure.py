@@ -100,3 +100,38 @@ def test_snapshot_word_question(snap_compare, video, size):
         await settle(pilot)
 
     assert snap_compare(make_app(root, video), terminal_size=size, run_before=ready)
+
+
+async def test_a_manager_error_shows_its_own_message_and_a_save_error_says_not_saved(
+        tmp_path, video, monkeypatch):
+    """A reply parser whose model is missing is no save error: the now line names the model
+    file, not "not saved"; a session file that cannot be written says "not saved"."""
+    from ites_agent.errors import ModelFileError, StorageError
+
+    def broken_parser(text, **kw):
+        raise ModelFileError("models/intents/intents.npz: reply-intent model not found; "
+                             "run `ites train --intents` to rebuild it")
+
+    session = heard_session(tmp_path / "shelf", DEMO_WORDS["shelf"], video=video)
+    app = ItesApp(session=session, start_view="review", parse=broken_parser,
+                  executor=RealRecognitionExecutor(session), cursor_blink=False, warm=False)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await settle(pilot)
+        await pilot.press("a", *"grasp", "enter")
+        await pilot.pause()
+        assert app.status.startswith("models/intents/intents.npz: reply-intent model not")
+        assert "not saved" not in app.status
+        assert app.session.segment(1).transcript == "Rasp the juice."
+
+        def full(*args, **kw):
+            raise StorageError(f"{session.root}/session.json: cannot be written (No space "
+                               "left on device); what was saved before is kept")
+
+        monkeypatch.setattr(type(session), "save", full)
+        await pilot.press("y")
+        await pilot.pause()
+        assert app.status.startswith(f"not saved: {session.root}/session.json")
+        monkeypatch.undo()
+        await pilot.press("y")  # saved again: the note is gone
+        await settle(pilot)
+        assert not app.status
