@@ -1,8 +1,10 @@
-"""Reading recorded media: video frames through OpenCV, the audio track through PyAV.
+"""Reading recorded media: video frames through OpenCV and PyAV, the audio track through PyAV.
 
 Why two libraries: OpenCV decodes frames fast and is already here for MediaPipe, but it does
-not expose audio; PyAV decodes the Opus/AAC track of webm/mp4/mkv without a system ffmpeg.
-Every failure is a `MediaError` naming the file and what is wrong with it.
+not expose audio or exact seeking; PyAV decodes the Opus/AAC track of webm/mp4/mkv without a
+system ffmpeg, and its packets' timestamps let the frame store seek back to a key frame
+(`FrameStore`; its BGR frames are OpenCV's byte for byte). Every failure is a `MediaError`
+naming the file and what is wrong with it.
 """
 
 from __future__ import annotations
@@ -175,6 +177,17 @@ def iter_frames(
         cap.release()
 
 
+def bgr_to_rgb(frame: np.ndarray) -> np.ndarray:
+    """A new contiguous RGB copy of a BGR frame (MediaPipe's order).
+
+    OpenCV's conversion: the same bytes as reversing the channel axis with numpy, several
+    times faster (numpy copies a reversed axis element by element).
+    """
+    import cv2  # deferred: OpenCV loads only when frames are read
+
+    return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+
+
 def read_frames(path: str | Path, indices: Iterable[int]) -> dict[int, np.ndarray]:
     """The BGR frames at `indices`; indices past the end are left out.
 
@@ -184,20 +197,35 @@ def read_frames(path: str | Path, indices: Iterable[int]) -> dict[int, np.ndarra
     return frame_store(path).read(indices)
 
 
-FRAME_CACHE_BYTES = 768 * 2**20
-"""Decoded frames kept per process: a 30 s demonstration at 640x360, or 10 s at 1280x720."""
+FRAME_CACHE_BYTES = 192 * 2**20
+"""Decoded frames kept per process: about 9 s at 640x360, 3 s at 1280x720.
+
+A window, not the video: a store seeks back to a key frame for what it no longer holds, so
+the cost of a miss is at most one key-frame interval of decoding, and a ten-minute recording
+holds no more frames than a short one."""
 
 
 class FrameStore:
-    """The decoded frames of one video, kept for the readers that come back for them.
+    """The decoded frames of one video, a window of them kept for the readers that come back.
 
     Why: encoding a demonstration asks for frames of one video many times (each segment's
     boundaries and hand path, the laterality vote, the marker search, pose seeds), often from
-    two threads, and webm seeks inexactly, so every request used to decode from the first
-    frame. The store decodes forward from where it last stopped, keeping every frame it
-    decodes until `max_bytes` are held (then the least recently used go), and goes back to the
-    start only for a frame it no longer holds behind its position.
+    two threads. The store decodes forward from where it last stopped, keeping the frames it
+    decodes while fewer than `max_bytes` are held (then the least recently used go). For a
+    frame behind its position that it no longer holds, or far ahead of it, it seeks to the
+    nearest key frame before it that an earlier pass saw, and decodes forward from there.
+
+    Why PyAV with key frames learnt while decoding: webm seeks inexactly by time, so an index
+    must come from counting decoded frames; a key frame seen at decoded index k, with its
+    timestamp, is a place the count can resume from exactly (the first frame decoded after a
+    seek must carry that timestamp, else the store decodes from the start). PyAV's BGR frames
+    are OpenCV's byte for byte (both convert with FFmpeg's swscale), so indices and pixels
+    match `iter_frames`.
     """
+
+    SEEK_AHEAD = 64
+    """Frames ahead beyond which a known key frame nearer the target is sought rather than
+    decoded through."""
 
     def __init__(self, path: str | Path, max_bytes: int = FRAME_CACHE_BYTES) -> None:
         self.path = Path(path)
@@ -205,13 +233,20 @@ class FrameStore:
         self._frames: OrderedDict[int, np.ndarray] = OrderedDict()
         self._bytes = 0
         self._frame_bytes = 0
-        self._cap = None
+        self._container = None
+        self._decoder: Iterator | None = None
+        self._stream = None
         self._position = 0
+        self._keys: dict[int, int] = {}
+        self._resumed_at: int | None = None
+        """Decoded index -> timestamp of the key frames seen (places to resume from)."""
         self._end: int | None = None
         """Frame count, once a pass reached the end of the file."""
         self._lock = threading.Lock()
         self.decoded = 0
         """Frames decoded so far (benchmarks and tests read it)."""
+        self.seeks = 0
+        """Seeks to a key frame so far (tests read it)."""
 
     def read(self, indices: Iterable[int]) -> dict[int, np.ndarray]:
         """The frames at `indices` that exist, decoding what is not held."""
@@ -226,8 +261,10 @@ class FrameStore:
                     self._frames.move_to_end(i)
                     out[i] = frame
             missing = [i for i in wanted if i not in out]
-            if missing:
-                out.update(self._decode_through(missing))
+            for run in _runs(missing, self.SEEK_AHEAD):
+                if self._end is not None and run[0] >= self._end:
+                    break
+                out.update(self._decode_through(run))
             return out
 
     def close(self) -> None:
@@ -238,44 +275,110 @@ class FrameStore:
             self._bytes = 0
 
     def _release(self) -> None:
-        if self._cap is not None:
-            self._cap.release()
-            self._cap = None
+        if self._container is not None:
+            self._container.close()
+        self._container = self._decoder = self._stream = None
         self._position = 0
 
-    def _decode_through(self, missing: list[int]) -> dict[int, np.ndarray]:
-        """Decode up to the last of `missing`; returns those frames (kept or not)."""
-        if self._cap is None or missing[0] < self._position:
+    def _open(self) -> None:
+        import av  # deferred: PyAV loads only when frames are read
+
+        if not self.path.exists():
+            raise MediaError(self.path, "file not found")
+        if self.path.is_dir():
+            raise MediaError(self.path, "is a folder, not a video")
+        try:
+            self._container = av.open(str(self.path))
+        except (av.error.FFmpegError, OSError, UnicodeDecodeError):
+            raise MediaError(self.path, "not a video OpenCV can decode") from None
+        if not self._container.streams.video:
+            self._container.close()
+            self._container = None
+            raise MediaError(self.path, "not a video OpenCV can decode")
+        self._stream = self._container.streams.video[0]
+        self._stream.thread_type = "AUTO"
+        self._decoder = iter(self._container.decode(self._stream))
+        self._position = 0
+
+    def _start_for(self, target: int) -> None:
+        """Put the decoder at or before `target`: where it is, a known key frame, or frame 0."""
+        if self._container is not None and self._position <= target and (
+            target - self._position <= self.SEEK_AHEAD
+        ):
+            return
+        before = [k for k in self._keys if k <= target]
+        key = max(before) if before else None
+        if self._container is not None and self._position <= target and (
+            key is None or key <= self._position
+        ):
+            return  # ahead, but no key frame between: decode through
+        if key is None or key == 0:
             self._release()
-            self._cap = open_capture(self.path)
+            self._open()
+            return
+        if self._container is None:
+            self._open()
+        self._container.seek(self._keys[key], stream=self._stream, backward=True,
+                             any_frame=False)
+        self._decoder = iter(self._container.decode(self._stream))
+        self._position = key
+        self._resumed_at = self._keys[key]
+        self.seeks += 1
+
+    def _next(self):
+        """The next decoded frame, or None at the end (a damaged tail ends the video there)."""
+        import av
+
+        try:
+            return next(self._decoder)
+        except StopIteration:
+            return None
+        except av.error.FFmpegError:
+            return None
+
+    def _decode_through(self, missing: list[int]) -> dict[int, np.ndarray]:
+        """Decode up to the last of `missing` from the best start for the first of them;
+        returns those frames (kept or not) it passed."""
+        self._resumed_at = None
+        self._start_for(missing[0])
         targets = set(missing)
         got: dict[int, np.ndarray] = {}
         while self._position <= missing[-1]:
             index = self._position
-            # frames on the way are kept while there is room; when full, or already held, they
-            # are only grabbed (decoded without the conversion to BGR)
-            wanted = index in targets or (
-                index not in self._frames and self._bytes + self._frame_bytes <= self.max_bytes
-            )
-            if wanted:
-                ok, frame = self._cap.read()
-            else:
-                ok, frame = self._cap.grab(), None
-            if not ok:
+            frame = self._next()
+            if self._resumed_at is not None:
+                if frame is None or frame.pts != self._resumed_at:
+                    # the seek landed elsewhere: count from the start instead
+                    self._keys = {k: v for k, v in self._keys.items() if k == 0}
+                    self._release()
+                    self._open()
+                    self._resumed_at = None
+                    continue
+                self._resumed_at = None
+            if frame is None:
                 if index == 0:
+                    self._release()
                     raise MediaError(self.path, "has no video frames")
                 self._end = index
                 self._release()
                 break
+            if frame.key_frame and frame.pts is not None:
+                self._keys[index] = int(frame.pts)
             self.decoded += 1
             self._position += 1
-            if frame is None:
+            # frames on the way are kept while there is room; when full, or already held, they
+            # are only decoded (not converted to BGR)
+            wanted = index in targets or (
+                index not in self._frames and self._bytes + self._frame_bytes <= self.max_bytes
+            )
+            if not wanted:
                 continue
-            frame.flags.writeable = False
-            self._frame_bytes = frame.nbytes
+            image = frame.to_ndarray(format="bgr24")
+            image.flags.writeable = False
+            self._frame_bytes = image.nbytes
             if index in targets:
-                got[index] = frame
-            self._keep(index, frame)
+                got[index] = image
+            self._keep(index, image)
         return got
 
     def _keep(self, index: int, frame: np.ndarray) -> None:
@@ -284,6 +387,17 @@ class FrameStore:
             self._bytes -= dropped.nbytes
         self._frames[index] = frame
         self._bytes += frame.nbytes
+
+
+def _runs(indices: list[int], gap: int) -> list[list[int]]:
+    """Sorted `indices` cut where two are more than `gap` apart (each run is one decoding)."""
+    runs: list[list[int]] = []
+    for i in indices:
+        if runs and i - runs[-1][-1] <= gap:
+            runs[-1].append(i)
+        else:
+            runs.append([i])
+    return runs
 
 
 _stores: OrderedDict[tuple[Path, int, int], FrameStore] = OrderedDict()
@@ -322,16 +436,44 @@ def has_audio(path: str | Path) -> bool:
 
 
 def read_audio(path: str | Path, sample_rate: int = 16000) -> np.ndarray:
-    """The whole audio track as mono float32 in [-1, 1] at `sample_rate`.
+    """The whole audio track as mono float32 in [-1, 1] at `sample_rate` (a copy, the caller's).
 
     Works for wav/flac and for the audio track of webm/mp4/mkv. Raises `MediaError` when the
-    file has no audio or cannot be decoded.
+    file has no audio or cannot be decoded. The decoded track is kept per file (path, size,
+    modification time) and rate for the most recent files: an encoding reads its recording's
+    track four times (the input checks, the voice detector, the instruction clips, the
+    whole-recording hearing), and decoding and resampling it was a tenth of the start-up.
     """
-    import av
-
     path = Path(path)
     if not path.exists():
         raise MediaError(path, "file not found")
+    try:
+        stat = path.stat()
+    except OSError:
+        return _decode_audio(path, sample_rate)
+    key = (path.resolve(), stat.st_size, stat.st_mtime_ns, int(sample_rate))
+    with _audio_lock:
+        held = _audio.get(key)
+        if held is not None:
+            _audio.move_to_end(key)
+            return held.copy()
+    samples = _decode_audio(path, sample_rate)
+    with _audio_lock:
+        _audio[key] = samples
+        while len(_audio) > _AUDIO_KEPT:
+            _audio.popitem(last=False)
+    return samples.copy()
+
+
+_audio: OrderedDict[tuple[Path, int, int, int], np.ndarray] = OrderedDict()
+_audio_lock = threading.Lock()
+_AUDIO_KEPT = 3
+"""Decoded tracks kept (a recording at two rates and a separate microphone file)."""
+
+
+def _decode_audio(path: Path, sample_rate: int) -> np.ndarray:
+    import av
+
     try:
         container = av.open(str(path))
     except (av.error.FFmpegError, OSError) as exc:

@@ -50,7 +50,7 @@ def test_a_frame_is_decoded_once_and_reading_goes_forward(numbered_video):
     assert store.decoded == 21
 
 
-def test_a_full_store_keeps_the_frames_asked_for_and_restarts_for_dropped_ones(numbered_video):
+def test_a_full_store_keeps_the_frames_asked_for_and_seeks_back_for_dropped_ones(numbered_video):
     one = media.FrameStore(numbered_video).read([0])[0].nbytes
     store = media.FrameStore(numbered_video, max_bytes=3 * one)
     got = store.read([2, 25, 30])
@@ -58,9 +58,39 @@ def test_a_full_store_keeps_the_frames_asked_for_and_restarts_for_dropped_ones(n
     assert store.decoded == 31
     store.read([35])  # forward again (31-35); the least recently used frame, 2, makes room
     assert store.decoded == 36
-    again = store.read([2])  # no longer held, and behind: decoded again from the start
+    again = store.read([2])  # no longer held, and behind: from the key frame seen at 2
     assert level(again[2]) == 2
-    assert store.decoded == 39
+    assert store.decoded == 37 and store.seeks == 1
+
+
+def test_frames_after_a_seek_are_the_sequential_decode_s_byte_for_byte(tmp_path):
+    """Key frames every 10 frames (x264): reads far apart and backwards seek, and every frame
+    equals OpenCV's full decode at the same index."""
+    import av
+
+    path = tmp_path / "keys.mkv"
+    with av.open(str(path), "w") as out:
+        vs = out.add_stream("libx264", rate=30)
+        vs.width, vs.height, vs.pix_fmt = 64, 48, "yuv420p"
+        vs.options = {"g": "10", "keyint_min": "10", "bf": "2"}
+        rng = np.random.default_rng(0)
+        for k in range(120):
+            img = np.full((48, 64, 3), 2 * k, np.uint8) + rng.integers(0, 20, (48, 64, 3),
+                                                                        dtype=np.uint8)
+            for packet in vs.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                out.mux(packet)
+        for packet in vs.encode(None):
+            out.mux(packet)
+    full = dict(media.iter_frames(path))
+    store = media.FrameStore(path, max_bytes=4 * full[0].nbytes)
+    order = [[119], [5, 6], [100], [33], [118, 2], [71, 72, 73], [11]]
+    for idx in order:
+        got = store.read(idx)
+        assert sorted(got) == sorted(idx)
+        for i, frame in got.items():
+            assert np.array_equal(frame, full[i]), i
+    assert store.seeks >= 3
+    assert store.decoded < 3 * len(full)
 
 
 def test_frames_past_the_end_are_left_out(numbered_video):

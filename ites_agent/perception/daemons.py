@@ -45,7 +45,7 @@ import numpy as np
 from ites_agent.catalogue import GRASP, MOVE, TASKS
 from ites_agent.config import PerceptionSettings, get_settings
 from ites_agent.errors import TaskModelError
-from ites_agent.media import read_frames
+from ites_agent.media import bgr_to_rgb, read_frames
 from ites_agent.perception import geometry as G
 from ites_agent.perception.geometry import Intrinsics, WorldFrame, find_world_frame
 from ites_agent.perception.grasp import classify_grasp
@@ -210,7 +210,7 @@ class SegmentPerception:
         """Frame i in RGB (MediaPipe's order), or None past the end of the video."""
         self.load([i])
         f = self.frames.get(i)
-        return None if f is None else np.ascontiguousarray(f[:, :, ::-1])
+        return None if f is None else bgr_to_rgb(f)
 
     def hands(self, i: int) -> list[Hand]:
         """Hands the detector finds in the whole of frame i."""

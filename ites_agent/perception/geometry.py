@@ -512,14 +512,28 @@ def reject_outliers(points: np.ndarray, window: int = 5, threshold: float = 3.5,
 
 
 def smooth_path(points: np.ndarray, window: int = 5) -> np.ndarray:
-    """Savitzky-Golay (quadratic) smoothing of each coordinate; short paths are returned as is."""
-    from scipy.signal import savgol_filter  # deferred: scipy's submodules take seconds to import
+    """Savitzky-Golay (quadratic) smoothing of each coordinate; short paths are returned as is.
 
+    Each point is the least-squares parabola through the `window` points centred on it,
+    evaluated at it; the first and last half-windows take the parabola of the first (last)
+    full window, as scipy's `savgol_filter(..., mode="interp")` does. Written in numpy
+    because importing scipy.signal took a second of every encoding's start-up.
+    """
     p = np.asarray(points, dtype=float)
-    w = min(window, len(p) if len(p) % 2 else len(p) - 1)
+    n = len(p)
+    w = min(window, n if n % 2 else n - 1)
     if w < 3:
         return p.copy()
-    return savgol_filter(p, w, 2, axis=0, mode="interp")
+    x = np.arange(w, dtype=float) - w // 2
+    vander = np.vander(x, 3, increasing=True)
+    hat = vander @ np.linalg.pinv(vander)  # row k: the fit through a window, evaluated at k
+    half = w // 2
+    out = np.empty_like(p)
+    interior = np.lib.stride_tricks.sliding_window_view(p, w, axis=0)  # (n-w+1, dims, w)
+    out[half:n - half] = interior @ hat[half]
+    out[:half] = hat[:half] @ p[:w]
+    out[n - half:] = hat[w - half:] @ p[n - w:]
+    return out
 
 
 def clean_trajectory(

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ites_agent.media import probe_video, read_frames
+from ites_agent.media import bgr_to_rgb, probe_video, read_frames
 from ites_agent.perception.hands import Hand, HandDetector, default_hand_detector
 from ites_agent.perception.objects import contact_region, locate_object
 from ites_agent.perception.params import ParamValue
@@ -150,7 +150,7 @@ def decide(
 
 
 def _rgb(bgr: np.ndarray) -> np.ndarray:
-    return np.ascontiguousarray(bgr[:, :, ::-1])
+    return bgr_to_rgb(bgr)
 
 
 def determine_laterality(

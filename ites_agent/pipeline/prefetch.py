@@ -55,8 +55,9 @@ class Prefetch:
                         self.error)
         return self.findings
 
-    def stop(self, timeout: float = 5.0) -> None:
-        """Ask the thread to stop between frames and wait for it (at most `timeout` s)."""
+    def stop(self, timeout: float | None = 5.0) -> None:
+        """Ask the thread to stop between frames and wait for it (at most `timeout` s; None:
+        until it stopped)."""
         self._stop.set()
         self._thread.join(timeout)
 
@@ -79,9 +80,19 @@ class Prefetches:
         self._jobs[session.root.resolve()] = Prefetch(session, settings)
 
     def take(self, session: Session) -> daemons.Findings:
-        """The session's findings from `start`, or empty ones when none ran."""
+        """The session's findings from `start` so far (empty when none ran); its thread is
+        stopped at its next frame.
+
+        Why not wait for it to finish: it works on one thread, in segment order, while stage
+        2's workers use every core; what it has not reached they find themselves, and since a
+        frame's hands and pose depend on that frame and its video only, the answers are the
+        same whichever thread finds them.
+        """
         job = self._jobs.pop(session.root.resolve(), None)
-        return job.result() if job is not None else daemons.Findings()
+        if job is None:
+            return daemons.Findings()
+        job.stop(timeout=None)
+        return job.result()
 
     def stop_all(self) -> None:
         """Stop every prefetch held (a new session's start, the interpreter's exit)."""

@@ -13,6 +13,7 @@ applied by `editing.accept_proposals` (`--yes`), the terminal prompts or the dia
 from __future__ import annotations
 
 import logging
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -78,7 +79,46 @@ def segment_session(session: Session, settings: Settings) -> None:
     session.advance("segmented")
 
 
-def transcribe_session(session: Session, settings: Settings, progress: Progress) -> None:
+class EarlyHearing:
+    """Pass 1's hearing of the whole recording (no hints), started while the video is segmented.
+
+    Why: pass 1 hears the recording's samples with no hints, which depends on nothing the
+    segmentation finds, and segmenting (decoding every frame for the motion signal, the voice
+    detector) leaves whisper's second core free much of the time; so the whisper model loads
+    and pass 1 runs meanwhile. The result is the one pass 1 would compute (same samples, same
+    recognizer settings), whenever it is taken. A daemon thread, so a run that fails while
+    segmenting exits without waiting for whisper.
+    """
+
+    def __init__(self, session: Session, settings: Settings) -> None:
+        self._done = threading.Event()
+        self._result: tuple[Any, Transcript] | None = None
+        self._error: BaseException | None = None
+        path = audio_source(session)
+
+        def run() -> None:
+            try:
+                recognizer = make_recognizer(settings, purpose="instruction")
+                samples = media.read_audio(path, AUDIO_RATE)
+                self._result = (recognizer, recognizer.transcribe(samples, AUDIO_RATE, hints=[]))
+            except BaseException as exc:  # noqa: BLE001 - re-raised where the result is taken
+                self._error = exc
+            finally:
+                self._done.set()
+
+        threading.Thread(target=run, name="ites-early-hearing", daemon=True).start()
+
+    def result(self) -> tuple[Any, Transcript]:
+        """(the recognizer it made, its transcript of the whole recording); re-raises its error."""
+        self._done.wait()
+        if self._error is not None:
+            raise self._error
+        assert self._result is not None
+        return self._result
+
+
+def transcribe_session(session: Session, settings: Settings, progress: Progress,
+                       early: EarlyHearing | None = None) -> None:
     """Transcribe every segment in two passes, then hear again the steps out of sequence.
 
     In context when the session knows the recording's voice activity (`hear_in_context`: the
@@ -95,9 +135,12 @@ def transcribe_session(session: Session, settings: Settings, progress: Progress)
     todo = [s for s in clips if s.transcript is None]
     if not todo and extra.get("transcription_pass", 0) >= 3:
         return
-    recognizer = make_recognizer(settings, purpose="instruction")
+    if early is not None:
+        recognizer, first = early.result()
+    else:
+        recognizer, first = make_recognizer(settings, purpose="instruction"), None
     if extra.get("transcription_pass", 0) < 2:
-        if not hear_in_context(session, settings, recognizer, progress):
+        if not hear_in_context(session, settings, recognizer, progress, first):
             hear_clips(session, settings, recognizer, progress, todo)
         extra["transcription_pass"] = 2
         session.save()
@@ -124,11 +167,13 @@ def _keep_heard(session: Session, seg: SegmentRecord, heard: Heard, engine: str,
 
 
 def hear_in_context(
-    session: Session, settings: Settings, recognizer: Any, progress: Progress
+    session: Session, settings: Settings, recognizer: Any, progress: Progress,
+    first: Transcript | None = None,
 ) -> bool:
     """Passes 1 and 2 over the whole recording (`speech.context`); False when the session
     lacks what they need (the recording's voice activity, a recognizer that times its words),
-    for the caller to hear clip by clip instead."""
+    for the caller to hear clip by clip instead. `first`: pass 1's transcript of the whole
+    recording when it was heard already (`EarlyHearing`)."""
     extra = session.state.extra
     speech = [(float(a), float(b)) for a, b in extra.get("segmentation", {}).get("speech", [])]
     segs = session.state.segments
@@ -139,9 +184,10 @@ def hear_in_context(
     fps = float(session.state.fps or 30.0)
     spans = [span_of(tuple(s.pause), speech, fps, duration) for s in segs]
 
-    def whole(hints: list[str], stage: str) -> tuple[Any, list[Heard]]:
+    def whole(hints: list[str], stage: str, known: Any = None) -> tuple[Any, list[Heard]]:
         progress(stage, 0, 1)
-        heard_all = recognizer.transcribe(samples, AUDIO_RATE, hints=hints)
+        heard_all = known if known is not None else recognizer.transcribe(
+            samples, AUDIO_RATE, hints=hints)
         heard, left = assign_words(heard_all.words, spans, speech)
         if left:
             session.log("words_in_no_segment", words=[w.text for w in left], hints=hints)
@@ -154,7 +200,7 @@ def hear_in_context(
         heard = [Heard([Word(w["text"], w["start"], w["end"], w["probability"])
                         for w in kept[str(s.index)]["words"]]) for s in segs]
     else:
-        first, heard = whole([], "transcribing the whole recording")
+        first, heard = whole([], "transcribing the whole recording", first)
         if first.text.strip() and not first.words:
             return False  # an engine without word timings: its words cannot be placed
         for seg, h in zip(segs, heard, strict=True):
@@ -272,12 +318,14 @@ def run_stage1(
     """Segments, clips, transcripts and proposals; skips what the session already has."""
     settings = settings or get_settings()
     progress = progress or no_progress
+    early = None
     if not session.reached("segmented"):
+        early = EarlyHearing(session, settings)
         progress("segmenting", 0, 1)
         segment_session(session, settings)
         progress("segmenting", 1, 1)
     if not session.reached("transcribed"):
         PREFETCHES.start(session, settings)
-        transcribe_session(session, settings, progress)
+        transcribe_session(session, settings, progress, early)
         propose(session, settings)
         session.advance("transcribed")
