@@ -4,8 +4,8 @@ Counts, by reading the source with `ast` (nothing is imported):
 - calls of `get_settings()` outside config.py (the one place that loads settings, plus the cli
   edge, which is reported separately),
 - `import` / `from ... import` statements inside a function body, split into the project's own
-  modules (`ites_agent.*` or relative) and third-party ones; a third-party one should defer a
-  heavy optional library and say so in a comment.
+  modules (`ites_agent.*` or relative) and third-party ones, and how many of them have no
+  comment saying why they are deferred (on the line, or above the block of imports it is in).
 
 Run: .venv/bin/python benchmarks/structure.py [--list] [PATH ...]
 """
@@ -38,33 +38,55 @@ def _is_project(node: ast.Import | ast.ImportFrom) -> bool:
 
 def _in_function_imports(tree: ast.AST) -> list[ast.Import | ast.ImportFrom]:
     found: list[ast.Import | ast.ImportFrom] = []
+    functions = ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda
 
     def visit(node: ast.AST, inside: bool) -> None:
         for child in ast.iter_child_nodes(node):
-            now = inside or isinstance(child, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda))
-            if inside and isinstance(child, (ast.Import, ast.ImportFrom)):
+            if inside and isinstance(child, ast.Import | ast.ImportFrom):
                 found.append(child)
-            visit(child, now)
+            visit(child, inside or isinstance(child, functions))
 
     visit(tree, False)
     return found
 
 
+def _explained(lines: list[str], imp: ast.Import | ast.ImportFrom) -> bool:
+    """A comment on the import's lines, or right above the block of imports it belongs to."""
+    end = imp.end_lineno or imp.lineno
+    if any("#" in lines[i - 1] for i in range(imp.lineno, end + 1)):
+        return True
+    i = imp.lineno - 1
+    while i >= 1:
+        text = lines[i - 1].strip()
+        if text.startswith("#"):
+            return True
+        if not text.startswith(("from ", "import ", ")")) and not text.endswith(","):
+            return False
+        i -= 1
+    return False
+
+
 def scan(paths: list[Path]) -> dict[str, Counter]:
+    """Per file: get_settings() calls and in-function imports (project, other, unexplained)."""
     per_file: dict[str, Counter] = {}
     for path in paths:
-        tree = ast.parse(path.read_text(), str(path))
+        source = path.read_text()
+        lines = source.splitlines()
+        tree = ast.parse(source, str(path))
         rel = str(path.relative_to(ROOT))
         c: Counter = Counter()
         if path.name != "config.py" or path.parent != PACKAGE:
             c["get_settings"] = sum(_is_get_settings(n) for n in ast.walk(tree))
         for imp in _in_function_imports(tree):
             c["project_imports" if _is_project(imp) else "other_imports"] += 1
+            if not _explained(lines, imp):
+                c["unexplained"] += 1
         per_file[rel] = c
     return per_file
 
 
 def main() -> None:
+    """Print the totals (and with --list each file's figures)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("paths", nargs="*", type=Path, help="files to scan (default: the package)")
     parser.add_argument("--list", action="store_true", help="print each file's figures")
@@ -76,13 +98,15 @@ def main() -> None:
         total.update(c)
         if args.list and any(c.values()):
             print(f"{rel}: get_settings={c['get_settings']} project_imports={c['project_imports']} "
-                  f"other_imports={c['other_imports']}")
+                  f"other_imports={c['other_imports']} unexplained={c['unexplained']}")
     files_gs = sum(1 for c in per_file.values() if c["get_settings"])
-    cli_gs = sum(c["get_settings"] for rel, c in per_file.items() if rel.endswith("ites_agent/cli.py"))
+    cli_gs = sum(c["get_settings"] for rel, c in per_file.items()
+                 if rel.endswith("ites_agent/cli.py"))
     print(f"get_settings() calls: {total['get_settings']} in {files_gs} files "
           f"({cli_gs} in cli.py, the edge)")
     print(f"imports inside functions: project {total['project_imports']}, "
-          f"third-party {total['other_imports']}")
+          f"third-party {total['other_imports']}; without a comment saying why "
+          f"{total['unexplained']}")
 
 
 if __name__ == "__main__":

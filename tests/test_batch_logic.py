@@ -13,7 +13,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from ites_agent.batch import expand_inputs, make_runner, run_batch
+from ites_agent.batch import expand_inputs, jobs, keys, make_runner, run_batch
 from ites_agent.batch.dataset import DATASET_FILE
 from ites_agent.batch.jobs import RESULT_FILE, make_jobs, settings_fingerprint
 from ites_agent.batch.run import SUMMARY_FILE
@@ -76,6 +76,40 @@ def test_keys_follow_content_and_settings_not_speed(files):
     (files / "a" / "one.webm").write_bytes(b"changed")
     changed = make_jobs(recs, files / "out", settings)
     assert changed[0].key != first[0].key and changed[1].key == first[1].key
+
+
+def test_keys_follow_the_code_and_the_files_the_settings_name(files, monkeypatch):
+    settings = load_settings()
+    recs = expand_inputs([str(files / "a")])
+    first = make_jobs(recs, files / "out", settings)
+    # another version of the code (its source, a dependency or the reply-intent model)
+    monkeypatch.setattr(jobs, "code_fingerprint", lambda: "another version of the code")
+    newer = make_jobs(recs, files / "out", settings)
+    assert all(a.key != b.key and a.folder != b.folder for a, b in zip(first, newer, strict=True))
+    # the reply phrases are hashed by content, not by their path
+    phrases = files / "intents.toml"
+    phrases.write_bytes(Path(settings.language.intents_file).read_bytes())
+    same = settings.model_copy(deep=True)
+    same.language.intents_file = phrases
+    assert keys.settings_fingerprint(same) == keys.settings_fingerprint(settings)
+    phrases.write_text(phrases.read_text() + "\n# edited\n")
+    assert keys.settings_fingerprint(same) != keys.settings_fingerprint(settings)
+
+
+def test_source_digest_changes_with_any_source_file(tmp_path):
+    package = tmp_path / "pkg"
+    (package / "sub").mkdir(parents=True)
+    (package / "a.py").write_text("A = 1\n")
+    (package / "sub" / "catalogue.toml").write_text("[x]\n")
+    (package / "sub" / "notes.md").write_text("not code")
+    before = keys.source_digest(package)
+    assert keys.source_digest(package) == before
+    (package / "sub" / "notes.md").write_text("still not code")
+    assert keys.source_digest(package) == before
+    (package / "sub" / "catalogue.toml").write_text("[y]\n")
+    assert keys.source_digest(package) != before
+    assert len(keys.code_fingerprint()) == 64
+    assert keys.dependency_versions()["numpy"] == __import__("numpy").__version__
 
 
 def test_ray_flag_takes_an_address_or_nothing():

@@ -1,11 +1,10 @@
 """One recording's job in a batch: its key, its folder, and encoding it inside a worker.
 
 Why a key: a lab re-runs the same batch after a crash, after adding recordings, or after a model
-improved. A job's key is the SHA-256 of the recording's content, of its reply script and of the
-settings that change what an encoding says (the recognizer's model file by content), so a done
-output is skipped only when it would come out the same, and a changed setting or model encodes
-everything again into new folders (the old outputs stay). Settings that only change speed
-(threads, workers) and where files go are left out of the key.
+or the code improved. A job's key is the SHA-256 of the recording's content, of its reply
+script, of the settings that change what an encoding says and of the code that encodes
+(`batch.keys`), so a done output is skipped only when it would come out the same, and a changed
+setting, model or code encodes everything again into new folders (the old outputs stay).
 
 A job's folder is `OUT/recordings/<stem>-<key12>/`: `session/` (the session the encode path
 writes, every file atomic), `taskmodel.json`, and `result.json`, written last, atomically: a
@@ -25,9 +24,11 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
-from ites_agent import __version__
+from ites_agent import taskmodel
 from ites_agent.batch.inputs import Recording
-from ites_agent.config import Settings
+from ites_agent.batch.keys import code_fingerprint, settings_fingerprint
+from ites_agent.config import Settings, redact, set_settings
+from ites_agent.digests import file_sha256
 from ites_agent.errors import ItesError
 from ites_agent.private_files import append_line, atomic_write_text, ensure_dir
 
@@ -39,36 +40,8 @@ ATTEMPTS_FILE = "attempts.log"
 """One line per attempt a worker started on the job (host:pid and time), appended first."""
 TASKMODEL_FILE = "taskmodel.json"
 SESSION_DIR = "session"
-_CHUNK = 1 << 20
-
-#: Settings sections that change what an encoding says; the rest (paths, voice, capture,
-#: dialogue, secrets) cannot change a `--yes` or scripted encoding's task model.
-_KEY_SECTIONS = ("asr", "segmentation", "perception", "camera", "language")
-#: Fields inside those sections that change only speed.
-_SPEED_ONLY = {("asr", "whisper_threads"), ("perception", "workers"),
-               ("perception", "prefetch"), ("asr", "microphone")}
 
 Status = Literal["done", "failed", "skipped"]
-
-
-def file_sha256(path: Path) -> str:
-    """SHA-256 of a file's content, read in 1 MiB chunks."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while chunk := fh.read(_CHUNK):
-            digest.update(chunk)
-    return digest.hexdigest()
-
-
-def settings_fingerprint(settings: Settings) -> str:
-    """SHA-256 of the settings that decide an encoding's result, and of the task model file."""
-    plain = settings.model_dump(mode="json", include=set(_KEY_SECTIONS))
-    for section, name in _SPEED_ONLY:
-        plain.get(section, {}).pop(name, None)
-    model_file = Path(settings.language.model_file)
-    plain["language"]["model_file"] = file_sha256(model_file) if model_file.is_file() else None
-    plain["ites_version"] = __version__
-    return hashlib.sha256(json.dumps(plain, sort_keys=True).encode()).hexdigest()
 
 
 @dataclass(frozen=True)
@@ -113,11 +86,12 @@ class JobResult:
 
 
 def make_jobs(recordings: list[Recording], out: Path, settings: Settings) -> list[Job]:
-    """One job per recording, keyed on its content, its reply script and the settings.
+    """One job per recording, keyed on its content, its reply script, the settings and the
+    code (`batch.keys`).
 
     Two recordings with the same name and content (a copy in another folder) would share a
     folder: the copy is left out, since its task model is the first one's."""
-    fingerprint = settings_fingerprint(settings)
+    fingerprint = settings_fingerprint(settings) + code_fingerprint()
     jobs: list[Job] = []
     folders: set[Path] = set()
     for rec in recordings:
@@ -159,8 +133,6 @@ def attempts(job: Job) -> int:
 
 def one_line(exc: BaseException) -> str:
     """An error as one line: our errors already are; others get their type in front."""
-    from ites_agent.config import redact
-
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
     line = text if isinstance(exc, ItesError) else f"{type(exc).__name__}: {text}".rstrip(": ")
     return redact(line)
@@ -169,7 +141,10 @@ def one_line(exc: BaseException) -> str:
 def _encode(job: Job, settings: Settings) -> Path:
     """The job's task model through the same public path as `ites encode --yes` (or, with a
     reply script, as `ites teach FILE --headless --replies`)."""
+    # deferred: the encode path pulls the pipeline's, the recognizers' and the dialogue's
+    # libraries (0.3 s more for `ites batch --help`, which imports this module for its flags)
     from ites_agent import pipeline
+    from ites_agent.drivers.script import load_replies, run_script
     from ites_agent.pipeline.encode import encode_recording
 
     folder = Path(job.folder)
@@ -180,8 +155,6 @@ def _encode(job: Job, settings: Settings) -> Path:
             Path(job.video), output=output, session_dir=session_dir, settings=settings,
         )
         return path
-    from ites_agent.drivers.script import load_replies, run_script
-
     session = pipeline.open_or_create_session(video=Path(job.video), session_dir=session_dir,
                                               settings=settings)
     result = run_script(session, load_replies(Path(job.replies)), output=output,
@@ -198,8 +171,6 @@ def run_job(job: Job, settings: Settings) -> JobResult:
     A folder left by an earlier attempt without its result is started afresh (its session
     may stop mid-way in any stage); the result is written last, atomically.
     """
-    from ites_agent import taskmodel
-
     started = time.perf_counter()
     folder = Path(job.folder)
     worker = f"{socket.gethostname()}:{os.getpid()}"
@@ -229,10 +200,11 @@ def warm_up(settings: Settings) -> None:
     A model that fails to load here is not fatal: the job that needs it reports the failure
     with its one-line error (a pool whose initializer raises would only say it broke).
     """
-    from ites_agent import pipeline
-    from ites_agent.config import set_settings
-    from ites_agent.speech.recognizers import make_recognizer
+    from ites_agent import pipeline  # deferred: see _encode
+    from ites_agent.speech.recognizers import make_recognizer  # deferred: see _encode
 
+    # A worker process is an edge like the command line: the code that still falls back to
+    # the process's settings (issue 14 is removing it) sees the batch's, not a second read.
     set_settings(settings)
     try:
         make_recognizer(settings, purpose="instruction")

@@ -90,7 +90,7 @@ class RayRunner:
         if not jobs:
             return
         import ray  # deferred: see above
-        import ray.data
+        import ray.data  # deferred: as ray
 
         self._connect()
         context = ray.data.DataContext.get_current()

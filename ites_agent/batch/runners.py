@@ -13,6 +13,8 @@ from collections.abc import Callable, Iterator
 from typing import Protocol
 
 from ites_agent.batch.jobs import Job, JobResult
+from ites_agent.batch.local import InProcess, LocalPool
+from ites_agent.batch.ray_cluster import RayRunner  # imports Ray only when a runner starts
 from ites_agent.config import Settings
 from ites_agent.errors import ItesError
 
@@ -29,20 +31,14 @@ class Runner(Protocol):
 
 
 def _local(workers: int | None, address: str | None) -> Runner:
-    from ites_agent.batch.local import LocalPool
-
     return LocalPool(workers)
 
 
 def _ray(workers: int | None, address: str | None) -> Runner:
-    from ites_agent.batch.ray_cluster import RayRunner
-
     return RayRunner(workers, address)
 
 
 def _serial(workers: int | None, address: str | None) -> Runner:
-    from ites_agent.batch.local import InProcess
-
     return InProcess()
 
 

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ites_agent.digests import file_sha256
 from ites_agent.errors import EngineUnavailable, ModelFileError
 from ites_agent.language.encoder_export import export_onnx
 from ites_agent.language.encoder_files import (
@@ -40,7 +41,6 @@ from ites_agent.language.encoder_files import (
     PROBE_TOLERANCE,
     REPAIR,
     encoder_dir,
-    file_sha256,
     model_dir,
     source_stamp,
     verified_marker,

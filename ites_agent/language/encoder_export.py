@@ -26,6 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ites_agent.cache_folders import publish_folder
+from ites_agent.digests import file_sha256
 from ites_agent.errors import ModelFileError
 from ites_agent.language.encoder_files import (
     ENCODER_FILE,
@@ -33,7 +34,6 @@ from ites_agent.language.encoder_files import (
     MAX_TOKENS,
     PROBE_TEXTS,
     REPAIR,
-    file_sha256,
     model_dir,
     source_stamp,
     verified_marker,

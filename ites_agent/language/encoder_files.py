@@ -7,11 +7,11 @@ neither imports the other's engine for it.
 
 from __future__ import annotations
 
-import hashlib
 import json
 from pathlib import Path
 
 from ites_agent.config import PathSettings
+from ites_agent.digests import file_sha256
 from ites_agent.errors import EngineUnavailable
 
 MAX_TOKENS = 128
@@ -61,15 +61,6 @@ def source_stamp(source: Path) -> dict:
     re-export over the other's, so a first recognition imported torch to export again."""
     weights = source / "model.safetensors"
     return {"format": EXPORT_FORMAT, "weights": weights.name, "size": weights.stat().st_size}
-
-
-def file_sha256(path: Path) -> str:
-    """SHA-256 of a file, read in 1 MiB chunks."""
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        while chunk := f.read(1 << 20):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def verified_marker(folder: Path, source: Path, deep: bool = False) -> dict | None:
