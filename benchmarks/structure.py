@@ -58,8 +58,8 @@ def _explained(lines: list[str], imp: ast.Import | ast.ImportFrom) -> bool:
     i = imp.lineno - 1
     while i >= 1:
         text = lines[i - 1].strip()
-        if text.startswith("#"):
-            return True
+        if text.startswith("#") or (text.startswith(("from ", "import ")) and "#" in text):
+            return True  # a comment line above the block, or on an import of the same block
         if not text.startswith(("from ", "import ", ")")) and not text.endswith(","):
             return False
         i -= 1

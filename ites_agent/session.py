@@ -33,6 +33,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field, ValidationError
 
+from ites_agent.config import redact
 from ites_agent.errors import SessionBusy, SessionError, StorageError
 from ites_agent.private_files import (
     TEMP_SUFFIX,
@@ -379,7 +380,6 @@ class Session:
 
     def log(self, event: str, **data: Any) -> None:
         """Append one event to log.jsonl (flushed at once)."""
-        from ites_agent.config import redact
 
         line = json.dumps({"at": _now(), "event": event, **data}, ensure_ascii=False, default=str)
         append_line(self.root / LOG_FILE, redact(line))

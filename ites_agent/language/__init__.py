@@ -13,6 +13,7 @@ recognition never imports torch or transformers.
 
 from __future__ import annotations
 
+import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -51,8 +52,6 @@ __all__ = [
 def __getattr__(name: str) -> Any:
     """Import the submodule that defines `name` on first access (keeps `import` cheap)."""
     if name in _EXPORTS:
-        import importlib
-
         module = importlib.import_module(f"ites_agent.language.{_EXPORTS[name]}")
         return getattr(module, name)
     raise AttributeError(name)

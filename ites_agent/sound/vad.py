@@ -58,7 +58,7 @@ class SileroVad:
 
     def __init__(self) -> None:
         try:
-            import onnxruntime as ort
+            import onnxruntime as ort  # deferred: the runtime loads only to detect speech
         except ImportError:  # pragma: no cover - pinned dependency
             raise EngineUnavailable("onnxruntime is not installed; silero-vad needs it") from None
         options = ort.SessionOptions()

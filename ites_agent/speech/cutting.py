@@ -50,7 +50,7 @@ def instruction_span(result: SegmentationResult, segment: Segment) -> tuple[floa
 
 def denoise(samples: np.ndarray, sample_rate: int = RATE) -> np.ndarray:
     """Spectral-gating noise reduction (noisereduce, stationary noise estimate)."""
-    import noisereduce
+    import noisereduce  # deferred: it imports scipy's signal stack, only for a noisy clip
 
     x = np.asarray(samples, dtype=np.float32)
     out = noisereduce.reduce_noise(y=x, sr=sample_rate, stationary=True)
