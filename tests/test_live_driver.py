@@ -99,6 +99,47 @@ def test_the_key_ends_a_demonstration_and_hands_over_to_review(tmp_path):
     assert Session.open(session.root).state.inputs.video == str(result.recording.video.resolve())
 
 
+class SlowDetector:
+    """The streaming stop detector behind a slow machine: each frame costs `cost_s` more."""
+
+    def __init__(self, cost_s: float, shape) -> None:
+        from ites_agent.perception.streaming import StreamingStopDetector
+
+        self.inner = StreamingStopDetector(30.0, shape)
+        self.cost_s = cost_s
+        self.meter = self.inner.meter
+
+    def push(self, frame):
+        import time
+
+        time.sleep(self.cost_s)
+        return self.inner.push(frame)
+
+    def push_value(self, value):
+        return self.inner.push_value(value)
+
+
+@pytest.mark.parametrize("lossless", [True, False])
+def test_a_driver_too_slow_for_the_replay_makes_it_wait_or_loses_frames(tmp_path, lossless):
+    """60 frames at 30 Hz into a driver that needs 0.1 s a frame (a third of real speed):
+    a replay paced by its reader loses none, and every frame taken says how late it was on
+    the camera's clock; played as a camera, frames are lost and the detector is told of the
+    gap. Only lower bounds: a loaded machine makes the driver slower still, never faster."""
+    video = write_video(tmp_path / "clip.avi", 60)
+    src = FileSource(video, realtime=True, buffer_frames=4, lossless=lossless)
+    with src:
+        live = LiveTeaching(src, Session.create(tmp_path / "session"), settings=quiet_settings(),
+                            record=False,
+                            detector=SlowDetector(0.1, (src.frame_size[1], src.frame_size[0], 3)))
+        result = live.run()
+    assert len(result.lags_s) + result.dropped_frames == 60
+    if lossless:
+        assert result.dropped_frames == 0 and result.gap_frames == 0
+        assert result.lags_s[-1] >= 59 * 0.1 - 59 / 30 - 0.05  # taken ~4 s after its time
+    else:
+        assert result.dropped_frames >= 20 and result.gap_frames >= 20
+
+
 @pytest.fixture(scope="module")
 def live_place(demos_dir, tmp_path_factory):
     """The first 13 s of `place` (the opening, "grasp" and "pick up" pauses) in real time."""

@@ -11,8 +11,9 @@ teaching: `Say` (spoken through the voice loop, `voice.loop.VoiceLoop`, in a wor
 prompted, heard, segment cut, ended) with the voice loop's own events (`voice.events.Spoke`:
 what the agent said; `Heard` is its `HeardSpeech` placed on the recording) go to `on_event`,
 for the app's status line, the tests and the benchmark. When the demonstration ends ("that's
-all", the `finish()` key, the end of a file) the segments are in the session and the manager has moved to review: `run()` returns the
-actions it answered with (`LiveResult.pending`), for the review driver to carry on.
+all", the `finish()` key, the end of a file) the segments are in the session and the manager
+has moved to review: `run()` returns the actions it answered with (`LiveResult.pending`), for
+the review driver to carry on.
 
 Segments are cut as `perception.segmentation` cuts a recording: between the stops of the pauses
 the streaming detector judges instruction pauses. A segment's instruction is the utterance
@@ -25,9 +26,15 @@ Why the instruction is searched from the stop on, not from the prompt: demonstra
 speaking as soon as the hand is still, often before any prompt could be heard (in the real
 demonstrations 0.2-0.6 s after the pause begins). A voice activity detector runs over the whole
 stream; when a `Listen` comes, the first utterance that ends after the pause began (and began at
-most `lead_s` before it) is the answer. With a loudspeaker in the room the agent would hear itself:
-`gate_own_voice` (on for live devices with a speaker) ignores speech that starts while it speaks.
-A stop right after an unanswered prompt (the hand twitched) does not prompt again.
+most `lead_s` before it) is the answer. That detector is the voice loop's end-of-turn detector
+(`speech.listening.turn_vad`) with the loop's settings (end of turn, listen timeout, longest
+turn, pre-roll). With a loudspeaker in the room the agent would hear itself: the voice loop
+gates its own room while it speaks, and `gate_own_voice` (on for live devices with a speaker)
+keeps the same gate on this stream: speech that starts while the loop speaks, or within the
+loop's `asr.echo_tail_s` after, is not the user's. (Why the driver keeps a stream of its own:
+`VoiceLoop` reads its source itself and cannot share one with the stop detector; see
+notes/requests-voice.md.) A stop right after an unanswered prompt (the hand twitched) does not
+prompt again.
 
 Frame numbers are those of the recording (0 = the first frame shown), on the source's constant
 frame clock: across frames the source lost, the motion is shared out over the gap, so a stop's
@@ -53,6 +60,7 @@ import numpy as np
 from ites_agent.capture.base import AudioChunk, FramePacket, Source
 from ites_agent.dialogue.actions import Emit, Finish, Listen, NoteInstruction, Run, Save, Say, Show
 from ites_agent.speech.audio import RATE, StreamResampler
+from ites_agent.speech.listening import PREROLL_S
 from ites_agent.voice.dispatch import Dispatcher, ignore
 from ites_agent.voice.events import HeardSpeech, Spoke, VoiceEvent
 
@@ -321,11 +329,11 @@ class LiveTeaching:
         settings=None,
         on_event: Callable[[LiveEvent | VoiceEvent], None] | None = None,
         on_action: Callable[[Any], None] | None = None,
-        listen_timeout_s: float = 10.0,
+        listen_timeout_s: float | None = None,
         lead_s: float = 1.0,
-        preroll_s: float = 0.4,
+        preroll_s: float = PREROLL_S,
         end_of_turn_s: float | None = None,
-        max_utterance_s: float = 15.0,
+        max_utterance_s: float | None = None,
         gate_own_voice: bool | None = None,
         synchronous: bool | None = None,
         reprompt_after_s: float = 2.0,
@@ -343,13 +351,16 @@ class LiveTeaching:
         self.record = record
         self.on_event = on_event
         self.on_action = on_action
-        self.listen_timeout_s = listen_timeout_s
+        asr = self.settings.asr
+        # the voice loop's turn-taking settings, one of each (listening.TurnListener's too)
+        self.listen_timeout_s = asr.listen_timeout_s if listen_timeout_s is None \
+            else listen_timeout_s
         self.lead_s = lead_s
         self.preroll_s = preroll_s
         self.end_of_turn_s = (self.settings.asr.end_of_turn_s if end_of_turn_s is None
                               else end_of_turn_s)
         """Silence that ends an utterance: the one end-of-turn setting of every listener."""
-        self.max_utterance_s = max_utterance_s
+        self.max_utterance_s = asr.max_turn_s if max_utterance_s is None else max_utterance_s
         self.gate_own_voice = gate_own_voice
         self.synchronous = synchronous
         self.reprompt_after_s = reprompt_after_s
