@@ -391,7 +391,10 @@ _current: Settings | None = None
 
 
 def get_settings() -> Settings:
-    """The settings of this process, loaded once (the CLI loads them with `--config` first)."""
+    """The settings of this process, loaded once (the CLI loads them with `--config` first).
+
+    For an edge of the program only (a command, a worker process, a benchmark): library code
+    takes its settings from the caller, so that what a caller passes is what is used."""
     global _current
     if _current is None:
         _current = load_settings()
