@@ -50,7 +50,8 @@ class Expect:
     segments: int = 0
     """Segment numbers 1..`segments` may be said (0: not known)."""
     answers: tuple[str, ...] = ()
-    """What the question asks for: `yesno`, `task`, `instruction`, `command`."""
+    """What the question asks for: `yesno`, `task`, `instruction`, `command`, `word` (a word
+    of the transcript said again: "did you say "Rasp"?" -> "grasp")."""
     tasks: tuple[str, ...] = ()
     """Task names as the user says them ("grasping", "picking up")."""
     words: tuple[str, ...] = ()

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from ites_agent import editing
+from ites_agent.config import Settings, get_settings
 from ites_agent.dialogue.actions import (
     Action,
     Emit,
@@ -53,9 +54,10 @@ from ites_agent.dialogue.events import (
     StepEncoded,
     UtteranceHeard,
 )
-from ites_agent.dialogue.prompts import Prompts
+from ites_agent.dialogue.prompts import Prompts, default_file
 from ites_agent.dialogue.unsure import MAX_ANSWER_WORDS, answer_word, bare, replace_word, to_ask
 from ites_agent.errors import SessionError
+from ites_agent.language.intents import intent_parser
 from ites_agent.session import SegmentRecord, Session
 from ites_agent.taskmodel import NON_TASK_LABELS, TASKS
 
@@ -218,13 +220,6 @@ def task_from_words(text: str) -> str | None:
     return None
 
 
-def default_parser() -> Callable[[str], Any]:
-    """The reply parser of the language package (imported on first use)."""
-    from ites_agent.language.intents import parse_intent
-
-    return parse_intent
-
-
 class DialogueManager:
     """The teaching and review conversation over one session.
 
@@ -240,14 +235,16 @@ class DialogueManager:
         confirm_below: float | None = None,
         parse: Callable[[str], Any] | None = None,
         live: bool = False,
+        settings: Settings | None = None,
     ) -> None:
         self.session = session
-        self.prompts = prompts or Prompts.load()
+        # a public entry point: the drivers pass their settings (the process's otherwise),
+        # which give the prompts, the reply parser's phrase file and the confirm threshold
+        self.settings = settings or get_settings()
+        self.prompts = prompts or Prompts.load(default_file(self.settings.paths.prompts_dir))
         self.output = Path(output) if output else None
         if confirm_below is None:
-            from ites_agent.config import get_settings
-
-            confirm_below = get_settings().dialogue.confirm_below
+            confirm_below = self.settings.dialogue.confirm_below
         self.confirm_below = confirm_below
         self._parse = parse
         self.live = live
@@ -729,7 +726,7 @@ class DialogueManager:
 
     def _parser(self) -> Callable[[str], Any]:
         if self._parse is None:
-            self._parse = default_parser()
+            self._parse = intent_parser(self.settings)
         return self._parse
 
     def _reask(self) -> list[Action]:

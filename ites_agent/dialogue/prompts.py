@@ -15,6 +15,7 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ites_agent.config import PathSettings
 from ites_agent.errors import ConfigError
 
 #: Every key the manager says, with the fields it fills in.
@@ -81,11 +82,10 @@ FIELDS: dict[str, frozenset[str]] = {
 }
 
 
-def default_file() -> Path:
-    """prompts/dialogue.toml of the configured prompts folder."""
-    from ites_agent.config import get_settings
-
-    return Path(get_settings().paths.prompts_dir) / "dialogue.toml"
+def default_file(prompts_dir: str | Path | None = None) -> Path:
+    """dialogue.toml of `prompts_dir` (`paths.prompts_dir` of the settings; None: the
+    bundled prompts/ folder)."""
+    return Path(prompts_dir or PathSettings().prompts_dir) / "dialogue.toml"
 
 
 def _fields_of(template: str) -> set[str]:

@@ -50,7 +50,7 @@ from ites_agent.dialogue.events import (
     UtteranceHeard,
 )
 from ites_agent.dialogue.manager import DialogueManager, Turn
-from ites_agent.dialogue.prompts import Prompts
+from ites_agent.dialogue.prompts import Prompts, default_file
 from ites_agent.errors import ItesError, StorageError
 from ites_agent.session import Session
 from ites_agent.tui.formatting import short_path
@@ -224,7 +224,7 @@ class ItesApp(App):
         """Live teaching: called with each instruction heard (the live driver keeps it with the
         segment it cuts at the next stop)."""
         self.manager: DialogueManager | None = None
-        self.prompts = Prompts.load(Path(self.settings.paths.prompts_dir) / "dialogue.toml")
+        self.prompts = Prompts.load(default_file(self.settings.paths.prompts_dir))
         self.progress: tuple[str, int, int] | None = None
         self.focus_segment: int | None = None
         self.listening: Listen | None = None
@@ -306,7 +306,8 @@ class ItesApp(App):
 
         assert self.session is not None
         self.manager = DialogueManager(self.session, prompts=self.prompts, output=self.output,
-                                       parse=self.parse, live=self.live)
+                                       parse=self.parse, live=self.live,
+                                       settings=self.settings)
         self._log = DialogueLog(self.session.path("dialogue.jsonl"), append=True)
         if self.load_frames:
             self.load_thumbnails()
