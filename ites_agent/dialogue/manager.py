@@ -57,7 +57,7 @@ from ites_agent.dialogue.events import (
 from ites_agent.dialogue.prompts import Prompts, default_file
 from ites_agent.dialogue.unsure import MAX_ANSWER_WORDS, answer_word, bare, replace_word, to_ask
 from ites_agent.errors import SessionError
-from ites_agent.language.intents import intent_parser
+from ites_agent.language.intents import Phrases, intent_parser, load_phrases
 from ites_agent.session import SegmentRecord, Session
 from ites_agent.taskmodel import NON_TASK_LABELS, TASKS
 
@@ -724,6 +724,10 @@ class DialogueManager:
             return [self._say("busy")]
         return self._command(Command(intent, segment, direction=direction, text=f"[{key}]"))
 
+    def _phrases(self) -> Phrases:
+        """The reply parser's phrase file of the settings (cached by `load_phrases`)."""
+        return load_phrases(self.settings.language.intents_file)
+
     def _parser(self) -> Callable[[str], Any]:
         if self._parse is None:
             self._parse = intent_parser(self.settings)
@@ -839,7 +843,7 @@ class DialogueManager:
     def _word_question(self) -> Question | None:
         """The first open word question (`dialogue.unsure`): "Segment 1: did you say "Rasp"
         in "Rasp the juice"?", or after a no, which word it is."""
-        words = to_ask(self.session, self._acks)
+        words = to_ask(self.session, self._acks, self._phrases())
         if not words:
             return None
         u = next((w for w in words if w.segment == self._word_which), words[0])
@@ -874,7 +878,7 @@ class DialogueManager:
             return cmd, sure
         if cmd.new_text and len(cmd.new_text.split()) > MAX_ANSWER_WORDS:
             return cmd, sure
-        word = answer_word(event.text, q.word)
+        word = answer_word(event.text, q.word, self._phrases())
         if word is None:
             return cmd, sure
         heard = 1.0 if event.via != "speech" or event.confidence is None else float(

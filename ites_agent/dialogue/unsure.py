@@ -95,7 +95,8 @@ def task_verbs() -> frozenset[str]:
 
 
 def not_asked(phrases: Phrases | None = None) -> frozenset[str]:
-    """`NOT_ASKED` and the reply phrases' one-word fillers ("um", "basically")."""
+    """`NOT_ASKED` and the reply phrases' one-word fillers ("um", "basically"); `phrases`
+    the configured phrase file's (None: the process's settings)."""
     phrases = phrases or load_phrases()
     return NOT_ASKED | {f for f in phrases.fillers if " " not in f}
 
@@ -105,11 +106,11 @@ def _heard(session: Session) -> dict[int, list[dict]]:
     return {int(k): list(v.get("words", [])) for k, v in entries.items() if str(k).isdigit()}
 
 
-def candidates(session: Session) -> list[UnsureWord]:
+def candidates(session: Session, phrases: Phrases | None = None) -> list[UnsureWord]:
     """Each segment's least sure word worth a question, over the words as stage 1 heard them
     (whatever the transcripts say now, so the choice never moves when one is corrected)."""
     heard = _heard(session)
-    skip = not_asked()
+    skip = not_asked(phrases)
     verbs = task_verbs()
     confident: dict[str, set[int]] = {}
     for index, words in heard.items():
@@ -135,12 +136,13 @@ def candidates(session: Session) -> list[UnsureWord]:
     return sorted(least_sure, key=lambda u: u.segment)
 
 
-def to_ask(session: Session, answered: set[str]) -> list[UnsureWord]:
+def to_ask(session: Session, answered: set[str],
+           phrases: Phrases | None = None) -> list[UnsureWord]:
     """The word questions still open: a candidate whose segment is kept, whose transcript is
     still the one heard (`context.unsure_words`), and that was not answered yet."""
     extra = session.state.extra
     open_: list[UnsureWord] = []
-    for u in candidates(session):
+    for u in candidates(session, phrases):
         seg = next((s for s in session.state.segments if s.index == u.segment), None)
         if seg is None or seg.state != "kept" or u.token in answered:
             continue
