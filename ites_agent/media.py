@@ -197,8 +197,8 @@ def read_frames(path: str | Path, indices: Iterable[int]) -> dict[int, np.ndarra
     return frame_store(path).read(indices)
 
 
-FRAME_CACHE_BYTES = 192 * 2**20
-"""Decoded frames kept per process: about 9 s at 640x360, 3 s at 1280x720.
+FRAME_CACHE_BYTES = 128 * 2**20
+"""Decoded frames kept per process: about 6 s at 640x360, 1.6 s at 1280x720.
 
 A window, not the video: a store seeks back to a key frame for what it no longer holds, so
 the cost of a miss is at most one key-frame interval of decoding, and a ten-minute recording

@@ -187,12 +187,20 @@ _default: PooledPose | None = None
 _default_lock = threading.Lock()
 
 
+POSE_GRAPHS = 1
+"""Graph pairs of the process's MediaPipe Pose. One: a pair (detector and tracker) holds about
+240 MB resident, and the pose is asked for at two frames per segment end only, so a second
+pair bought little time for a large part of the 2 GB an encoding may use (the hands, asked
+for along every path, keep one graph per core)."""
+
+
 def default_pose_estimator() -> PooledPose:
-    """The process's MediaPipe Pose (graphs loaded on first use, one per concurrent caller)."""
+    """The process's MediaPipe Pose (graphs loaded on first use; `POSE_GRAPHS` of them)."""
     global _default
     with _default_lock:
         if _default is None:
-            _default = PooledPose(get_settings().perception.pose_model_complexity)
+            _default = PooledPose(get_settings().perception.pose_model_complexity,
+                                  size=POSE_GRAPHS)
         return _default
 
 
