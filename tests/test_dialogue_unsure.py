@@ -238,6 +238,9 @@ def test_scripted_dialogue_logs_the_word_question_and_its_answer(shelf, tmp_path
         ("user", "q_word_which", "grasp"),
     ]
     assert about[0]["probability"] == pytest.approx(0.4888)
+    readback = next(line for line in log if line.get("key") == "readback_segment")
+    assert readback["text"].endswith("Rasp the juice.")
+    assert readback["unsure"] == ["Rasp", "the"]  # the read-back marks them as the table does
     after = log[log.index(about[-1]) + 1]
     assert after == {**after, "speaker": "agent", "text": 'Segment 1 now says "Grasp the juice."'}
     tasks = read(out).tasks

@@ -52,8 +52,10 @@ async def test_the_word_question_is_shown_marked_and_answered_by_keys(tmp_path, 
         assert table.selected_segment() == 1
         assert marks(table, 1) == [("Rasp", UNSURE_STYLE), ("the", UNSURE_STYLE),
                                    ("Rasp", ASKED_STYLE)]
-        said = str(app.screen.query_one("#said").query_one("#conversation-text").content)
-        assert question in said
+        said = app.screen.query_one("#said").query_one("#conversation-text").content
+        assert question in str(said)
+        marked = [(str(said)[s.start:s.end], str(s.style)) for s in said.spans]
+        assert ("Rasp", UNSURE_STYLE) in marked and ('"Rasp"', ASKED_STYLE) in marked
         assert "Rasp" in str(table.render_line(table.header_height))  # row 1 is painted
 
         await pilot.press("n")

@@ -59,6 +59,7 @@ from ites_agent.dialogue.unsure import MAX_ANSWER_WORDS, answer_word, bare, repl
 from ites_agent.errors import SessionError
 from ites_agent.language.intents import Phrases, intent_parser, load_phrases
 from ites_agent.session import SegmentRecord, Session
+from ites_agent.speech.context import unsure_words
 from ites_agent.taskmodel import NON_TASK_LABELS, TASKS
 
 #: Keys that are commands, on every screen: key -> (intent, merge direction).
@@ -134,6 +135,8 @@ class Turn:
     and on the reply to it, so the log tells which word each answer was about."""
     probability: float | None = None
     """The probability the recognizer heard that word with (on the question)."""
+    unsure: tuple[str, ...] = ()
+    """Words of a read-back transcript the recognizer was unsure of (marked on screen)."""
 
     def to_json(self) -> dict[str, Any]:
         """The log line, without empty fields."""
@@ -145,6 +148,8 @@ class Turn:
                 out[name] = value
         if self.alternatives:
             out["alternatives"] = list(self.alternatives)
+        if self.unsure:
+            out["unsure"] = list(self.unsure)
         return out
 
 
@@ -395,7 +400,11 @@ class DialogueManager:
     def _readback(self, s: SegmentRecord) -> Say:
         span = {"n": s.index, "start": f"{s.start_s:.1f}", "end": f"{s.end_s:.1f}"}
         if s.transcript and s.transcript.strip():
-            return self._say("readback_segment", text=" ".join(s.transcript.split()), **span)
+            say = self._say("readback_segment", text=" ".join(s.transcript.split()), **span)
+            unsure = unsure_words(self.session.state.extra, s.index, s.transcript)
+            if unsure:  # marked in the read-back as in the table
+                self.turns[-1] = replace(self.turns[-1], unsure=tuple(unsure))
+            return say
         return self._say("readback_segment_silent", **span)
 
     def _job_done(self, event: JobDone) -> list[Action]:

@@ -7,6 +7,8 @@ is one Text that Textual wraps at draw time; it is short (a few hundred lines at
 
 from __future__ import annotations
 
+import re
+
 from rich.text import Text
 from textual.app import ComposeResult
 from textual.containers import VerticalScroll
@@ -14,22 +16,35 @@ from textual.widgets import Static
 
 from ites_agent.dialogue.manager import Turn
 from ites_agent.dialogue.unsure import bare
-from ites_agent.tui.widgets.segment_table import ASKED_STYLE
+from ites_agent.tui.widgets.segment_table import ASKED_STYLE, UNSURE_STYLE
 
 
 def turn_text(turn: Turn) -> Text:
     """One turn: `agent:` in the accent colour, `you:` (and how it came in) in green; the
-    word a word question asks about marked as the table marks it."""
+    unsure words of a read-back and the word a word question asks about marked as the
+    table marks them."""
     line = Text()
     if turn.speaker == "agent":
         line.append("agent: ", style="bold cyan")
     else:
         via = f" ({turn.via})" if turn.via and turn.via != "typed" else ""
         line.append(f"you{via}: ", style="bold green")
+    start = len(line)
     line.append(turn.text)
-    if turn.word and turn.speaker == "agent":  # "did you say "Rasp"?": the word, as marked
-        line.highlight_words([f'"{bare(turn.word)}"'], style=ASKED_STYLE)  # in the table
+    if turn.speaker == "agent":  # marked as in the table: the unsure words of a read-back,
+        for word in turn.unsure:  # the word a question asks about
+            mark_word(line, word, UNSURE_STYLE, start)
+        if turn.word:
+            mark_word(line, f'"{bare(turn.word)}"', ASKED_STYLE, start)
     return line
+
+
+def mark_word(line: Text, word: str, style: str, start: int = 0) -> None:
+    """Style each whole-word occurrence of `word` in `line` after `start` ("the" is not
+    marked inside "then")."""
+    pattern = rf"(?<![\w]){re.escape(word)}(?![\w])"
+    for m in re.finditer(pattern, line.plain[start:]):
+        line.stylize(style, start + m.start(), start + m.end())
 
 
 class ConversationLog(VerticalScroll):
