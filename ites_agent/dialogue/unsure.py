@@ -37,7 +37,8 @@ from ites_agent.taskmodel import TASKS
 
 #: A task verb of the catalogue is asked about only below this probability. The right verbs
 #: whisper was unsure of on the real demonstrations lie at 0.43-0.50 (the first word after a
-#: pause); a verb heard below 0.3 is no longer the expected word heard faintly.
+#: pause); 0.3 leaves a margin under the lowest of them (0.43), and a verb heard below it is
+#: asked about like any other word (a task verb misheard as another one changes the task).
 VERB_ASK_BELOW = 0.3
 #: At most this many word questions in one session (the least sure words first).
 MAX_WORD_QUESTIONS = 3
@@ -76,7 +77,8 @@ class UnsureWord:
 
     @property
     def token(self) -> str:
-        """What an answered question is remembered by (with the transcript it was about)."""
+        """What an answered question is remembered by: the segment and the word (it is only
+        asked while the transcript is the one heard, so no transcript is needed here)."""
         return f"word:{self.segment}:{self.bare.lower()}"
 
 
