@@ -85,7 +85,7 @@ async def test_yes_keeps_the_word_underlined_and_asks_on(tmp_path, video):
         assert app.session.segment(1).transcript == "Rasp the juice."
         assert marks(table, 1) == [("Rasp", UNSURE_STYLE), ("the", UNSURE_STYLE)]
         assert app.manager.question.kind not in ("word", "word_which")
-        assert "Rasp" not in app.now_text() or "sounds like" in app.now_text()
+        assert not app.now_text().startswith('Segment 1: did you say "Rasp"')
 
 
 @pytest.mark.parametrize("size", [(80, 24)])
