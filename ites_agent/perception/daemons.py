@@ -35,6 +35,7 @@ rotation angle is positive (right-hand rule), i.e. the robot turns by +angle abo
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -812,6 +813,29 @@ def extract_skill_parameters(ctx: SegmentContext, detector: HandDetector | None 
     settings (the pipeline passes them; None reads the process's).
     """
     return extract_with(SegmentPerception(ctx, detector, pose_estimator, findings, settings))
+
+
+def warm_up() -> threading.Thread:
+    """Load MediaPipe and one hands and one pose graph on a background thread, now.
+
+    Why: importing MediaPipe and building its graphs takes seconds of a fresh process; the
+    pipeline calls this as stage 1 begins, so they load while the video is segmented (mostly
+    native decoding, which leaves the interpreter free) instead of when the prefetch starts.
+    A graph answers the same whenever it was built, so this changes no result.
+    """
+
+    def run() -> None:
+        try:
+            with default_hand_detector().pool.lend():
+                pass
+            with default_pose_estimator().pool.lend():
+                pass
+        except Exception:  # noqa: BLE001 - the detectors' first real use reports the error
+            return
+
+    thread = threading.Thread(target=run, name="ites-warm-up", daemon=True)
+    thread.start()
+    return thread
 
 
 def prefetch_findings(

@@ -22,6 +22,7 @@ from ites_agent.config import Settings, get_settings
 from ites_agent.language.scene import scene_objects, worth_hearing_again
 from ites_agent.language.sequence import recognize_sequence
 from ites_agent.language.utterances import has_words
+from ites_agent.perception import daemons
 from ites_agent.perception.segmentation import segment_video
 from ites_agent.pipeline.inputs import (
     AUDIO_RATE,
@@ -321,6 +322,8 @@ def run_stage1(
     early = None
     if not session.reached("segmented"):
         early = EarlyHearing(session, settings)
+        if settings.perception.prefetch:
+            daemons.warm_up()
         progress("segmenting", 0, 1)
         segment_session(session, settings)
         progress("segmenting", 1, 1)
