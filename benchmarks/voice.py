@@ -1,16 +1,16 @@
 """The voice loop on spoken replies: right actions, wrong actions, and how fast it answers.
 
-    .venv/bin/python benchmarks/voice.py [--quick]
+    nice -n 10 .venv/bin/python benchmarks/voice.py [--quick]
 
-A reply set (commands, corrections, yes/no, a segment that does not exist, help, say again)
-is synthesized in five voices (piper at two speeds, espeak-ng en-us at two speeds and en-gb;
-the words per minute of each are measured and printed), clean and with white noise at 15 dB
-SNR, and each reply is heard through the real loop: `VoiceLoop.hear` over the recording as
-the microphone (voice activity, end of turn, the per-question pocketsphinx grammar and
-whisper's n-best rescored in context), then the real `DialogueManager` over a 7-segment
-session, asked its first question ("Segment 1: ... Shall I leave it out?"). When the manager
-reads a command back ("Did you mean: ...?"), the simulated user answers by voice, in the same
-voice and noise: "yes" when the read-back is what they meant, "no" otherwise.
+A reply set (commands, corrections, yes/no, a segment that does not exist, help, say again) is
+synthesized in five voices (piper at the agent's pace and slower, espeak-ng en-us at two speeds
+and en-gb; each voice's words per minute are measured and printed: aim 130-180), clean and with
+white noise at 15 dB SNR, and each reply is heard through the real loop: `VoiceLoop.hear` over
+the recording as the microphone (voice activity, end of turn, the per-question pocketsphinx
+grammar and whisper's n-best rescored in context), then the real `DialogueManager` over a
+7-segment session, asked its first question ("Segment 1: ... Shall I leave it out?"). When the
+manager reads a command back ("Did you mean: ...?"), the simulated user answers by voice, in
+the same voice and noise: "yes" when the read-back is what they meant, "no" otherwise.
 
 Printed:
 - right action after at most one confirmation: the session ends as the same reply typed
@@ -20,18 +20,26 @@ Printed:
 - not done: nothing changed where something should have (not understood, or the user said
   no to a wrong read-back): safe, but a second try for the user;
 - end of speech -> start of the agent's answer: stream time from where the synthesized speech
-  falls quiet to the end of the turn being decided, plus the wall time of recognizing,
-  deciding (the manager) and synthesizing the answer's first sentence with piper (when
-  playback can start). Aim: median < 1.0 s on 2 cores.
+  falls quiet to the end of the turn being decided (end-of-turn wait), plus the wall time of
+  recognizing (`Hearing.hear`), deciding (the manager: the intent and what to do) and
+  synthesizing the answer's first sentence (`VoiceLoop.say` with piper, up to its first sample
+  going to the player). Median and the median of each part are printed, and how many replies
+  the grammar engine heard alone (whisper's pass skipped: `hearing.grammar_is_sure`).
+  Aim: median < 1.0 s on 2 cores.
+- the first answer of a fresh process, with the engines warmed in the background at start
+  (`VoiceLoop.warm`) and without: a subprocess starts cold, builds the loop, and a reply
+  ends 4 s later in a real-time recording (the agent asking its first question meanwhile).
 
-The machine is shared: the load average is printed beside the timings.
+The machine may be shared: the load average is printed beside the timings.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -50,7 +58,8 @@ from ites_agent.dialogue.actions import Listen, Say  # noqa: E402
 from ites_agent.dialogue.events import Started, UtteranceHeard  # noqa: E402
 from ites_agent.dialogue.manager import DialogueManager  # noqa: E402
 from ites_agent.speech.audio import RATE, resample  # noqa: E402
-from ites_agent.voice.events import HeardSpeech  # noqa: E402
+from ites_agent.speech.speakers.registry import SPEECH_LENGTH_SCALE  # noqa: E402
+from ites_agent.voice.events import Answered, HeardSpeech  # noqa: E402
 from ites_agent.voice.hearing import Hearing, action_key  # noqa: E402
 from ites_agent.voice.loop import VoiceLoop  # noqa: E402
 from ites_agent.voice.sources import Recording  # noqa: E402
@@ -79,21 +88,27 @@ SNR_DB = 15.0
 
 @dataclass
 class Voice:
+    """A benchmark voice: its name and its speaker."""
+
     name: str
     speaker: object
 
 
 def voices() -> list[Voice]:
+    """The voices the replies are said in."""
     from ites_agent.speech.speakers.espeak import EspeakSpeaker
     from ites_agent.speech.speakers.piper import PiperSpeaker
 
     return [
-        Voice("piper", PiperSpeaker(deterministic=True, length_scale=1.12)),
-        Voice("piper slow", PiperSpeaker(deterministic=True, length_scale=1.35)),
-        Voice("espeak en-us 150", EspeakSpeaker("en-us", words_per_minute=150)),
-        Voice("espeak en-us 175", EspeakSpeaker("en-us", words_per_minute=175)),
-        Voice("espeak en-gb 135", EspeakSpeaker("en-gb", words_per_minute=135)),
+        Voice("piper", PiperSpeaker(deterministic=True, length_scale=SPEECH_LENGTH_SCALE)),
+        Voice("piper slow", PiperSpeaker(deterministic=True,
+                                         length_scale=1.15 * SPEECH_LENGTH_SCALE)),
+        Voice("espeak en-us 140", EspeakSpeaker("en-us", words_per_minute=140)),
+        Voice("espeak en-us 165", EspeakSpeaker("en-us", words_per_minute=165)),
+        Voice("espeak en-gb 140", EspeakSpeaker("en-gb", words_per_minute=140)),
     ]
+#: The words-per-minute range the reply voices must speak in.
+WPM_RANGE = (130.0, 180.0)
 
 
 def speech(voice: Voice, text: str) -> tuple[np.ndarray, float]:
@@ -119,11 +134,13 @@ def recording(x: np.ndarray, noisy: bool, seed: int) -> tuple[np.ndarray, float]
 
 
 def signature(session) -> list[tuple]:
+    """What the session's segments are now (equal signatures: the same outcome)."""
     return [(s.index, s.state, s.transcript, s.task, s.merged_into, s.proposal)
             for s in session.state.segments]
 
 
 def first_listen(actions) -> Listen:
+    """The question the actions end on."""
     return next(a for a in reversed(actions) if isinstance(a, Listen))
 
 
@@ -139,87 +156,158 @@ def typed_outcome(root: Path, text: str) -> tuple[list[tuple], object]:
 class Trial:
     """One spoken reply through the loop and the manager, with the user's read-back answer."""
 
-    def __init__(self, hearing: Hearing, settings, answer_voice: Voice, noisy: bool) -> None:
+    def __init__(self, hearing: Hearing, settings, answer_voice: Voice, noisy: bool,
+                 answer_speaker) -> None:
         self.hearing, self.settings = hearing, settings
         self.voice, self.noisy = answer_voice, noisy
-        self.piper = None
+        self.answer_speaker = answer_speaker
 
-    def hear(self, text: str, listen: Listen, seed: int) -> tuple[UtteranceHeard | None, float,
-                                                                  float]:
+    def loop(self, text: str, seed: int, events: list) -> tuple[VoiceLoop, float]:
+        """The loop over a recording of `text` said in this trial's voice; where its speech
+        falls quiet."""
         x, _ = speech(self.voice, text)
         samples, end = recording(x, self.noisy, seed)
-        events: list = []
         loop = VoiceLoop(Recording(samples, room=False), self.hearing, settings=self.settings,
-                         on_event=events.append)
-        heard = loop.hear(listen)
-        got = [e for e in events if isinstance(e, HeardSpeech)]
-        if not got:
-            return heard, 0.0, 0.0
-        return heard, max(0.0, got[0].t_s - end), got[0].recognize_s
+                         speaker=self.answer_speaker, on_event=events.append)
+        return loop, end
 
-    def run(self, root: Path, text: str, seed: int, answer_speaker) -> dict:
+    def run(self, root: Path, text: str, seed: int) -> dict:
+        """Say `text` to a fresh session's first question; the outcome and the timings."""
         session = make_session(root)
         manager = DialogueManager(session, confirm_below=0.7)
         listen = first_listen(manager.handle(Started()))
-        heard, wait, recognize = self.hear(text, listen, seed)
-        if heard is None:
-            heard = UtteranceHeard("", via="speech")
-        started = time.perf_counter()
+        events: list = []
+        loop, end = self.loop(text, seed, events)
+        heard = loop.hear(listen) or UtteranceHeard("", via="speech")
         actions = manager.handle(heard)
         says = [a.text for a in actions if isinstance(a, Say)]
-        if says:
-            answer_speaker.synthesize(says[0].split(". ")[0])
-        latency = wait + recognize + (time.perf_counter() - started)
-        readbacks, outcome = 0, "heard"
+        loop.say(says[0] if says else "")
+        got = next((e for e in events if isinstance(e, HeardSpeech)), None)
+        answered = next((e for e in events if isinstance(e, Answered)), None)
+        parts = None
+        if got is not None and answered is not None:
+            parts = {"end of turn": max(0.0, got.t_s - end), "recognize": answered.recognize_s,
+                     "decide": answered.decide_s, "synthesize": answered.synthesize_s}
+        readbacks = 0
         while manager._pending is not None and readbacks < 3:
             readbacks += 1
             meant = manager._parse_reply(text)
             yes = action_key(manager._pending.cmd) == action_key(meant)
             listen = first_listen(actions)
-            answer, _, _ = self.hear("yes" if yes else "no", listen, seed + 1000 + readbacks)
+            answer_loop, _ = self.loop("yes" if yes else "no", seed + 1000 + readbacks, [])
+            answer = answer_loop.hear(listen)
             actions = manager.handle(answer or UtteranceHeard("", via="speech"))
-        return {"signature": signature(session), "readbacks": readbacks, "latency": latency,
-                "heard": heard.text, "confidence": heard.confidence, "outcome": outcome}
+        return {"signature": signature(session), "readbacks": readbacks, "parts": parts,
+                "heard": heard.text, "confidence": heard.confidence,
+                "alone": got is not None and got.engine == "pocketsphinx"}
+
+
+def first_answer(warm: bool) -> dict:
+    """The first answer of this (fresh) process: build the loop (and warm it in the
+    background), the user's reply "ignore segment three" ending 4 s later in a real-time
+    recording; the latency and its parts, and how long building took."""
+    from ites_agent.speech.speakers.piper import PiperSpeaker
+
+    started = time.perf_counter()
+    settings = load_settings()
+    settings.asr.command_engine = "pocketsphinx"
+    speaker = PiperSpeaker(deterministic=True, length_scale=SPEECH_LENGTH_SCALE)
+    root = Path(tempfile.mkdtemp(prefix="voice-first-"))
+    x, _ = speech(Voice("espeak", _espeak()), "ignore segment three")
+    lead = np.zeros(int(4.0 * RATE) - len(x), np.float32)
+    samples, end = recording(np.concatenate([lead, x]), False, 0)
+    events: list = []
+    loop = VoiceLoop(Recording(samples, room=False, realtime=True), Hearing(settings),
+                     settings=settings, speaker=speaker, on_event=events.append)
+    built = time.perf_counter() - started
+    if warm:
+        loop.warm()
+    session = make_session(root / "s")
+    manager = DialogueManager(session, confirm_below=0.7)
+    listen = first_listen(manager.handle(Started()))
+    heard = loop.hear(listen) or UtteranceHeard("", via="speech")
+    says = [a.text for a in manager.handle(heard) if isinstance(a, Say)]
+    loop.say(says[0] if says else "")
+    got = next(e for e in events if isinstance(e, HeardSpeech))
+    answered = next(e for e in events if isinstance(e, Answered))
+    return {"latency": max(0.0, got.t_s - end) + answered.recognize_s + answered.decide_s
+            + answered.synthesize_s, "recognize": answered.recognize_s, "built": built,
+            "heard": heard.text, "load": os.getloadavg()[0]}
+
+
+def _espeak():
+    from ites_agent.speech.speakers.espeak import EspeakSpeaker
+
+    return EspeakSpeaker("en-us", words_per_minute=150)
+
+
+def measure_first(warm: bool) -> dict | None:
+    """`first_answer` in a fresh process (so that nothing is loaded yet)."""
+    done = subprocess.run([sys.executable, __file__, "--first", "warm" if warm else "cold"],
+                          capture_output=True, text=True, check=False)
+    lines = [ln for ln in done.stdout.splitlines() if ln.startswith("{")]
+    if done.returncode != 0 or not lines:
+        print(f"first answer ({'warm' if warm else 'cold'}): failed: "
+              f"{(done.stderr.strip().splitlines() or ['?'])[-1]}")
+        return None
+    return json.loads(lines[-1])
+
+
+def median_ms(values: list[float]) -> float:
+    """The median in milliseconds (nan for none)."""
+    return statistics.median(values) * 1000 if values else float("nan")
 
 
 def main() -> None:
+    """Run the benchmark and print its figures."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="5 replies instead of 14")
     parser.add_argument("--voice", default="", help="only the voices whose name holds this")
+    parser.add_argument("--no-first", action="store_true",
+                        help="skip measuring the first answer of a fresh process")
+    parser.add_argument("--first", choices=("warm", "cold"), help=argparse.SUPPRESS)
     parser.add_argument("-v", "--verbose", action="store_true", help="print every miss")
     args = parser.parse_args()
+    if args.first:
+        print(json.dumps(first_answer(args.first == "warm")))
+        return
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores at the start")
     settings = load_settings()
     settings.asr.command_engine = "pocketsphinx"
     hearing = Hearing(settings)
     replies = QUICK if args.quick else REPLIES
     from ites_agent.speech.speakers.piper import PiperSpeaker
 
-    answer_speaker = PiperSpeaker(deterministic=True)
+    answer_speaker = PiperSpeaker(deterministic=True, length_scale=SPEECH_LENGTH_SCALE)
     root = Path(tempfile.mkdtemp(prefix="voice-bench-"))
     reference = {text: typed_outcome(root / f"typed-{i}", text)
                  for i, text in enumerate(replies)}
     initial = signature(make_session(root / "initial"))
-    # warm the models (the first whisper pass loads it)
-    warm_listen = first_listen(DialogueManager(make_session(root / "warm")).handle(Started()))
-    Trial(hearing, settings, voices()[0], False).hear("yes", warm_listen, 0)
+    VoiceLoop(Recording(np.zeros(RATE, np.float32)), hearing, settings=settings,
+              speaker=answer_speaker).warm(background=False)
 
-    totals = {"right": 0, "wrong": 0, "not done": 0, "n": 0, "readbacks": 0}
-    latencies: list[float] = []
+    totals = {"right": 0, "wrong": 0, "not done": 0, "n": 0, "readbacks": 0, "alone": 0}
+    parts: list[dict] = []
     wrong: list[str] = []
+    rates: dict[str, float] = {}
     print(f"{'voice':18s} {'wpm':>4s} {'noise':>6s} {'right':>6s} {'wrong':>6s} {'not done':>8s}"
-          f" {'read back':>9s}")
+          f" {'read back':>9s} {'median ms':>9s} {'load':>5s}")
     for voice in [v for v in voices() if args.voice in v.name]:
         words = sum(len(t.split()) for t in replies)
         seconds = sum(speech(voice, t)[1] for t in replies)
         wpm = 60.0 * words / seconds if seconds else 0.0
+        rates[voice.name] = wpm
         for noisy in (False, True):
             row = {"right": 0, "wrong": 0, "not done": 0, "readbacks": 0}
-            trial = Trial(hearing, settings, voice, noisy)
+            row_parts: list[dict] = []
+            trial = Trial(hearing, settings, voice, noisy, answer_speaker)
             for i, text in enumerate(replies):
                 expected, _ = reference[text]
                 got = trial.run(root / f"{voice.name}-{noisy}-{i}".replace(" ", "_"), text,
-                                seed=i, answer_speaker=answer_speaker)
-                latencies.append(got["latency"])
+                                seed=i)
+                if got["parts"] is not None:
+                    row_parts.append(got["parts"])
+                totals["alone"] += got["alone"]
                 row["readbacks"] += got["readbacks"]
                 if got["signature"] == expected and got["readbacks"] <= 1:
                     row["right"] += 1
@@ -233,26 +321,45 @@ def main() -> None:
                         print(f"  not done: said {text!r}, heard {got['heard']!r} "
                               f"({got['confidence']}), {got['readbacks']} read-backs")
             n = len(replies)
+            parts += row_parts
             print(f"{voice.name:18s} {wpm:4.0f} {'15 dB' if noisy else 'clean':>6s} "
                   f"{row['right']:3d}/{n:<2d} {row['wrong']:6d} {row['not done']:8d} "
-                  f"{row['readbacks']:9d}", flush=True)
+                  f"{row['readbacks']:9d} "
+                  f"{median_ms([sum(p.values()) for p in row_parts]):9.0f} "
+                  f"{os.getloadavg()[0]:5.1f}", flush=True)
             for k in ("right", "wrong", "not done", "readbacks"):
                 totals[k] += row[k]
             totals["n"] += n
     n = totals["n"]
+    lo, hi = WPM_RANGE
+    inside = [name for name, wpm in rates.items() if lo <= wpm <= hi]
     print()
+    print("words per minute: " + ", ".join(f"{k} {v:.0f}" for k, v in rates.items())
+          + f"; {len(inside)}/{len(rates)} voices at {lo:.0f}-{hi:.0f} (aim >= 3)")
     print(f"right action after at most one confirmation: {totals['right']}/{n} = "
           f"{100.0 * totals['right'] / n:.1f} %  (aim >= 95 %)")
     print(f"wrong actions carried out: {totals['wrong']}  (aim 0)")
     print(f"not done (safe; the user says it again): {totals['not done']}")
     print(f"read-backs asked: {totals['readbacks']} over {n} replies")
-    ms = sorted(v * 1000 for v in latencies)
-    print(f"end of speech -> start of the agent's answer: median "
-          f"{statistics.median(ms):.0f} ms, p90 {ms[int(0.9 * (len(ms) - 1))]:.0f} ms, "
-          f"max {ms[-1]:.0f} ms  (aim median < 1000 ms on 2 cores)")
+    print(f"heard by the grammar engine alone (whisper skipped): {totals['alone']}/{n}")
+    total = sorted(sum(p.values()) for p in parts)
+    if total:
+        print(f"end of speech -> first sample of the agent's answer: median "
+              f"{median_ms(total):.0f} ms, p90 {1000 * total[int(0.9 * (len(total) - 1))]:.0f}"
+              f" ms, max {1000 * total[-1]:.0f} ms  (aim median < 1000 ms on 2 cores)")
+        print("  medians of its parts: " + ", ".join(
+            f"{k} {median_ms([p[k] for p in parts]):.0f} ms" for k in parts[0]))
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores (shared machine)")
     for line in wrong:
         print("  wrong:", line)
+    if not args.no_first:
+        for warm in (True, False):
+            first = measure_first(warm)
+            if first is not None:
+                how = "warmed at start" if warm else "cold"
+                print(f"first answer of a fresh process, engines {how}: "
+                      f"{1000 * first['latency']:.0f} ms (recognize {1000 * first['recognize']:.0f}"
+                      f" ms; heard {first['heard']!r}; load {first['load']:.1f})")
 
 
 if __name__ == "__main__":

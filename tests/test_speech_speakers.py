@@ -92,3 +92,45 @@ def test_azure_voice_with_a_fake_key_falls_back_to_piper(caplog) -> None:
 
 def test_azure_without_key_uses_piper() -> None:
     assert make_speaker(_settings("azure")).name == "piper"
+
+
+def test_the_first_clause_of_a_long_first_sentence_is_cut_off() -> None:
+    from ites_agent.speech.speakers.base import first_clause
+
+    assert first_clause("Did you mean: leave segment 3 out?") == [
+        "Did you mean:", "leave segment 3 out?"]
+    assert first_clause("All right, segment 1 stays. Next, two.") == [
+        "All right,", "segment 1 stays. Next, two."]
+    assert first_clause("Segment 1 is left out.") == ["Segment 1 is left out."]
+    # a clause of the second sentence is not the first's; one word is no clause; "1,000" stays
+    assert first_clause("Yes. Then, two.") == ["Yes. Then, two."]
+    assert first_clause("No, keep it.") == ["No, keep it."]
+    assert first_clause("Frame 1,000 is the end.") == ["Frame 1,000 is the end."]
+
+
+def test_speech_comes_a_piece_at_a_time() -> None:
+    from ites_agent.speech.speakers.base import stream
+    from ites_agent.speech.speakers.none import NoneSpeaker
+    from ites_agent.speech.speakers.piper import PiperSpeaker
+
+    piper = PiperSpeaker(deterministic=True)
+    pieces = list(stream(piper, "Did you mean: leave segment 3 out? Say yes or no."))
+    assert len(pieces) == 3 and all(rate == piper.sample_rate for _, rate in pieces)
+    whole, _ = piper.synthesize("Did you mean: leave segment 3 out? Say yes or no.")
+    assert len(pieces[0][0]) < len(whole) / 3  # the first piece is a short one
+    assert list(stream(NoneSpeaker(), "Hello there, you.")) == []
+
+
+def test_the_agent_speaks_at_the_one_speech_rate() -> None:
+    """The agent's voice (the registry's) is stretched by SPEECH_LENGTH_SCALE; piper's own
+    default and the test voices keep the natural pace."""
+    from ites_agent.speech.speakers.piper import PiperSpeaker
+    from ites_agent.speech.speakers.registry import SPEECH_LENGTH_SCALE
+
+    agent = make_speaker(_settings("piper"))
+    assert agent._syn.length_scale == SPEECH_LENGTH_SCALE
+    text = "Segment 3 is left out. Tell me the next step."
+    natural, _ = PiperSpeaker(deterministic=True).synthesize(text)
+    slow, _ = PiperSpeaker(deterministic=True, length_scale=SPEECH_LENGTH_SCALE).synthesize(text)
+    # the sounds are stretched (1.19 here: the pauses between sentences are not)
+    assert 1.1 < len(slow) / len(natural) < SPEECH_LENGTH_SCALE

@@ -19,7 +19,7 @@ from ites_agent.dialogue.actions import Expect, Listen
 from ites_agent.drivers.script import Reply, read_dialogue_log, run_script
 from ites_agent.speech.audio import resample
 from ites_agent.voice.dispatch import Dispatcher, ignore
-from ites_agent.voice.events import BargedIn, NotABargeIn
+from ites_agent.voice.events import Answered, BargedIn, NotABargeIn
 from ites_agent.voice.hearing import Hearing, rescore
 from ites_agent.voice.loop import VoiceLoop, is_echo
 from ites_agent.voice.sources import Recording
@@ -174,3 +174,57 @@ def test_actions_are_dispatched_by_type_and_an_unknown_one_is_an_error():
     assert said == ["hello"]
     with pytest.raises(TypeError, match="no handler for the action Action"):
         dispatch(Action())
+
+
+class KeptPlayer:
+    """A player that keeps what it was given to play (a `voice.output.Player`)."""
+
+    def __init__(self) -> None:
+        self.calls: list[tuple[str, int]] = []
+
+    def start(self, samples, sample_rate) -> None:
+        self.calls.append(("start", len(samples)))
+
+    def then(self, samples, sample_rate) -> None:
+        self.calls.append(("then", len(samples)))
+
+    def stop(self) -> None:
+        self.calls.append(("stop", 0))
+
+
+def test_the_answer_starts_with_its_first_piece_and_its_latency_adds_up(hearing, settings):
+    """The first clause plays as soon as it is synthesized, the rest is queued after it; the
+    answer's latency is the sum of its parts (end of turn, recognizing, deciding,
+    synthesizing the first piece), reported once."""
+    events: list = []
+    player = KeptPlayer()
+    loop = VoiceLoop(Recording(spoken("ignore segment three").samples, room=False), hearing,
+                     speaker=speaker(), player=player, settings=settings,
+                     on_event=events.append)
+    heard = loop.hear(QUESTION)
+    assert heard is not None and "three" in heard.text.lower()
+    loop.say("Did you mean: leave segment 3 out? Say yes or no.")
+    loop.say("Tell me the next step.")  # no turn heard before it: no second latency
+    assert [kind for kind, _ in player.calls] == ["start", "then", "then", "start"]
+    answered = [e for e in events if isinstance(e, Answered)]
+    assert len(answered) == 1 and loop.latencies == [answered[0].latency_s]
+    parts = (answered[0].end_of_turn_s, answered[0].recognize_s, answered[0].decide_s,
+             answered[0].synthesize_s)
+    assert all(p >= 0 for p in parts)
+    assert sum(parts) == pytest.approx(answered[0].latency_s, abs=1e-6)
+
+
+def test_warming_up_hears_later_replies_as_a_cold_start_would(settings):
+    """`warm` loads and runs every engine in the background; a reply heard afterwards is
+    heard exactly as by engines that were never warmed."""
+    clip = spoken("merge two and three").samples
+    cold = Hearing(settings).hear(clip, QUESTION)
+    warmed = Hearing(settings)
+    loop = VoiceLoop(Recording(clip), warmed, speaker=speaker(), settings=settings)
+    thread = loop.warm()
+    assert thread is not None
+    thread.join()
+    assert {"command", "free"} <= set(warmed._made)
+    again = warmed.hear(clip, QUESTION)
+    assert (again.text, again.confidence, again.engine) == (cold.text, cold.confidence,
+                                                            cold.engine)

@@ -609,6 +609,7 @@ class ItesApp(App):
             self._voice = VoiceLoop(source, Hearing(self.settings, parse=self.parse),
                                     speaker=self._speaker or None, player=player,
                                     settings=self.settings, on_event=self._voice_event)
+            self._voice.warm()  # engines load while the first question is said, not after
         return self._voice
 
     def _voice_event(self, event: Any) -> None:

@@ -47,7 +47,8 @@ class HeardSpeech(VoiceEvent):
 
 @dataclass(frozen=True)
 class Spoke(VoiceEvent):
-    """The agent began to say `text` (its voice lasts `duration_s`)."""
+    """The agent began to say `text`; `duration_s` is its first sentence's voice (the rest
+    is synthesized while that plays)."""
 
     text: str
     duration_s: float
@@ -55,10 +56,19 @@ class Spoke(VoiceEvent):
 
 @dataclass(frozen=True)
 class Answered(VoiceEvent):
-    """The agent began its answer `latency_s` after the end of the user's speech: the
-    end-of-turn wait plus recognizing and deciding, up to the answer reaching the speaker."""
+    """The agent began its answer `latency_s` after the end of the user's speech (its first
+    sample went to the player), the sum of the parts below."""
 
     latency_s: float
+    end_of_turn_s: float = 0.0
+    """Stream time from the end of speech to the end of the turn being decided."""
+    recognize_s: float = 0.0
+    """Wall time of hearing the turn (`Hearing.hear`)."""
+    decide_s: float = 0.0
+    """Wall time from the hearing to the answer being asked for (the dialogue's intent and
+    decision)."""
+    synthesize_s: float = 0.0
+    """Wall time of synthesizing the answer's first sentence (to its first sample out)."""
 
 
 @dataclass(frozen=True)

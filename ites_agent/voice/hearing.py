@@ -17,12 +17,20 @@ How sure (`UtteranceHeard.confidence`): whisper's confidence of the chosen hypot
 token probability, discounted by the no-speech probability), times the share of the n-best's
 probability mass that means the same action ("ignore segment five" and "Ignore segment 5."
 agree; "ignore segment five" and "ignore segment nine" do not). With the grammar engine
-configured (`asr.command_engine = "pocketsphinx"`) both engines hear a reply: when the
+configured (`asr.command_engine = "pocketsphinx"`) both engines hear a reply, at the same
+time (the grammar pass in a second thread, whisper's in the caller's): when the
 grammar's reading means the same action as whisper's, the reply is as sure as whisper says;
 when they disagree the confidence is halved, and the dialogue reads the command back before
 doing it. Pocketsphinx's own lattice posterior does not tell a right number from a wrong one
 (0.33 for "ignore segment two" heard right, 0.28 for "five" forced onto "one"), so it is not
 used as the confidence.
+
+Why whisper's pass is never skipped, though it is most of the wait for the answer: a grammar
+reading alone cannot be trusted. Checked against a free phone loop (the grammar path's score
+minus the phone loop's, per frame), replies outside the grammar fit as well as replies in it
+("open the drawer" heard as "okay": 4.6, "help" as "do": 3.1; right readings: median 2.3),
+and numbers never separate ("six" forced onto "three": 5.8). Skipping whisper at any fit
+that keeps most right readings would carry out wrong actions.
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ import math
 import re
 import threading
 from collections.abc import Callable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from difflib import SequenceMatcher
 from typing import Any
@@ -202,6 +211,7 @@ class Hearing:
         self._made: dict[str, Any] = dict(made or {})
         self._parse = parse
         self._lock = threading.Lock()
+        self._pool: ThreadPoolExecutor | None = None
 
     def parse(self, text: str) -> Any:
         """The reply parser's reading of `text` (language.intents.parse_intent by default)."""
@@ -235,6 +245,23 @@ class Hearing:
             self._made["free"] = recognizer
         return self._made["free"]
 
+    def warm(self, samples: np.ndarray | None = None, expect: Expect | None = None) -> None:
+        """Load every engine a reply needs and, given `samples` (16 kHz speech, e.g. the
+        agent's own voice saying "yes"), run each once, so that the first reply is heard as
+        fast as the others: the reply parser (MiniLM), the grammar engine with the question's
+        grammar, whisper's reply pass. A warmed engine hears later replies
+        exactly as a cold one would: nothing of the warming audio is kept."""
+        with self._lock:
+            self.parse("yes")
+            engine = self.get("command")
+            if getattr(engine, "name", "") == "pocketsphinx":
+                engine.use_grammar(self.grammar_for(expect or Expect()))
+                if samples is not None and len(samples):
+                    engine.transcribe(samples, RATE)
+            free = self.free_reply()
+            if samples is not None and len(samples):
+                free.transcribe(samples, RATE)
+
     def grammar_for(self, expect: Expect) -> str:
         """The command grammar of one question (see the module docstring)."""
         from ites_agent.speech.recognizers.pocketsphinx import TASK_WORDS, command_grammar
@@ -255,14 +282,26 @@ class Hearing:
                                       via="speech", engine=result.engine)
             return self._hear_reply(samples, listen)
 
+    def _beside(self) -> ThreadPoolExecutor:
+        """The thread the grammar pass runs in while whisper's runs in the caller's: the two
+        passes are independent until their readings are compared, and on two cores the
+        grammar pass (about a fifth of whisper's time) then costs no waiting."""
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="grammar-pass")
+        return self._pool
+
     def _hear_reply(self, samples: np.ndarray, listen: Listen) -> UtteranceHeard:
         engine = self.get("command")
-        grammar_text = None
+        grammar: Future | None = None
         if getattr(engine, "name", "") == "pocketsphinx":
             engine.use_grammar(self.grammar_for(listen.expect))
-            grammar_text = engine.transcribe(samples, RATE, hints=listen.hints).text
+            grammar = self._beside().submit(engine.transcribe, samples, RATE,
+                                            hints=listen.hints)
         free = self.free_reply()
-        result = free.transcribe(samples, RATE, hints=listen.hints)
+        try:
+            result = free.transcribe(samples, RATE, hints=listen.hints)
+        finally:
+            grammar_text = grammar.result().text if grammar is not None else None
         details = getattr(free, "last", None)
         alternatives = list(getattr(details, "alternatives", ()) or ())
         if not alternatives and result.text:

@@ -26,6 +26,8 @@ Events (`voice.events`) go to `on_event` for screens, logs and the benchmark.
 
 from __future__ import annotations
 
+import logging
+import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import replace
@@ -36,8 +38,10 @@ import numpy as np
 from ites_agent.config import Settings, get_settings
 from ites_agent.dialogue.actions import Listen, Say
 from ites_agent.dialogue.events import UtteranceHeard
-from ites_agent.speech.audio import RATE
+from ites_agent.errors import ItesError
+from ites_agent.speech.audio import RATE, resample
 from ites_agent.speech.listening import TurnListener, Utterance
+from ites_agent.speech.speakers.base import stream
 from ites_agent.voice.dispatch import Executor, RunResult, drive
 from ites_agent.voice.events import (
     Answered,
@@ -53,6 +57,10 @@ from ites_agent.voice.hearing import Hearing
 from ites_agent.voice.output import Player, SilentPlayer
 from ites_agent.voice.sources import AudioSource, is_room
 
+log = logging.getLogger(__name__)
+
+#: What the agent says to itself to warm its engines (`VoiceLoop.warm`; never played).
+WARM_WORD = "yes"
 #: Speech must last this long during the agent's voice before it is heard as a barge-in
 #: (longer than a reply's 0.15 s: a cough or a click is shorter).
 BARGE_START_S = 0.3
@@ -122,7 +130,7 @@ class VoiceLoop:
         """Seconds from the end of each reply's speech to the agent's answer starting to
         play: the end-of-turn wait (stream time) plus recognizing, deciding and synthesizing
         the answer's audio."""
-        self._pending: tuple[float, float] | None = None
+        self._pending: tuple[float, float, float] | None = None  # wait, heard from, until
         self._chunks: Iterator[np.ndarray] | None = None
         self._barge: TurnListener | None = None
 
@@ -185,45 +193,73 @@ class VoiceLoop:
         started = time.perf_counter()
         event = self.hearing.hear(turn.samples, listen)
         wait = max(0.0, turn.detected_s - turn.end_s)
-        self._pending = (wait, started)
+        recognized = time.perf_counter()
+        self._pending = (wait, started, recognized)
         self._emit(HeardSpeech(self.time_s, event.text, event.confidence, event.engine, wait,
-                               time.perf_counter() - started))
+                               recognized - started))
         return event
 
     # -- speaking --------------------------------------------------------------------------
 
     def say(self, text: str) -> UtteranceHeard | None:
-        """Say `text` half-duplex; returns the user's command when it barged in."""
-        if self.speaker is not None:
-            samples, rate = self.speaker.synthesize(text)
-        else:
-            samples, rate = np.zeros(0, np.float32), RATE
-        duration = len(samples) / rate if rate else 0.0
-        if self._pending is not None:
-            wait, started = self._pending
-            self._pending = None
-            latency = wait + (time.perf_counter() - started)
-            self.latencies.append(latency)
-            self._emit(Answered(self.time_s, latency))
-        self._emit(Spoke(self.time_s, text, duration))
-        if not duration:
-            return None
-        self.player.start(samples, rate)
-        if not is_room(self.source):
-            return None  # a recording of replies waits for the question: nothing to gate
-        barged = self._play(text, duration)
-        if barged is not None:
-            self.player.stop()
-            return barged
-        self._skip(self.settings.asr.echo_tail_s)
-        return None
+        """Say `text` half-duplex; returns the user's command when it barged in.
 
-    def _play(self, text: str, duration: float) -> UtteranceHeard | None:
-        """Read the room while the voice plays: echo-gated, listening for a barge-in."""
-        end = self.time_s + duration
-        barge = self._barge_listener() if self.barge_in else None
+        The first sentence plays as soon as it is synthesized (the answer's latency ends
+        there); each next one is synthesized while the one before plays."""
+        asked = time.perf_counter()
+        pieces = self._pieces(text)
+        first = next(pieces, None)
+        self._answered(asked)
+        if first is None:
+            self._emit(Spoke(self.time_s, text, 0.0))
+            return None
+        samples, rate = first
+        self.player.start(samples, rate)
+        self._emit(Spoke(self.time_s, text, len(samples) / rate))
+        room = is_room(self.source)  # a recording of replies waits for the question
+        barge = self._barge_listener() if self.barge_in and room else None
         if barge is not None:
             barge.reset()
+        while True:
+            following = next(pieces, None)  # synthesized while `samples` plays
+            if following is not None:
+                self.player.then(*following)
+            if room:
+                barged = self._play(text, len(samples) / rate, barge)
+                if barged is not None:
+                    self.player.stop()
+                    return barged
+            if following is None:
+                break
+            samples, rate = following
+        if room:
+            self._skip(self.settings.asr.echo_tail_s)
+        return None
+
+    def _pieces(self, text: str) -> Iterator[tuple[np.ndarray, int]]:
+        """The answer's voice a sentence at a time (nothing without a speaker)."""
+        if self.speaker is None:
+            return iter(())
+        return (piece for piece in stream(self.speaker, text) if len(piece[0]))
+
+    def _answered(self, asked: float) -> None:
+        """The answer to the last turn heard starts now: its latency and where it went."""
+        if self._pending is None:
+            return
+        wait, started, recognized = self._pending
+        self._pending = None
+        now = time.perf_counter()
+        latency = wait + (now - started)
+        self.latencies.append(latency)
+        self._emit(Answered(self.time_s, latency, end_of_turn_s=wait,
+                            recognize_s=recognized - started,
+                            decide_s=max(0.0, asked - recognized),
+                            synthesize_s=now - max(asked, recognized)))
+
+    def _play(self, text: str, duration: float,
+              barge: TurnListener | None) -> UtteranceHeard | None:
+        """Read the room while the voice plays: echo-gated, listening for a barge-in."""
+        end = self.time_s + duration
         while self.time_s < end:
             chunk = self._next_chunk()
             if chunk is None:
@@ -249,6 +285,7 @@ class VoiceLoop:
 
     def _barge_in(self, turn: Utterance, said: str) -> UtteranceHeard | None:
         """The turn heard during the agent's voice, when it is a command (else None)."""
+        heard_from = time.perf_counter()
         event = self.hearing.hear(turn.samples, self.context)
         text = event.text.strip()
         words = " ".join(_words(text))
@@ -261,7 +298,8 @@ class VoiceLoop:
         elif getattr(self.hearing.parse(text), "intent", "UNKNOWN") not in BARGE_INTENTS:
             why = "not a command"
         else:
-            self._pending = (max(0.0, turn.detected_s - turn.end_s), time.perf_counter())
+            now = time.perf_counter()
+            self._pending = (max(0.0, turn.detected_s - turn.end_s), heard_from, now)
             self._emit(BargedIn(self.time_s, text, said))
             return event
         self._emit(NotABargeIn(self.time_s, text, why))
@@ -272,6 +310,32 @@ class VoiceLoop:
         end = self.time_s + max(0.0, seconds)
         while self.time_s < end and self._next_chunk() is not None:
             pass
+
+    # -- warming up ------------------------------------------------------------------------
+
+    def warm(self, *, background: bool = True) -> threading.Thread | None:
+        """Load and run every engine once now: the speaker (saying "yes"), and with its
+        voice as the audio the grammar engine, whisper and the reply parser
+        (`Hearing.warm`). Why: a cold first hearing took 12.5 s (models load, their first
+        run allocates), against about 1 s for the next ones. In a background thread by
+        default (returned: `join()` waits); a reply heard meanwhile waits for it."""
+        def run() -> None:
+            samples = None
+            if self.speaker is not None:
+                voiced = [resample(x, rate) for x, rate in self._pieces(WARM_WORD)]
+                samples = np.concatenate([np.zeros(RATE // 4, np.float32), *voiced,
+                                          np.zeros(RATE // 4, np.float32)]) if voiced else None
+            try:
+                self.hearing.warm(samples, self.context.expect)
+            except ItesError as exc:  # an engine that cannot run says so when it is used
+                log.warning("voice warm-up: %s", exc)
+
+        if not background:
+            run()
+            return None
+        thread = threading.Thread(target=run, name="voice-warm", daemon=True)
+        thread.start()
+        return thread
 
     # -- a whole dialogue ------------------------------------------------------------------
 

@@ -10,6 +10,8 @@ the engines import it, and `registry.make_speaker` finds them by name.
 from __future__ import annotations
 
 import logging
+import re
+from collections.abc import Iterator
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -33,6 +35,43 @@ class Speaker(Protocol):
     def speak(self, text: str) -> None:
         """Say `text` through the output device (blocking), or only synthesize and log it."""
         ...
+
+
+def stream(speaker: Speaker, text: str) -> Iterator[tuple[np.ndarray, int]]:
+    """`text` as audio pieces (samples, rate) in order, each as soon as it is made: a sentence
+    at a time for a speaker that has `stream` (piper), else all of it at once. Why: the voice
+    loop starts playing the first sentence while the next is being synthesized, so the user
+    hears the answer begin after one sentence's synthesis, not the whole answer's."""
+    for part in first_clause(text):
+        pieces = getattr(speaker, "stream", None)
+        if pieces is not None:
+            yield from pieces(part)
+            continue
+        samples, rate = speaker.synthesize(part)
+        if len(samples):
+            yield samples, rate
+
+
+#: Where a long first sentence may be cut for its first piece (a comma, colon or semicolon
+#: followed by a space).
+_CLAUSE_END = re.compile(r"[,;:](?=\s)")
+
+
+def first_clause(text: str, least_words: int = 2) -> list[str]:
+    """`text` as its first clause and the rest ("Did you mean:", "leave segment 3 out?"),
+    or whole when the first sentence has no clause of at least `least_words` words before
+    its end. Why: the answer starts when its first piece is synthesized, and a sentence such
+    as the help ("You can say yes or no; ignore segment 2, ...") takes seconds on two cores;
+    its first clause takes a fraction. Only the first is cut: the rest keeps its sentences'
+    intonation."""
+    sentence_end = re.search(r"[.!?](\s|$)", text)
+    for m in _CLAUSE_END.finditer(text):
+        if sentence_end is not None and m.start() > sentence_end.start():
+            break
+        head, rest = text[: m.end()].strip(), text[m.end():].strip()
+        if len(head.split()) >= least_words and rest:
+            return [head, rest]
+    return [text]
 
 
 def _sounddevice():

@@ -16,6 +16,9 @@ import numpy as np
 from ites_agent.errors import EngineUnavailable
 from ites_agent.speech.speakers.base import SpeakerBase
 
+#: espeak-ng's own default pace (its `-s`), words per minute.
+NATURAL_WPM = 175
+
 
 class EspeakSpeaker(SpeakerBase):
     """espeak-ng with an English voice (`-v en-us` by default)."""

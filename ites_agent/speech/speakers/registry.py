@@ -14,16 +14,25 @@ from ites_agent.config import Settings, get_settings
 from ites_agent.errors import EngineUnavailable
 from ites_agent.speech.speakers.azure import AzureSpeaker
 from ites_agent.speech.speakers.base import FallbackSpeaker, Speaker
-from ites_agent.speech.speakers.espeak import EspeakSpeaker
+from ites_agent.speech.speakers.espeak import NATURAL_WPM, EspeakSpeaker
 from ites_agent.speech.speakers.none import NoneSpeaker
 from ites_agent.speech.speakers.piper import PiperSpeaker
 
 log = logging.getLogger(__name__)
 
+#: The agent's speaking pace, the one speech-rate setting: every sound of its voice lasts this
+#: many times the voice's natural length (piper's `length_scale`; espeak-ng's words per minute
+#: are its natural `NATURAL_WPM` divided by it). Why slower than natural: the bundled piper
+#: voice says 190-210 words a minute at 1.0, hard to follow from a robot; at 1.35 about 165
+#: (benchmarks/voice.py measures and prints each voice's rate).
+SPEECH_LENGTH_SCALE = 1.35
+
 SPEAKERS: dict[str, Callable[[Settings], Speaker]] = {
-    "piper": lambda s: PiperSpeaker(voice=s.tts.voice, output_device=s.tts.output_device),
+    "piper": lambda s: PiperSpeaker(voice=s.tts.voice, output_device=s.tts.output_device,
+                                    length_scale=SPEECH_LENGTH_SCALE),
     "espeak": lambda s: EspeakSpeaker(voice=s.tts.voice or "en-us",
-                                      output_device=s.tts.output_device),
+                                      output_device=s.tts.output_device,
+                                      words_per_minute=round(NATURAL_WPM / SPEECH_LENGTH_SCALE)),
     "azure": AzureSpeaker,
     "none": lambda s: NoneSpeaker(),
 }
