@@ -151,3 +151,21 @@ def test_cli_headless_replies_run_out(demos, tmp_path):
     assert Session.open(session.root).segment(1).state == "ignored"
     log = read_dialogue_log(tmp_path / "out.dialogue.jsonl")
     assert log[-1] == {**log[-1], "speaker": "agent", "text": report["unanswered"]}
+
+
+def test_word_questions_on_the_real_demonstrations_are_rare_and_about_wrong_words(
+        demos, ground_truth, tmp_path):
+    """Stage 1 hears the demonstrations with WER 0.014: at most one word question each, and
+    a word asked about is one the demonstrator never said (on this machine: shelf's "Rasp",
+    said "Grasp"; place and throw none)."""
+    import re
+
+    from ites_agent.dialogue.unsure import to_ask
+
+    for name in ("place", "shelf", "throw"):
+        session = demos.copy(name, tmp_path / name)
+        asked = to_ask(session, set())
+        assert len(asked) <= 1, (name, asked)
+        said = {w for st in ground_truth[name]["steps"]
+                for w in re.findall(r"[a-z']+", st.get("sentence", st["text"]).lower())}
+        assert not [u for u in asked if u.bare.lower() in said], (name, asked)
