@@ -19,13 +19,14 @@ Printed:
   (aim 0);
 - not done: nothing changed where something should have (not understood, or the user said
   no to a wrong read-back): safe, but a second try for the user;
-- end of speech -> start of the agent's answer: stream time from where the synthesized speech
-  falls quiet to the end of the turn being decided (end-of-turn wait), plus the wall time of
-  recognizing (`Hearing.hear`), deciding (the manager: the intent and what to do) and
-  synthesizing the answer's first sentence (`VoiceLoop.say` with piper, up to its first sample
-  going to the player). Median and the median of each part are printed, and how many replies
-  the grammar engine heard alone (whisper's pass skipped: `hearing.grammar_is_sure`).
-  Aim: median < 1.0 s on 2 cores.
+- end of speech -> start of the agent's answer: each reply's recording is read in real time,
+  as a microphone delivers it (`--not-realtime`: at once), and the time is wall time from
+  where the synthesized speech falls quiet to the answer's first sample going to the player:
+  the end-of-turn wait (voice activity falling, then `asr.end_of_turn_s`; the hearing starts
+  ahead during it), recognizing (what is left of `Hearing.hear` once the turn ended),
+  deciding (the manager: the intent and what to do) and synthesizing the answer's first piece
+  (`VoiceLoop.say` with piper at the agent's pace). Median and the median of each part are
+  printed. Aim: median < 1.0 s on 2 cores.
 - the first answer of a fresh process, with the engines warmed in the background at start
   (`VoiceLoop.warm`) and without: a subprocess starts cold, builds the loop, and a reply
   ends 4 s later in a real-time recording (the agent asking its first question meanwhile).
@@ -153,23 +154,47 @@ def typed_outcome(root: Path, text: str) -> tuple[list[tuple], object]:
     return signature(session), manager._parse_reply(text)
 
 
+class Timed(Recording):
+    """A recording of one reply as the microphone, noting (wall clock) when the block that
+    holds the end of its speech was delivered, less the part of the block after the end: a
+    microphone delivers a block once it is complete. `realtime` paces the blocks as a
+    microphone would, so that hearing ahead (during the end-of-turn wait) shows in the wall
+    time."""
+
+    def __init__(self, samples: np.ndarray, end_s: float, realtime: bool) -> None:
+        super().__init__(samples, room=False, realtime=realtime)
+        self.end_s = end_s
+        self.quiet_at: float | None = None
+
+    def chunks(self):
+        """The recording's blocks; the first past the speech end notes the time."""
+        for chunk in super().chunks():
+            if self.quiet_at is None and self.time_s >= self.end_s:
+                self.quiet_at = time.perf_counter() - (self.time_s - self.end_s)
+            yield chunk
+
+
 class Trial:
     """One spoken reply through the loop and the manager, with the user's read-back answer."""
 
     def __init__(self, hearing: Hearing, settings, answer_voice: Voice, noisy: bool,
-                 answer_speaker) -> None:
+                 answer_speaker, realtime: bool = True) -> None:
         self.hearing, self.settings = hearing, settings
         self.voice, self.noisy = answer_voice, noisy
         self.answer_speaker = answer_speaker
+        self.realtime = realtime
 
-    def loop(self, text: str, seed: int, events: list) -> tuple[VoiceLoop, float]:
-        """The loop over a recording of `text` said in this trial's voice; where its speech
-        falls quiet."""
+    def loop(self, text: str, seed: int, events: list,
+             realtime: bool = False) -> tuple[VoiceLoop, Timed]:
+        """The loop over a recording of `text` said in this trial's voice (its source notes
+        when the speech fell quiet)."""
         x, _ = speech(self.voice, text)
         samples, end = recording(x, self.noisy, seed)
-        loop = VoiceLoop(Recording(samples, room=False), self.hearing, settings=self.settings,
-                         speaker=self.answer_speaker, on_event=events.append)
-        return loop, end
+        source = Timed(samples, end, realtime)
+        loop = VoiceLoop(source, self.hearing, settings=self.settings,
+                         speaker=self.answer_speaker,
+                         on_event=lambda e: events.append((time.perf_counter(), e)))
+        return loop, source
 
     def run(self, root: Path, text: str, seed: int) -> dict:
         """Say `text` to a fresh session's first question; the outcome and the timings."""
@@ -177,17 +202,23 @@ class Trial:
         manager = DialogueManager(session, confirm_below=0.7)
         listen = first_listen(manager.handle(Started()))
         events: list = []
-        loop, end = self.loop(text, seed, events)
+        loop, source = self.loop(text, seed, events, realtime=self.realtime)
         heard = loop.hear(listen) or UtteranceHeard("", via="speech")
         actions = manager.handle(heard)
         says = [a.text for a in actions if isinstance(a, Say)]
         loop.say(says[0] if says else "")
-        got = next((e for e in events if isinstance(e, HeardSpeech)), None)
-        answered = next((e for e in events if isinstance(e, Answered)), None)
+        got = next((e for _, e in events if isinstance(e, HeardSpeech)), None)
+        answered = next(((t, e) for t, e in events if isinstance(e, Answered)), None)
         parts = None
         if got is not None and answered is not None:
-            parts = {"end of turn": max(0.0, got.t_s - end), "recognize": answered.recognize_s,
-                     "decide": answered.decide_s, "synthesize": answered.synthesize_s}
+            at, a = answered
+            after = a.recognize_s + a.decide_s + a.synthesize_s
+            if self.realtime and source.quiet_at is not None:  # wall time from the speech end
+                wait = max(0.0, at - source.quiet_at - after)
+            else:  # stream time from the speech end to the turn's end
+                wait = max(0.0, got.t_s - source.end_s)
+            parts = {"end of turn": wait, "recognize": a.recognize_s, "decide": a.decide_s,
+                     "synthesize": a.synthesize_s}
         readbacks = 0
         while manager._pending is not None and readbacks < 3:
             readbacks += 1
@@ -217,8 +248,9 @@ def first_answer(warm: bool) -> dict:
     lead = np.zeros(int(4.0 * RATE) - len(x), np.float32)
     samples, end = recording(np.concatenate([lead, x]), False, 0)
     events: list = []
-    loop = VoiceLoop(Recording(samples, room=False, realtime=True), Hearing(settings),
-                     settings=settings, speaker=speaker, on_event=events.append)
+    source = Timed(samples, end, realtime=True)
+    loop = VoiceLoop(source, Hearing(settings), settings=settings, speaker=speaker,
+                     on_event=lambda e: events.append((time.perf_counter(), e)))
     built = time.perf_counter() - started
     if warm:
         loop.warm()
@@ -228,11 +260,9 @@ def first_answer(warm: bool) -> dict:
     heard = loop.hear(listen) or UtteranceHeard("", via="speech")
     says = [a.text for a in manager.handle(heard) if isinstance(a, Say)]
     loop.say(says[0] if says else "")
-    got = next(e for e in events if isinstance(e, HeardSpeech))
-    answered = next(e for e in events if isinstance(e, Answered))
-    return {"latency": max(0.0, got.t_s - end) + answered.recognize_s + answered.decide_s
-            + answered.synthesize_s, "recognize": answered.recognize_s, "built": built,
-            "heard": heard.text, "load": os.getloadavg()[0]}
+    at, answered = next((t, e) for t, e in events if isinstance(e, Answered))
+    return {"latency": at - (source.quiet_at or at), "recognize": answered.recognize_s,
+            "built": built, "heard": heard.text, "load": os.getloadavg()[0]}
 
 
 def _espeak():
@@ -265,6 +295,8 @@ def main() -> None:
     parser.add_argument("--voice", default="", help="only the voices whose name holds this")
     parser.add_argument("--no-first", action="store_true",
                         help="skip measuring the first answer of a fresh process")
+    parser.add_argument("--not-realtime", action="store_true",
+                        help="read the recordings at once (faster; no hearing ahead shows)")
     parser.add_argument("--first", choices=("warm", "cold"), help=argparse.SUPPRESS)
     parser.add_argument("-v", "--verbose", action="store_true", help="print every miss")
     args = parser.parse_args()
@@ -300,7 +332,8 @@ def main() -> None:
         for noisy in (False, True):
             row = {"right": 0, "wrong": 0, "not done": 0, "readbacks": 0}
             row_parts: list[dict] = []
-            trial = Trial(hearing, settings, voice, noisy, answer_speaker)
+            trial = Trial(hearing, settings, voice, noisy, answer_speaker,
+                          realtime=not args.not_realtime)
             for i, text in enumerate(replies):
                 expected, _ = reference[text]
                 got = trial.run(root / f"{voice.name}-{noisy}-{i}".replace(" ", "_"), text,

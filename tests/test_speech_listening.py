@@ -107,3 +107,22 @@ def test_one_end_of_turn_setting_for_every_listener(tmp_path) -> None:
     assert delays[0.5] - delays[0.25] == pytest.approx(0.25, abs=0.07)
     vad = turn_vad(0.25)
     assert (vad.stop_s, vad.start_s, vad.release) == (0.25, 0.15, vad.threshold)
+
+
+@pytest.mark.parametrize("text", ["Pick up the red box and bring it here.", "Yes."])
+def test_a_pending_turn_holds_the_samples_the_turn_ends_with(text: str) -> None:
+    """While the end of a turn is waited for, `pending` already gives the turn as it will
+    be cut (the voice loop starts hearing it then): the very same samples."""
+    listener = TurnListener(end_of_turn_s=Settings().asr.end_of_turn_s)
+    pending, turn = [], None
+    for chunk in chunked(spoken(text).samples):
+        turn = listener.feed(chunk)
+        if turn is not None:
+            break
+        ahead = listener.pending()
+        if ahead is not None:
+            pending.append(ahead)
+    assert turn is not None and turn.ended_by == "silence"
+    last = [p for p in pending if p.end_s == turn.end_s]
+    assert last and all(np.array_equal(p.samples, turn.samples) for p in last)
+    assert last[0].detected_s < turn.detected_s  # known before the turn was decided

@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
-from ites_agent.speech.vad import VAD_RATE, SpeechStarted, SpeechStopped, StreamingVad
+from ites_agent.speech.vad import VAD_RATE, SpeechStarted, SpeechStopped, StreamingVad, VadState
 
 if TYPE_CHECKING:
     from ites_agent.config import Settings
@@ -32,6 +32,8 @@ if TYPE_CHECKING:
 START_S = 0.15
 #: Audio kept from before the detected start.
 PREROLL_S = 0.5
+#: Audio kept after the end of speech (a turn is cut this long after voice activity fell).
+TAIL_S = 0.1
 
 
 @dataclass
@@ -114,7 +116,7 @@ class TurnListener:
     def _cut(self, start: float, end: float, detected: float, why) -> Utterance:
         audio = np.concatenate(list(self._buffer)) if self._buffer else np.zeros(0, np.float32)
         lo = max(0, int(start * VAD_RATE) - self.preroll - self._base)
-        hi = max(lo, int(end * VAD_RATE) - self._base + int(0.1 * VAD_RATE))
+        hi = max(lo, int(end * VAD_RATE) - self._base + int(TAIL_S * VAD_RATE))
         return Utterance(audio[lo:hi].astype(np.float32), VAD_RATE, start, end, detected, why)
 
     def feed(self, chunk: np.ndarray) -> Utterance | None:
@@ -131,6 +133,19 @@ class TurnListener:
         if self._start is not None and now - self._start >= self.max_turn_s:
             return self._cut(self._start, now, now, "max_length")
         return None
+
+    def pending(self) -> Utterance | None:
+        """The turn as it will be cut if the silence that has begun lasts `end_of_turn_s`:
+        all its audio is in once `TAIL_S` of the silence is, and the turn then cut holds the
+        same samples. None while speech goes on (or before that). Why: the recognizer can
+        start on it while the end of the turn is still being waited for."""
+        if self._start is None or self.vad.state is not VadState.STOPPING:
+            return None
+        since = self.vad._since  # when the silence began (StreamingVad keeps it privately)
+        now = self._consumed / VAD_RATE
+        if now < since + TAIL_S:
+            return None
+        return self._cut(self._start, since, now, "silence")
 
     @property
     def started_s(self) -> float | None:

@@ -19,7 +19,10 @@ replies) and the live driver all speak and listen, and each used to do its own t
   the parser does not understand), or the agent's own words coming back through the room
   (echo) do not interrupt. The command then answers the question the read-back led to.
 - `hear(listen)` is `listen` + `Hearing.hear` (the recognizer in context), and `run` holds a
-  whole dialogue with `dispatch.drive`.
+  whole dialogue with `dispatch.drive`. The hearing starts ahead, in a second thread, as soon
+  as the turn's audio is all in (`TurnListener.pending`: 0.1 s into the silence), while the
+  rest of `asr.end_of_turn_s` is waited for; if the user speaks on, it is dropped and the
+  longer turn heard. The same samples are heard either way, so only the time differs.
 
 Events (`voice.events`) go to `on_event` for screens, logs and the benchmark.
 """
@@ -30,6 +33,7 @@ import logging
 import threading
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import replace
 from typing import Any
 
@@ -133,6 +137,7 @@ class VoiceLoop:
         self._pending: tuple[float, float, float] | None = None  # wait, heard from, until
         self._chunks: Iterator[np.ndarray] | None = None
         self._barge: TurnListener | None = None
+        self._pool: ThreadPoolExecutor | None = None
 
     # -- the stream ------------------------------------------------------------------------
 
@@ -161,13 +166,17 @@ class VoiceLoop:
     # -- listening -------------------------------------------------------------------------
 
     def listen(self, timeout_s: float | None = None,
-               stop: Callable[[], bool] | None = None) -> Utterance | None:
+               stop: Callable[[], bool] | None = None,
+               on_pending: Callable[[Utterance], None] | None = None) -> Utterance | None:
         """The user's next turn (times on the stream clock); None after `timeout_s`
         (`asr.listen_timeout_s`) of no speech, when the source has ended, or when `stop()`
-        says the answer is no longer wanted (the user typed it) before anyone spoke."""
+        says the answer is no longer wanted (the user typed it) before anyone spoke.
+        `on_pending(turn)` is told each turn as it will be if the silence just begun lasts
+        (`TurnListener.pending`), once per silence."""
         timeout = self.settings.asr.listen_timeout_s if timeout_s is None else timeout_s
         self.listener.reset()
         opened = self.time_s
+        told: float | None = None
         while True:
             chunk = self._next_chunk()
             if chunk is None:
@@ -175,6 +184,11 @@ class VoiceLoop:
             turn = self.listener.feed(chunk)
             if turn is not None:
                 return _on_stream(turn, opened)
+            if on_pending is not None:
+                ahead = self.listener.pending()
+                if ahead is not None and ahead.end_s != told:
+                    told = ahead.end_s
+                    on_pending(ahead)
             if self.listener.started_s is None and (
                     self.time_s - opened >= timeout or (stop is not None and stop())):
                 return None
@@ -184,14 +198,32 @@ class VoiceLoop:
         """One reply to `listen`, recognized in its context; None when nobody spoke."""
         self.context = listen
         self._emit(Listening(self.time_s, listen.question))
-        turn = self.listen(stop=stop)
+        ahead: list[tuple[np.ndarray, Future]] = []
+
+        def hear_ahead(turn: Utterance) -> None:
+            ahead[:] = [(turn.samples, self._ahead().submit(self.hearing.hear, turn.samples,
+                                                            listen))]
+
+        turn = self.listen(stop=stop, on_pending=hear_ahead)
         if turn is None or not len(turn.samples):
             return None
-        return self._recognize(turn, listen)
+        return self._recognize(turn, listen, ahead[0] if ahead else None)
 
-    def _recognize(self, turn: Utterance, listen: Listen) -> UtteranceHeard:
+    def _ahead(self) -> ThreadPoolExecutor:
+        """The thread that hears a turn while its end is still being waited for."""
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="hear-ahead")
+        return self._pool
+
+    def _recognize(self, turn: Utterance, listen: Listen,
+                   ahead: tuple[np.ndarray, Future] | None = None) -> UtteranceHeard:
+        """The turn heard in context: the hearing begun ahead when it was of these very
+        samples (the same samples give the same hearing), else a hearing now."""
         started = time.perf_counter()
-        event = self.hearing.hear(turn.samples, listen)
+        if ahead is not None and np.array_equal(ahead[0], turn.samples):
+            event = ahead[1].result()
+        else:
+            event = self.hearing.hear(turn.samples, listen)
         wait = max(0.0, turn.detected_s - turn.end_s)
         recognized = time.perf_counter()
         self._pending = (wait, started, recognized)
