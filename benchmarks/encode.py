@@ -7,13 +7,13 @@ annotated labels exactly, wall time against the video's length (target: <= 0.5x 
 CPU time and the process's own peak resident memory (target: < 2 GB).
 
 Then a long recording built from the demos (all of them, played back to back `--rounds`
-times: 176 s for two rounds) in a temporary folder, never in the repository: the video
-streams are remuxed one after the other (no re-encoding, so its frames are the demos' byte for
+times: 264 s for the default three, 176 s for two) in a temporary folder, never in the
+repository: the video streams are remuxed one after the other (no re-encoding, so its frames are the demos' byte for
 byte) and the audio, each demo's cut or padded to its video's length, goes to a WAV given with
 `--audio`, as a separate microphone would. Its time per second of video beside the demos'
 says whether time is linear in length; its peak memory must stay < 2 GB as well.
 
-    .venv/bin/python benchmarks/encode.py [--demos DIR] [--only place,shelf] [--rounds 2]
+    .venv/bin/python benchmarks/encode.py [--demos DIR] [--only place,shelf] [--rounds 3]
                                           [--no-long] [--warm]
 
 `--warm` also times a second encoding inside one process (start-up excluded), beside the
@@ -192,7 +192,8 @@ def main() -> int:
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--demos", type=Path, default=REPO.parent / "shared" / "data" / "demos")
     parser.add_argument("--only", default="", help="comma-separated demo names")
-    parser.add_argument("--rounds", type=int, default=2, help="times the demos repeat (long)")
+    parser.add_argument("--rounds", type=int, default=3,
+                        help="times the demos repeat in the long recording (3: 264 s)")
     parser.add_argument("--no-long", action="store_true", help="skip the long recording")
     parser.add_argument("--warm", action="store_true", help="also time a warm in-process run")
     args = parser.parse_args()
