@@ -6,11 +6,11 @@ heard and recognized per step beside the annotation, whether the task sequence e
 annotated labels exactly, wall time against the video's length (target: <= 0.5x on 2 cores),
 CPU time and the process's own peak resident memory (target: < 2 GB).
 
-Then a long recording built from the demos (all of them, played back to back `--rounds`
-times: 264 s for the default three, 176 s for two) in a temporary folder, never in the
-repository: the video streams are remuxed one after the other (no re-encoding, so its
-frames are the demos' byte for byte) and the audio, each demo's cut or padded to its video's length, goes to a WAV given with
-`--audio`, as a separate microphone would. Its time per second of video beside the demos'
+Then a long recording built from the demos (all of them, played back to back `--rounds` times:
+264 s for the default three, 176 s for two) in a temporary folder, never in the repository: the
+video streams are remuxed one after the other (no re-encoding, so its frames are the demos' byte
+for byte) and the audio, each demo's cut or padded to its video's length, goes to a WAV given
+with `--audio`, as a separate microphone would. Its time per second of video beside the demos'
 says whether time is linear in length; its peak memory must stay < 2 GB as well.
 
     .venv/bin/python benchmarks/encode.py [--demos DIR] [--only place,shelf] [--rounds 3]
