@@ -214,16 +214,19 @@ class Hearing:
         self._pool: ThreadPoolExecutor | None = None
 
     def parse(self, text: str) -> Any:
-        """The reply parser's reading of `text` (language.intents.parse_intent by default)."""
+        """The reply parser's reading of `text` (`language.intents.intent_parser` of the
+        settings: their phrase file and encoder cache, by default)."""
         if self._parse is None:
-            from ites_agent.language.intents import parse_intent
+            # deferred: the parser's module loads the sentence encoder's runtime (~1 s)
+            from ites_agent.language.intents import intent_parser
 
-            self._parse = parse_intent
+            self._parse = intent_parser(self.settings)
         return self._parse(text)
 
     def get(self, purpose: str) -> Any:
         """The configured recognizer for `purpose` ("command" or "instruction")."""
         if purpose not in self._made:
+            # deferred: the engines' modules load their runtimes (~1 s); built on first use
             from ites_agent.speech.recognizers import make_recognizer
 
             self._made[purpose] = make_recognizer(self.settings, purpose=purpose)
@@ -235,6 +238,7 @@ class Hearing:
         command phrases), not as an instruction of the demonstration (the guard's passes over
         30 s windows cost seconds while the user waits)."""
         if "free" not in self._made:
+            # deferred: the engines' modules load their runtimes (~1 s); built on first use
             from ites_agent.speech.recognizers import make_recognizer
 
             free = self.settings.model_copy(deep=True)
@@ -264,6 +268,7 @@ class Hearing:
 
     def grammar_for(self, expect: Expect) -> str:
         """The command grammar of one question (see the module docstring)."""
+        # deferred: the engines' package loads their runtimes (see `get`)
         from ites_agent.speech.recognizers.pocketsphinx import TASK_WORDS, command_grammar
 
         grammar_engine = self.get("command")

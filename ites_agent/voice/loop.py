@@ -401,6 +401,7 @@ def make_speaker_or_none(settings: Settings | None = None) -> Any:
     settings = settings or get_settings()
     if settings.tts.engine == "none":
         return None
+    # deferred: the speakers' registry imports every engine's module (~1 s)
     from ites_agent.speech.speakers import make_speaker
 
     return make_speaker(settings)

@@ -57,6 +57,7 @@ class DevicePlayer:
     and `sd.stop`s the piece playing."""
 
     def __init__(self, device: str | int | None = None) -> None:
+        # deferred: the speakers' package imports every engine's module (~1 s)
         from ites_agent.speech.speakers.base import find_output
 
         self.device = None if device is None else find_output(device)
@@ -106,6 +107,7 @@ class DevicePlayer:
 
 def make_player(output_device: str | int | None = None) -> Player:
     """A `DevicePlayer` when something can play here, else a `SilentPlayer`."""
+    # deferred: see DevicePlayer
     from ites_agent.speech.speakers.base import has_output_device
 
     return DevicePlayer(output_device) if has_output_device(output_device) else SilentPlayer()

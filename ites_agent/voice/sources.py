@@ -57,7 +57,7 @@ class Recording:
     @classmethod
     def from_wav(cls, path: str | Path, **options) -> Recording:
         """A WAV (or any audio file `media.read_audio` reads) as the source."""
-        from ites_agent import media
+        from ites_agent import media  # deferred: media loads the video decoders (~0.2 s)
 
         return cls(media.read_audio(Path(path), RATE), RATE, **options)
 
