@@ -8,6 +8,7 @@ import pytest
 
 from ites_agent.errors import SessionError
 from ites_agent.session import Inputs, SegmentRecord, Session
+from ites_agent.speech.context import HEARD_WORDS, heard_words, unsure_words
 
 
 def _seg(i: int) -> SegmentRecord:
@@ -117,3 +118,19 @@ def test_saved_once_writes_one_atomic_save_when_the_block_ends(tmp_path, monkeyp
     with s.saved_once():
         pass  # nothing changed: nothing written
     assert len(writes) == 2
+
+
+def test_heard_words_survive_a_reopen_and_are_read_by_one_accessor(tmp_path):
+    """Stage 1 keeps each segment's words in `extra`; `speech.context.heard_words` reads them
+    back after a save and reopen, and `unsure_words` only while the transcript is unchanged."""
+    s = Session.create(tmp_path / "s")
+    words = [{"text": "grasp", "start": 0.1, "end": 0.4, "probability": 0.95, "low": False},
+             {"text": "spam", "start": 0.5, "end": 0.8, "probability": 0.31, "low": True}]
+    s.state.extra[HEARD_WORDS] = {"0": {"text": "Grasp the spam.", "words": words},
+                                  "notes": {"words": []}}
+    s.save()
+    extra = Session.open(tmp_path / "s").state.extra
+    assert heard_words(extra) == {0: words}
+    assert unsure_words(extra, 0, "Grasp the spam.") == ["spam"]
+    assert unsure_words(extra, 0, "Grasp the jam.") == []
+    assert heard_words({}) == {}

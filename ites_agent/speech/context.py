@@ -199,19 +199,31 @@ def words_json(heard: Heard, below: float = LOW_WORD_PROBABILITY) -> list[dict]:
             for w in heard.words]
 
 
+HEARD_WORDS = "heard_words"
+"""Key of the session's `extra` where stage 1 keeps each segment's words: `{str(index):
+{"text": the transcript heard, "words": words_json rows}}`."""
+
+
+def heard_words(extra: dict) -> dict[int, list[dict]]:
+    """Every segment's words as stage 1 kept them (index -> `words_json` rows: text, start,
+    end, probability, low), whatever the transcripts say now; the one reader of that format."""
+    entries = extra.get(HEARD_WORDS) or {}
+    return {int(k): list(v.get("words", [])) for k, v in entries.items() if str(k).isdigit()}
+
+
 def unsure_words(extra: dict, index: int, transcript: str | None) -> list[str]:
     """The low-confidence words of segment `index` as stage 1 kept them in the session's
     `extra["heard_words"]`, or none once the transcript is no longer the one heard (corrected,
     heard again, split, merged): the review marks these and asks about them."""
-    entry = (extra.get("heard_words") or {}).get(str(index))
+    entry = (extra.get(HEARD_WORDS) or {}).get(str(index))
     if not entry or not transcript or entry.get("text") != transcript:
         return []
     return [w["text"] for w in entry.get("words", []) if w.get("low")]
 
 
 __all__ = [
-    "HINT_MIN_PROBABILITY", "LOW_WORD_PROBABILITY", "MIN_SPEECH_UNDER_WORD_S", "NEAREST_SPAN_S",
-    "UTTERANCE_GAP_S", "Heard", "anchor", "assign_words", "by_utterance", "confident_hints",
-    "guard_by_utterance", "object_probability", "speech_under", "supported", "unsure_words",
-    "utterances", "words_json",
+    "HEARD_WORDS", "HINT_MIN_PROBABILITY", "LOW_WORD_PROBABILITY", "MIN_SPEECH_UNDER_WORD_S",
+    "NEAREST_SPAN_S", "UTTERANCE_GAP_S", "Heard", "anchor", "assign_words", "by_utterance",
+    "confident_hints", "guard_by_utterance", "heard_words", "object_probability",
+    "speech_under", "supported", "unsure_words", "utterances", "words_json",
 ]
