@@ -37,6 +37,7 @@ def run_once(args: tuple[str, ...]) -> tuple[float, float]:
 
 
 def main() -> None:
+    """Time each command RUNS times and print the figures."""
     runs = int(sys.argv[1]) if len(sys.argv) > 1 else 10
     print(f"load average {os.getloadavg()[0]:.2f} (1 min); {runs} runs each, median [min-max]")
     for args in COMMANDS:

@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Annotated, Optional
 import typer
 
 from ites_agent import __version__
-from ites_agent.errors import ItesError, NotBuiltYet
+from ites_agent.errors import ItesError
 from ites_agent.native_logs import NATIVE_LOG, filter_native_stderr, native_logs_to
 
 if TYPE_CHECKING:
