@@ -178,11 +178,12 @@ class Trial:
     """One spoken reply through the loop and the manager, with the user's read-back answer."""
 
     def __init__(self, hearing: Hearing, settings, answer_voice: Voice, noisy: bool,
-                 answer_speaker, realtime: bool = True) -> None:
+                 answer_speaker, realtime: bool = True, hear_ahead: bool = True) -> None:
         self.hearing, self.settings = hearing, settings
         self.voice, self.noisy = answer_voice, noisy
         self.answer_speaker = answer_speaker
         self.realtime = realtime
+        self.hear_ahead = hear_ahead
 
     def loop(self, text: str, seed: int, events: list,
              realtime: bool = False) -> tuple[VoiceLoop, Timed]:
@@ -192,7 +193,7 @@ class Trial:
         samples, end = recording(x, self.noisy, seed)
         source = Timed(samples, end, realtime)
         loop = VoiceLoop(source, self.hearing, settings=self.settings,
-                         speaker=self.answer_speaker,
+                         speaker=self.answer_speaker, hear_ahead=self.hear_ahead,
                          on_event=lambda e: events.append((time.perf_counter(), e)))
         return loop, source
 
@@ -297,6 +298,8 @@ def main() -> None:
                         help="skip measuring the first answer of a fresh process")
     parser.add_argument("--not-realtime", action="store_true",
                         help="read the recordings at once (faster; no hearing ahead shows)")
+    parser.add_argument("--no-hear-ahead", action="store_true",
+                        help="hear each turn only once its end is decided (VoiceLoop)")
     parser.add_argument("--first", choices=("warm", "cold"), help=argparse.SUPPRESS)
     parser.add_argument("-v", "--verbose", action="store_true", help="print every miss")
     args = parser.parse_args()
@@ -333,7 +336,7 @@ def main() -> None:
             row = {"right": 0, "wrong": 0, "not done": 0, "readbacks": 0}
             row_parts: list[dict] = []
             trial = Trial(hearing, settings, voice, noisy, answer_speaker,
-                          realtime=not args.not_realtime)
+                          realtime=not args.not_realtime, hear_ahead=not args.no_hear_ahead)
             for i, text in enumerate(replies):
                 expected, _ = reference[text]
                 got = trial.run(root / f"{voice.name}-{noisy}-{i}".replace(" ", "_"), text,

@@ -228,3 +228,16 @@ def test_warming_up_hears_later_replies_as_a_cold_start_would(settings):
     again = warmed.hear(clip, QUESTION)
     assert (again.text, again.confidence, again.engine) == (cold.text, cold.confidence,
                                                             cold.engine)
+
+
+def test_hearing_ahead_hears_what_hearing_after_the_turn_hears(hearing, settings):
+    """The hearing begun during the end-of-turn wait is of the turn's very samples."""
+    clip = spoken("merge two and three").samples
+    got = []
+    for ahead in (True, False):
+        loop = VoiceLoop(Recording(clip, room=False), hearing, settings=settings,
+                         hear_ahead=ahead)
+        heard = loop.hear(QUESTION)
+        assert heard is not None
+        got.append((heard.text, heard.confidence, heard.engine, heard.alternatives))
+    assert got[0] == got[1] and "three" in got[0][0].lower()

@@ -22,7 +22,11 @@ replies) and the live driver all speak and listen, and each used to do its own t
   whole dialogue with `dispatch.drive`. The hearing starts ahead, in a second thread, as soon
   as the turn's audio is all in (`TurnListener.pending`: 0.1 s into the silence), while the
   rest of `asr.end_of_turn_s` is waited for; if the user speaks on, it is dropped and the
-  longer turn heard. The same samples are heard either way, so only the time differs.
+  longer turn heard. The same samples are heard either way, so only the time differs. (The
+  gain is at most the wait's last 0.15 s, and pocketsphinx holds the GIL while it decodes,
+  which can delay the voice detector meanwhile: at load 15 on 2 cores no difference was
+  measurable, median 2.99 s against 3.04 s over 12 pairs; `hear_ahead=False` turns it off,
+  `benchmarks/voice.py --no-hear-ahead` compares.)
 
 Events (`voice.events`) go to `on_event` for screens, logs and the benchmark.
 """
@@ -116,6 +120,7 @@ class VoiceLoop:
         settings: Settings | None = None,
         on_event: Callable[[VoiceEvent], None] | None = None,
         barge_in: bool | None = None,
+        hear_ahead: bool = True,
     ) -> None:
         self.settings = settings or get_settings()
         self.source = source
@@ -125,6 +130,8 @@ class VoiceLoop:
         self.on_event = on_event
         asr = self.settings.asr
         self.barge_in = bool(getattr(asr, "barge_in", True)) if barge_in is None else barge_in
+        self.hear_ahead = hear_ahead
+        """Start hearing a turn during its end-of-turn wait (see the module docstring)."""
         self.listener = TurnListener.from_settings(self.settings)
         self.samples_seen = 0
         self.ended = False
@@ -204,7 +211,7 @@ class VoiceLoop:
             ahead[:] = [(turn.samples, self._ahead().submit(self.hearing.hear, turn.samples,
                                                             listen))]
 
-        turn = self.listen(stop=stop, on_pending=hear_ahead)
+        turn = self.listen(stop=stop, on_pending=hear_ahead if self.hear_ahead else None)
         if turn is None or not len(turn.samples):
             return None
         return self._recognize(turn, listen, ahead[0] if ahead else None)
