@@ -134,3 +134,5 @@ def test_heard_words_survive_a_reopen_and_are_read_by_one_accessor(tmp_path):
     assert unsure_words(extra, 0, "Grasp the spam.") == ["spam"]
     assert unsure_words(extra, 0, "Grasp the jam.") == []
     assert heard_words({}) == {}
+    extra[HEARD_WORDS]["0"]["how"] = "clip"
+    assert heard_words(extra, how="context") == {} and heard_words(extra, how="clip") == {0: words}

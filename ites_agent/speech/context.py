@@ -201,14 +201,18 @@ def words_json(heard: Heard, below: float = LOW_WORD_PROBABILITY) -> list[dict]:
 
 HEARD_WORDS = "heard_words"
 """Key of the session's `extra` where stage 1 keeps each segment's words: `{str(index):
-{"text": the transcript heard, "words": words_json rows}}`."""
+{"text": the transcript heard, "words": words_json rows, "how": "context" | "clip"}}` (`how`:
+heard in the whole recording's decode, or from the segment's clip alone, whose word
+probabilities are far lower for right words; absent in sessions written before it)."""
 
 
-def heard_words(extra: dict) -> dict[int, list[dict]]:
+def heard_words(extra: dict, how: str | None = None) -> dict[int, list[dict]]:
     """Every segment's words as stage 1 kept them (index -> `words_json` rows: text, start,
-    end, probability, low), whatever the transcripts say now; the one reader of that format."""
+    end, probability, low), whatever the transcripts say now; with `how`, only the segments
+    heard that way. The one reader of that format."""
     entries = extra.get(HEARD_WORDS) or {}
-    return {int(k): list(v.get("words", [])) for k, v in entries.items() if str(k).isdigit()}
+    return {int(k): list(v.get("words", [])) for k, v in entries.items()
+            if str(k).isdigit() and (how is None or v.get("how") == how)}
 
 
 def unsure_words(extra: dict, index: int, transcript: str | None) -> list[str]:
