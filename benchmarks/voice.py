@@ -155,23 +155,18 @@ def typed_outcome(root: Path, text: str) -> tuple[list[tuple], object]:
 
 
 class Timed(Recording):
-    """A recording of one reply as the microphone, noting (wall clock) when the block that
-    holds the end of its speech was delivered, less the part of the block after the end: a
-    microphone delivers a block once it is complete. `realtime` paces the blocks as a
-    microphone would, so that hearing ahead (during the end-of-turn wait) shows in the wall
-    time."""
+    """A recording of one reply as the microphone, `realtime`: its blocks come as a
+    microphone's would (so that hearing ahead, during the end-of-turn wait, shows in wall
+    time), and `quiet_at` is the wall time at which its speech fell quiet."""
 
     def __init__(self, samples: np.ndarray, end_s: float, realtime: bool) -> None:
         super().__init__(samples, room=False, realtime=realtime)
         self.end_s = end_s
-        self.quiet_at: float | None = None
 
-    def chunks(self):
-        """The recording's blocks; the first past the speech end notes the time."""
-        for chunk in super().chunks():
-            if self.quiet_at is None and self.time_s >= self.end_s:
-                self.quiet_at = time.perf_counter() - (self.time_s - self.end_s)
-            yield chunk
+    @property
+    def quiet_at(self) -> float | None:
+        """When the speech fell quiet, on the wall clock (None: not read in real time)."""
+        return None if self.clock is None else self.clock + self.end_s
 
 
 class Trial:

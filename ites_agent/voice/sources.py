@@ -53,6 +53,9 @@ class Recording:
         self.room = room
         self.realtime = realtime
         self.position = 0
+        self.clock: float | None = None
+        """With `realtime`: the wall time (perf_counter) at which stream time 0 was, so that
+        stream time t is due at `clock + t`."""
 
     @classmethod
     def from_wav(cls, path: str | Path, **options) -> Recording:
@@ -67,12 +70,16 @@ class Recording:
         return self.position / RATE
 
     def chunks(self) -> Iterator[np.ndarray]:
-        """The rest of the recording, chunk by chunk (ends with the recording)."""
+        """The rest of the recording, chunk by chunk (ends with the recording). With
+        `realtime` each chunk comes when a microphone would have it complete: not before,
+        and at once when the reader is late (a microphone's queue does not wait either)."""
+        if self.realtime:
+            self.clock = time.perf_counter() - self.position / RATE
         while self.position < len(self.samples):
             chunk = self.samples[self.position:self.position + self.chunk]
             self.position += len(chunk)
-            if self.realtime:
-                time.sleep(len(chunk) / RATE)
+            if self.clock is not None:
+                time.sleep(max(0.0, self.clock + self.position / RATE - time.perf_counter()))
             yield chunk
 
     def drain(self) -> None:
