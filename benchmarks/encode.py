@@ -235,7 +235,13 @@ def main() -> int:
         if not args.no_long:
             names = [v["file"] for v in gt["videos"] if not wanted or v["name"] in wanted]
             video, audio, duration = build_long(args.demos, names, args.rounds, Path(tmp))
-            run = run_one(video, Path(tmp), audio)
+            try:
+                run = run_one(video, Path(tmp), audio)
+            except SystemExit as failed:
+                last = str(failed).strip().splitlines()[-1:]
+                print(f"== long ({duration:.0f} s): ENCODE FAILED: {' '.join(last)}")
+                print(f"after: {load_text()}")
+                return 1
             expected = [s["label"] for v in gt["videos"]
                         if not wanted or v["name"] in wanted for s in v["steps"]] * args.rounds
             got = sequence(run.model)
