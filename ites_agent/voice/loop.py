@@ -24,9 +24,9 @@ replies) and the live driver all speak and listen, and each used to do its own t
   rest of `asr.end_of_turn_s` is waited for; if the user speaks on, it is dropped and the
   longer turn heard. The same samples are heard either way, so only the time differs. (The
   gain is at most the wait's last 0.15 s, and pocketsphinx holds the GIL while it decodes,
-  which can delay the voice detector meanwhile: at load 15 on 2 cores no difference was
-  measurable, median 2.99 s against 3.04 s over 12 pairs; `hear_ahead=False` turns it off,
-  `benchmarks/voice.py --no-hear-ahead` compares.)
+  which can delay the voice detector meanwhile: at load 15 on 2 cores no gain was
+  measurable, median 2.99 s against 3.04 s over 12 pairs, not yet re-measured quietly;
+  `hear_ahead=False` turns it off, `benchmarks/voice.py --no-hear-ahead` compares.)
 
 Events (`voice.events`) go to `on_event` for screens, logs and the benchmark.
 """
@@ -140,7 +140,7 @@ class VoiceLoop:
         self.latencies: list[float] = []
         """Seconds from the end of each reply's speech to the agent's answer starting to
         play: the end-of-turn wait (stream time) plus recognizing, deciding and synthesizing
-        the answer's audio."""
+        the answer's first piece (`Answered` has the parts)."""
         self._pending: tuple[float, float, float] | None = None  # wait, heard from, until
         self._chunks: Iterator[np.ndarray] | None = None
         self._barge: TurnListener | None = None
