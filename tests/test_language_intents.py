@@ -304,8 +304,9 @@ def _examples(text: str, commas: bool = False) -> list[str]:
 
 def taught_phrases() -> list[str]:
     """What the README, the help and the prompts tell the user to say, read from the files."""
-    readme = (PROJECT_ROOT / "README.md").read_text(encoding="utf-8")
-    para = readme[readme.index("the same phrases work spoken or typed"):]
+    # whitespace collapsed: the paragraph is found whatever its line breaks
+    readme = " ".join((PROJECT_ROOT / "README.md").read_text(encoding="utf-8").split())
+    para = readme[readme.lower().index("the same phrases work spoken or typed"):]
     para = para[: para.index("A scripted reply file")]
     phrases = re.findall(r'"([^"]+)"', para)
     say = tomllib.loads((PROJECT_ROOT / "prompts" / "dialogue.toml").read_text())["say"]
