@@ -225,8 +225,7 @@ class Trial:
             answer = answer_loop.hear(listen)
             actions = manager.handle(answer or UtteranceHeard("", via="speech"))
         return {"signature": signature(session), "readbacks": readbacks, "parts": parts,
-                "heard": heard.text, "confidence": heard.confidence,
-                "alone": got is not None and got.engine == "pocketsphinx"}
+                "heard": heard.text, "confidence": heard.confidence}
 
 
 def first_answer(warm: bool) -> dict:
@@ -316,7 +315,7 @@ def main() -> None:
     VoiceLoop(Recording(np.zeros(RATE, np.float32)), hearing, settings=settings,
               speaker=answer_speaker).warm(background=False)
 
-    totals = {"right": 0, "wrong": 0, "not done": 0, "n": 0, "readbacks": 0, "alone": 0}
+    totals = {"right": 0, "wrong": 0, "not done": 0, "n": 0, "readbacks": 0}
     parts: list[dict] = []
     wrong: list[str] = []
     rates: dict[str, float] = {}
@@ -338,7 +337,6 @@ def main() -> None:
                                 seed=i)
                 if got["parts"] is not None:
                     row_parts.append(got["parts"])
-                totals["alone"] += got["alone"]
                 row["readbacks"] += got["readbacks"]
                 if got["signature"] == expected and got["readbacks"] <= 1:
                     row["right"] += 1
@@ -372,7 +370,6 @@ def main() -> None:
     print(f"wrong actions carried out: {totals['wrong']}  (aim 0)")
     print(f"not done (safe; the user says it again): {totals['not done']}")
     print(f"read-backs asked: {totals['readbacks']} over {n} replies")
-    print(f"heard by the grammar engine alone (whisper skipped): {totals['alone']}/{n}")
     total = sorted(sum(p.values()) for p in parts)
     if total:
         print(f"end of speech -> first sample of the agent's answer: median "
