@@ -316,10 +316,18 @@ class FrameStore:
             self._release()
             self._open()
             return
+        import av
+
         if self._container is None:
             self._open()
-        self._container.seek(self._keys[key], stream=self._stream, backward=True,
-                             any_frame=False)
+        try:
+            self._container.seek(self._keys[key], stream=self._stream, backward=True,
+                                 any_frame=False)
+        except av.error.FFmpegError:  # a file that cannot seek is decoded from its start
+            self._keys = {}
+            self._release()
+            self._open()
+            return
         self._decoder = iter(self._container.decode(self._stream))
         self._position = key
         self._resumed_at = self._keys[key]
