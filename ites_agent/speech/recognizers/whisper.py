@@ -55,6 +55,14 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+# CTranslate2's OpenMP threads spin while they wait for work by default. On two cores that
+# starves every other thread that computes at the same time (the voice detector reading the
+# microphone, piper, the grammar pass, a warm-up): a first answer after warming the engines
+# in the background took 22 s instead of 4.2 s with passive waiting (load 6,
+# benchmarks/voice.py --first warm). Set before CTranslate2 loads; a setting made outside
+# stays.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 _models: dict[tuple[str, str, int], object] = {}
 _models_lock = threading.Lock()
 
