@@ -26,6 +26,7 @@ from ites_agent.speech.recognizers import (
     make_recognizer,
     transcribe_media,
 )
+from ites_agent.speech.recognizers import whisper as W
 from ites_agent.speech.vocabulary import normalize
 
 FAKE_KEY = "0123456789abcdef0123456789abcdef"
@@ -261,3 +262,12 @@ def test_cli_transcribe_prints_json(whisper, tmp_path, monkeypatch) -> None:
     assert result.exit_code == 0, result.output
     data = json.loads(result.stdout.strip().splitlines()[-1])
     assert data["engine"] == "whisper" and normalize(data["text"])[0] == "bring"
+
+
+def test_a_long_clip_s_token_budget_leaves_room_for_the_prompt_in_every_window():
+    """faster-whisper applies max_new_tokens to each 30 s window and refuses a window whose
+    prompt plus budget passes 448 tokens; its prompt holds at most 223 earlier tokens and the
+    start sequence (4). A 264 s recording's budget raised there before."""
+    for speech_s in (1.0, 20.0, 30.0, 70.0, 264.0, 600.0):
+        assert W._window_token_budget(speech_s) + 223 + 4 <= 448, speech_s
+    assert W._window_token_budget(5.0) == W._token_budget(5.0)  # a short clip keeps its own

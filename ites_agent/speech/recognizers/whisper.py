@@ -72,6 +72,9 @@ end of the speech (word ends come out early, and silero's end comes late, by abo
 
 #: The encoder window of a clip shorter than it, in seconds; whisper's own is 30.
 WINDOW_S = 20.0
+#: The audio one decoder call of whisper hears (faster-whisper's loop cuts a longer clip into
+#: these); its token budget must leave room for the prompt within the model's 448 tokens.
+MODEL_WINDOW_S = 30.0
 #: Punctuation faster-whisper joins to the word before (or after) it when it times words.
 _PREPEND = "\"'“¿([{-"
 _APPEND = "\"'.。,，!！?？:：”)]}、"
@@ -295,7 +298,7 @@ class WhisperRecognizer:
             condition_on_previous_text=False,
             word_timestamps=True,
             vad_filter=False,
-            max_new_tokens=_token_budget(duration if speech_s is None else speech_s),
+            max_new_tokens=_window_token_budget(duration if speech_s is None else speech_s),
         )
         words: list[Word] = []
         logprobs: list[float] = []
@@ -402,6 +405,13 @@ def _token_budget(speech_s: float) -> int:
     continuations short, which were most of the decoding time.
     """
     return int(6 + 7 * speech_s)
+
+
+def _window_token_budget(speech_s: float) -> int:
+    """`_token_budget` for a clip faster-whisper decodes in windows: it applies the budget to
+    each 30 s window, and a window's prompt plus its budget must stay within the model's 448
+    tokens (the whole clip's budget passed that on a 264 s recording, and whisper raised)."""
+    return min(_token_budget(speech_s), _token_budget(MODEL_WINDOW_S))
 
 
 def _avg_logprob(result, ids: list[int]) -> float:
