@@ -60,7 +60,8 @@ DEMO_WORDS = {
 }
 
 
-def heard_session(root, words_per_segment, proposals=None, video=None) -> Session:
+def heard_session(root, words_per_segment, proposals=None, video=None,
+                  how: str = "context") -> Session:
     """A session whose transcripts are the heard words, with the words kept as stage 1
     keeps them (`context.words_json`)."""
     proposals = proposals or {}
@@ -70,7 +71,7 @@ def heard_session(root, words_per_segment, proposals=None, video=None) -> Sessio
     for i, words in enumerate(words_per_segment, start=1):
         heard = Heard([Word(w, float(k), float(k) + 0.5, p) for k, (w, p) in enumerate(words)])
         session.state.extra.setdefault("heard_words", {})[str(i)] = {
-            "text": heard.text, "words": words_json(heard)}
+            "text": heard.text, "words": words_json(heard), "how": how}
     session.save()
     return session
 
@@ -136,6 +137,14 @@ def test_one_question_per_segment_and_at_most_a_few_per_session(tmp_path):
     asked = [(u.segment, u.word) for u in candidates(session)]
     assert len(asked) == MAX_WORD_QUESTIONS == 3
     assert asked == [(1, "stem."), (3, "stem."), (6, "Grasp")]  # the least sure, in order
+
+
+def test_words_heard_clip_by_clip_are_not_asked_about(tmp_path):
+    """Stage 1's fallback hears each segment alone, where whisper is unsure of right words;
+    only the words heard in context are asked about (and sessions that do not say how)."""
+    words = DEMO_WORDS["shelf"]
+    assert to_ask(heard_session(tmp_path / "context", words), set())
+    assert to_ask(heard_session(tmp_path / "clip", words, how="clip"), set()) == []
 
 
 @pytest.mark.parametrize("reply, word", [

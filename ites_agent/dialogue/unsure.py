@@ -32,7 +32,7 @@ from dataclasses import dataclass
 from ites_agent.language.intents import Phrases, clean_words, load_phrases
 from ites_agent.language.objects import PRONOUNS
 from ites_agent.session import Session
-from ites_agent.speech.context import HINT_MIN_PROBABILITY, unsure_words
+from ites_agent.speech.context import HINT_MIN_PROBABILITY, heard_words, unsure_words
 from ites_agent.taskmodel import TASKS
 
 #: A task verb of the catalogue is asked about only below this probability. The right verbs
@@ -98,14 +98,16 @@ def task_verbs() -> frozenset[str]:
 
 def not_asked(phrases: Phrases | None = None) -> frozenset[str]:
     """`NOT_ASKED` and the reply phrases' one-word fillers ("um", "basically"); `phrases`
-    the configured phrase file's (None: the process's settings)."""
+    the configured phrase file's (None: the bundled phrase file)."""
     phrases = phrases or load_phrases()
     return NOT_ASKED | {f for f in phrases.fillers if " " not in f}
 
 
 def _heard(session: Session) -> dict[int, list[dict]]:
-    entries = session.state.extra.get("heard_words") or {}
-    return {int(k): list(v.get("words", [])) for k, v in entries.items() if str(k).isdigit()}
+    """The words of the segments heard in context. Why not those heard clip by clip (stage
+    1's fallback): alone, whisper gives right words probabilities of 0.0-0.3, so every
+    session would spend its questions on words the demonstrator said."""
+    return heard_words(session.state.extra, how="context")
 
 
 def candidates(session: Session, phrases: Phrases | None = None) -> list[UnsureWord]:

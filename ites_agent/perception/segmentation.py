@@ -25,7 +25,7 @@ from ites_agent.errors import MediaError
 from ites_agent.media import has_audio, read_audio
 from ites_agent.perception.motion import motion_signal
 from ites_agent.perception.stops import Pause, detect_stops
-from ites_agent.speech.vad import VAD_RATE, speech_intervals
+from ites_agent.sound.vad import VAD_RATE, speech_intervals
 
 log = logging.getLogger(__name__)
 

@@ -16,7 +16,7 @@ from ites_agent import media
 from ites_agent.config import Settings, get_settings
 from ites_agent.errors import ItesError, MediaError
 from ites_agent.intrinsics import Intrinsics
-from ites_agent.language.tasks import TaskRecognizer, load_cached
+from ites_agent.language.tasks import TaskRecognizer, recognizer_for
 from ites_agent.media_checks import check_inputs, open_depth
 from ites_agent.session import Inputs, Session
 
@@ -112,5 +112,6 @@ def audio_source(session: Session) -> Path:
 
 
 def task_recognizer(settings: Settings) -> TaskRecognizer:
-    """The task recognizer of the settings' model file, loaded once per process."""
-    return load_cached(settings.language.model_file)
+    """The task recognizer the settings ask for (model file, abstention threshold, encoder
+    cache), its model loaded once per process."""
+    return recognizer_for(settings)

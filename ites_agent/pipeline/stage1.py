@@ -162,7 +162,7 @@ def _keep_heard(session: Session, seg: SegmentRecord, heard: Heard, engine: str,
     confidence = transcript.confidence if transcript else heard.confidence
     seg.transcript_confidence = round(float(confidence), 4)
     session.state.extra.setdefault("heard_words", {})[str(seg.index)] = {
-        "text": seg.transcript, "words": words_json(heard)}
+        "text": seg.transcript, "words": words_json(heard), "how": how}
     session.log("transcribed", segment=seg.index, text=seg.transcript, engine=engine,
                 hints=hints, how=how, low=[w.text for w in heard.low_confidence()])
 
