@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import threading
+
 import pytest
 
-from ites_agent.language.objects import extract_object, extract_objects
+from ites_agent.language.objects import _NoTorchInThisThread, extract_object, extract_objects
 
 
 @pytest.mark.parametrize(
@@ -64,3 +66,20 @@ def test_batch_matches_single():
     assert extract_objects(texts, ["x", "cup", "cup"]) == [
         ("cup", "red"), ("cup", None), (None, None)
     ]
+
+
+def test_torch_is_kept_out_of_spacy_in_its_own_thread_only():
+    """The import of spaCy makes torch's import fail in the importing thread alone: another
+    thread (the live driver's audio, a MiniLM export) imports or checks torch as usual, and
+    `sys.modules` never holds the `None` that crashed scipy's array check in another thread."""
+    blocker = _NoTorchInThisThread()
+    with pytest.raises(ModuleNotFoundError):
+        blocker.find_spec("torch")
+    with pytest.raises(ModuleNotFoundError):
+        blocker.find_spec("torch.utils.dlpack")
+    assert blocker.find_spec("numpy") is None
+    seen = []
+    other = threading.Thread(target=lambda: seen.append(blocker.find_spec("torch")))
+    other.start()
+    other.join()
+    assert seen == [None]  # not this thread's import: left to the other finders

@@ -137,7 +137,9 @@ def test_a_driver_too_slow_for_the_replay_makes_it_wait_or_loses_frames(tmp_path
         assert result.dropped_frames == 0 and result.gap_frames == 0
         assert result.lags_s[-1] >= 59 * 0.1 - 59 / 30 - 0.05  # taken ~4 s after its time
     else:
-        assert result.dropped_frames >= 20 and result.gap_frames >= 20
+        # how many depends on how fast the source itself decodes on a loaded machine (19 of 60
+        # in a fresh-clone run); that frames are lost, and the detector told, does not
+        assert result.dropped_frames > 0 and result.gap_frames > 0
 
 
 @pytest.fixture(scope="module")

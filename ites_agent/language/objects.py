@@ -10,6 +10,7 @@ the caller passes in; "move your hand here" names no object at all. The English 
 
 from __future__ import annotations
 
+import importlib.abc
 import sys
 import threading
 from collections.abc import Sequence
@@ -73,24 +74,42 @@ _nlp = None
 _lock = threading.Lock()
 
 
+class _NoTorchInThisThread(importlib.abc.MetaPathFinder):
+    """Makes `import torch` fail as if torch were absent, in the thread that made it only.
+
+    Why a finder and not `sys.modules["torch"] = None`: that entry is seen by every thread,
+    and a library that checks `sys.modules` for torch while spaCy loads (scipy's array API
+    check does, from the live driver's audio thread) crashed on the `None`.
+    """
+
+    def __init__(self) -> None:
+        self.thread = threading.get_ident()
+
+    def find_spec(self, name, path=None, target=None):  # noqa: D102 - the finder protocol
+        if threading.get_ident() == self.thread and name.split(".")[0] == "torch":
+            raise ModuleNotFoundError(f"No module named {name!r} (kept out of spaCy)", name=name)
+        return None
+
+
 def _import_spacy():
     """`import spacy`, keeping torch out when nothing has loaded it yet.
 
     Why: spaCy's thinc imports torch whenever it is installed (1.3 s, most of a first
     recognition) only to offer torch layers, which the small English model does not use; it
-    runs on thinc's numpy ops either way. A `None` in `sys.modules` makes that one optional
-    import fail as if torch were absent; it is removed at once, so torch imports normally later.
+    runs on thinc's numpy ops either way. While spaCy is imported, torch's import fails in this
+    thread alone (`_NoTorchInThisThread`), so thinc takes torch as absent; other threads, and
+    later imports, get torch as usual.
     """
     if "torch" in sys.modules or "thinc" in sys.modules:
         import spacy  # deferred: spaCy is heavy to import (see above)
 
         return spacy
-    sys.modules["torch"] = None  # type: ignore[assignment]
+    blocker = _NoTorchInThisThread()
+    sys.meta_path.insert(0, blocker)
     try:
         import spacy  # deferred: spaCy is heavy to import (see above)
     finally:
-        if sys.modules.get("torch", False) is None:
-            del sys.modules["torch"]
+        sys.meta_path.remove(blocker)
     return spacy
 
 
