@@ -229,25 +229,17 @@ class SeedBank:
         except OSError:
             return str(p)
 
-    def tried(self, video: str | Path, index: int) -> bool:
-        """Whether the detector has been run on frame `index`."""
+    def lookup(self, key: str, index: int) -> tuple[bool, Pose | None, np.ndarray | None]:
+        """Frame `index` of the video `key` (`SeedBank.key`): whether the detector has been
+        run on it, its pose (None: no person, or not tried) and its RGB if still held."""
         with self._lock:
-            return int(index) in self._found.get(self.key(video), {})
+            found = self._found.get(key, {})
+            return (int(index) in found, found.get(int(index)),
+                    self._rgb.get(key, {}).get(int(index)))
 
-    def found(self, video: str | Path, index: int) -> Pose | None:
-        """The detector's pose on frame `index` (None: no person, or not tried)."""
-        with self._lock:
-            return self._found.get(self.key(video), {}).get(int(index))
-
-    def frame(self, video: str | Path, index: int) -> np.ndarray | None:
-        """The remembered RGB of a frame where a person was found, if still held."""
-        with self._lock:
-            return self._rgb.get(self.key(video), {}).get(int(index))
-
-    def record(self, video: str | Path, index: int, rgb: np.ndarray | None,
-               pose: Pose | None) -> None:
-        """Remember the detector's answer on frame `index` (its RGB is kept when `pose` is)."""
-        k = self.key(video)
+    def record(self, k: str, index: int, rgb: np.ndarray | None, pose: Pose | None) -> None:
+        """Remember the detector's answer on frame `index` of the video `k` (`SeedBank.key`;
+        its RGB is kept when `pose` is)."""
         with self._lock:
             self._found.setdefault(k, {})[int(index)] = pose
             self._found.move_to_end(k)
@@ -307,13 +299,14 @@ def estimate_poses(
     if seed_attempts is None:
         seed_attempts = get_settings().perception.pose_seed_attempts
     out: dict[int, Pose | None] = {}
+    key = SEEDS.key(video) if video is not None else None  # once: it stats the file
     for i, rgb in sorted(frames.items()):
         pose = est.detect(rgb)
         out[i] = pose if pose is not None and ok(i, pose) else None
-        if video is not None:
-            SEEDS.record(video, i, rgb, pose)
+        if key is not None:
+            SEEDS.record(key, i, rgb, pose)
     failed = [i for i, p in out.items() if p is None]
-    if not failed or video is None or load_frames is None or seed_attempts <= 0:
+    if not failed or key is None or load_frames is None or seed_attempts <= 0:
         return out
     # spaced so that the window holds about `seed_attempts` grid frames
     step = seed_step * max(1, -(-2 * seed_window // (seed_step * seed_attempts)))
@@ -322,17 +315,17 @@ def estimate_poses(
         for g in seed_grid(i, seed_window, step, n_frames):
             if len(seeds) >= tries_per_frame:
                 break
-            if SEEDS.tried(video, g) and SEEDS.found(video, g) is None:
+            tried, seed_pose, rgb = SEEDS.lookup(key, g)
+            if tried and seed_pose is None:
                 continue
-            seed_pose, rgb = SEEDS.found(video, g), SEEDS.frame(video, g)
             if rgb is None:
                 rgb = load_frames([g]).get(g)
                 if rgb is None:
-                    SEEDS.record(video, g, None, None)
+                    SEEDS.record(key, g, None, None)
                     continue
                 if seed_pose is None:
                     seed_pose = est.detect(rgb)
-                SEEDS.record(video, g, rgb, seed_pose)
+                SEEDS.record(key, g, rgb, seed_pose)
             if seed_pose is not None:
                 seeds.append((g, rgb, seed_pose))
         seeds.sort(key=lambda s: (not ok(s[0], s[2]), abs(s[0] - i), s[0]))
