@@ -11,12 +11,11 @@ from __future__ import annotations
 import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 
-if TYPE_CHECKING:
-    from ites_agent.config import CameraSettings
+from ites_agent.config import CameraSettings
+from ites_agent.errors import MediaError
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -42,12 +41,10 @@ class Intrinsics:
     def from_camera(
         cls, camera: CameraSettings | None = None, frame_size: tuple[int, int] | None = None
     ) -> Intrinsics:
-        """The configured camera (the reference Azure Kinect at 1280x720 by default), scaled to
-        `frame_size` (width, height) when given."""
+        """The configured camera (None: the built-in reference Azure Kinect at 1280x720),
+        scaled to `frame_size` (width, height) when given."""
         if camera is None:
-            from ites_agent.config import get_settings
-
-            camera = get_settings().camera
+            camera = CameraSettings()
         intr = cls(width=camera.width, height=camera.height, fx=camera.fx, fy=camera.fy,
                    cx=camera.cx, cy=camera.cy, model="pinhole", source="settings")
         return intr.scaled_to(frame_size) if frame_size else intr
@@ -102,8 +99,6 @@ class Intrinsics:
 
         Raises `MediaError` naming the file and what is wrong with it.
         """
-        from ites_agent.errors import MediaError
-
         path = Path(path)
         try:
             return cls.from_json(json.loads(path.read_text(encoding="utf-8")))

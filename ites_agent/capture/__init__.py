@@ -25,6 +25,10 @@ from ites_agent.capture.base import (
     SlotClock,
     Source,
 )
+from ites_agent.capture.kinect import KinectSource
+from ites_agent.capture.replay import recorded_source, replay_source
+from ites_agent.capture.webcam import WebcamSource
+from ites_agent.config import Settings
 from ites_agent.errors import DeviceNotFound
 
 __all__ = [
@@ -51,26 +55,18 @@ _DEVICE_KINDS = ("kinect", "webcam")
 
 
 def _kinect(arg, settings, **options) -> Source:
-    from ites_agent.capture.kinect import KinectSource
-
     return KinectSource(arg, settings=settings)
 
 
 def _webcam(arg, settings, **options) -> Source:
-    from ites_agent.capture.webcam import WebcamSource
-
     return WebcamSource(arg, settings=settings)
 
 
 def _file(arg, settings, **options) -> Source:
-    from ites_agent.capture.replay import recorded_source
-
     return recorded_source(Path(arg), settings, **options)
 
 
 def _replay(arg, settings, **options) -> Source:
-    from ites_agent.capture.replay import replay_source
-
     return replay_source(Path(arg), settings, **options)
 
 
@@ -113,17 +109,15 @@ def parse_spec(spec: str) -> tuple[str, int | str | None]:
     return "file", text
 
 
-def make_source(spec: str, settings=None, **options) -> Source:
+def make_source(spec: str, settings: Settings | None = None, **options) -> Source:
     """The (unopened) source `spec` names; `options` go to a recorded source (start_s, stop_s,
-    realtime, speed, audio, depth, intrinsics; see `capture.replay.recorded_source`)."""
-    from ites_agent.config import get_settings
-
-    settings = settings or get_settings()
+    realtime, speed, audio, depth, intrinsics; see `capture.replay.recorded_source`).
+    `settings`: the command's (None: the built-in ones)."""
     kind, arg = parse_spec(spec)
     return SOURCES[kind](arg, settings, **options)
 
 
-def open_source_or_fail(spec: str, settings=None, **options) -> Source:
+def open_source_or_fail(spec: str, settings: Settings | None = None, **options) -> Source:
     """`make_source(spec)` opened; raises a one-line `DeviceNotFound` (no camera, no Kinect, no
     microphone: says what was looked for) or `MediaError` (a bad file) within seconds."""
     source = make_source(spec, settings, **options)

@@ -91,7 +91,7 @@ def video_device_paths() -> list[Path]:
 
 def opencv_backend() -> int:
     """The capture backend of this platform (V4L2, AVFoundation, DirectShow; else any)."""
-    import cv2
+    import cv2  # deferred: OpenCV costs ~0.3 s to import, only when a camera is opened
 
     system = platform.system()
     if system == "Linux":
@@ -105,7 +105,7 @@ def opencv_backend() -> int:
 
 def probe_webcam(index: int, read_frame: bool = True) -> CameraInfo | None:
     """Open camera `index` with OpenCV; its size and rate if it opens (and gives a frame)."""
-    import cv2
+    import cv2  # deferred: OpenCV costs ~0.3 s to import, only when a camera is probed
 
     path = f"/dev/video{index}" if platform.system() == "Linux" else None
     if path is not None and not Path(path).exists():
@@ -161,7 +161,7 @@ def kinect_count() -> int:
     quiet_k4a_log()
     try:
         with quiet_stderr():
-            from pyk4a import connected_device_count
+            from pyk4a import connected_device_count  # deferred: optional, loads libk4a
 
             return int(connected_device_count())
     except Exception:  # pyk4a missing, libk4a not loadable, numpy 2: no Kinect usable here
@@ -173,7 +173,7 @@ def kinect_import_error() -> str | None:
     quiet_k4a_log()
     try:
         with quiet_stderr():
-            import pyk4a  # noqa: F401
+            import pyk4a  # noqa: F401  # deferred: optional; the import is the check
     except Exception as exc:
         return f"{exc.__class__.__name__}: {exc}"
     return None
@@ -201,7 +201,7 @@ def list_cameras() -> list[CameraInfo]:
 def portaudio_error() -> str | None:
     """Why sounddevice cannot work here, or None."""
     try:
-        import sounddevice  # noqa: F401
+        import sounddevice  # noqa: F401  # deferred: the import is the check (PortAudio)
     except OSError as exc:  # the PortAudio shared library is missing
         return f"PortAudio not found ({exc}); install Debian libportaudio2"
     except ImportError as exc:
@@ -213,7 +213,7 @@ def list_microphones() -> list[MicrophoneInfo]:
     """Audio input devices (those with input channels); empty without PortAudio or devices."""
     if portaudio_error() is not None:
         return []
-    import sounddevice as sd
+    import sounddevice as sd  # deferred: loads PortAudio, only when microphones are listed
 
     try:
         with quiet_stderr():

@@ -25,7 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from ites_agent.capture.base import AudioChunk, FramePacket, Intrinsics, Packet, PacketBuffer, Source
+from ites_agent.config import Settings
 from ites_agent.errors import MediaError
+from ites_agent.media import has_audio, open_capture, read_audio
 
 log = logging.getLogger(__name__)
 
@@ -121,7 +123,7 @@ class RecordedSource(Source):
         sample_rate: int = 48000,
         chunk_s: float = 0.032,
         buffer_frames: int = 30,
-        settings=None,
+        settings: Settings | None = None,
         lossless: bool = True,
     ) -> None:
         super().__init__()
@@ -267,10 +269,9 @@ class RecordedSource(Source):
         return self._ended
 
     def _default_intrinsics(self) -> Intrinsics:
-        from ites_agent.config import get_settings
-
-        settings = self._settings or get_settings()
-        return Intrinsics.from_camera(settings.camera, self._size)
+        """The settings' camera (None: the built-in reference camera) at this frame size."""
+        camera = self._settings.camera if self._settings is not None else None
+        return Intrinsics.from_camera(camera, self._size)
 
 
 class FileSource(RecordedSource):
@@ -303,9 +304,7 @@ class FileSource(RecordedSource):
         self.frames_read = 0
 
     def _open_media(self) -> None:
-        import cv2
-
-        from ites_agent.media import has_audio, open_capture, read_audio
+        import cv2  # deferred: OpenCV costs ~0.3 s to import, only when a recording opens
 
         path = self.video
         cap = open_capture(path)

@@ -32,7 +32,10 @@ import numpy as np
 from ites_agent.capture.base import FramePacket, Intrinsics, Packet, PacketBuffer, SlotClock, Source
 from ites_agent.capture.devices import KINECT_MIC_NAME, kinect_count, quiet_k4a_log, quiet_stderr
 from ites_agent.capture.files import RecordedSource
-from ites_agent.errors import DeviceNotFound, MediaError
+from ites_agent.capture.microphone import open_microphone
+from ites_agent.config import CameraSettings, CaptureSettings, Settings
+from ites_agent.errors import DeviceNotFound, EngineUnavailable, MediaError
+from ites_agent.media import read_audio
 
 log = logging.getLogger(__name__)
 
@@ -50,7 +53,7 @@ def color_to_bgr(image: np.ndarray, color_format: int, size: tuple[int, int] | N
 
     `size` (width, height) is needed for NV12 and YUY2 buffers that arrive flat.
     """
-    import cv2
+    import cv2  # deferred: OpenCV costs ~0.3 s to import, only once a Kinect frame arrives
 
     fmt = int(color_format)
     if fmt == COLOR_BGRA32:
@@ -76,7 +79,7 @@ def color_to_bgr(image: np.ndarray, color_format: int, size: tuple[int, int] | N
 
 def intrinsics_from_calibration(calibration, width: int, height: int) -> Intrinsics:
     """The colour camera of a pyk4a `Calibration` (factory values for this colour mode)."""
-    from pyk4a.calibration import CalibrationType
+    from pyk4a.calibration import CalibrationType  # deferred: pyk4a is optional (libk4a)
 
     k = calibration.get_camera_matrix(CalibrationType.COLOR)
     dist = calibration.get_distortion_coefficients(CalibrationType.COLOR)
@@ -107,7 +110,7 @@ class DepthToColor:
     color_size: tuple[int, int]
 
     def __post_init__(self) -> None:
-        import cv2
+        import cv2  # deferred: OpenCV costs ~0.3 s to import, only with a Kinect's depth
 
         w, h = self.depth_size
         u, v = np.meshgrid(np.arange(w, dtype=np.float32), np.arange(h, dtype=np.float32))
@@ -120,7 +123,7 @@ class DepthToColor:
     @classmethod
     def from_calibration(cls, calibration, depth_size, color_size) -> DepthToColor:
         """Built from a pyk4a `Calibration` (a device's or a recording's)."""
-        from pyk4a.calibration import CalibrationType
+        from pyk4a.calibration import CalibrationType  # deferred: pyk4a is optional (libk4a)
 
         rotation, translation_m = calibration.get_extrinsic_parameters(
             CalibrationType.DEPTH, CalibrationType.COLOR
@@ -169,7 +172,7 @@ class DepthToColor:
 
     def __call__(self, depth: np.ndarray) -> np.ndarray:
         """The aligned depth image (color height x width, uint16 mm, 0 where unknown)."""
-        import cv2
+        import cv2  # deferred: OpenCV costs ~0.3 s to import, only with a Kinect's depth
 
         z = np.asarray(depth, dtype=np.uint16).ravel()
         idx = np.flatnonzero(z)
@@ -226,10 +229,8 @@ def _import_pyk4a():
     quiet_k4a_log()
     try:
         with quiet_stderr():
-            import pyk4a
+            import pyk4a  # deferred: optional; loads libk4a, only when a Kinect is opened
     except Exception as exc:  # ImportError, OSError (libk4a), numpy-2 incompatibility
-        from ites_agent.errors import EngineUnavailable
-
         raise EngineUnavailable(
             f"Azure Kinect support (pyk4a) cannot load: {exc.__class__.__name__}: {exc}"
         ) from None
@@ -240,12 +241,12 @@ class KinectSource(Source):
     """A live Azure Kinect: colour 1280x720 BGRA at 30 Hz, NFOV depth aligned to colour, and
     its microphone array (or the microphone `capture.microphone` names)."""
 
-    def __init__(self, device_id: int | None = None, settings=None) -> None:
+    def __init__(self, device_id: int | None = None, settings: Settings | None = None) -> None:
+        """`settings`: the command's (None: the built-in capture and camera settings)."""
         super().__init__()
-        from ites_agent.config import get_settings
-
-        self._settings = settings or get_settings()
-        cap = self._settings.capture
+        self._capture = settings.capture if settings is not None else CaptureSettings()
+        self._camera = settings.camera if settings is not None else CameraSettings()
+        cap = self._capture
         self.device_id = cap.kinect_device if device_id is None else int(device_id)
         self.name = "kinect" if self.device_id == 0 else f"kinect:{self.device_id}"
         self._with_depth = bool(cap.kinect_depth)
@@ -294,10 +295,8 @@ class KinectSource(Source):
                 self._aligner = DepthAligner(calibration, DEPTH_SIZES[2], self._size)
         except Exception as exc:  # a device with unreadable calibration: use the configured one
             log.warning("kinect: calibration unreadable (%s); using configured intrinsics", exc)
-            self._intrinsics = Intrinsics.from_camera(self._settings.camera, self._size)
-        from ites_agent.capture.microphone import open_microphone
-
-        cap = self._settings.capture
+            self._intrinsics = Intrinsics.from_camera(self._camera, self._size)
+        cap = self._capture
         try:
             self._mic = open_microphone(
                 cap.microphone, self._buffer, prefer=KINECT_MIC_NAME,
@@ -377,7 +376,7 @@ class KinectSource(Source):
 
     @property
     def sample_rate(self) -> int:
-        return self._mic.rate if self._mic is not None else self._settings.capture.sample_rate
+        return self._mic.rate if self._mic is not None else self._capture.sample_rate
 
     @property
     def dropped(self) -> int:
@@ -405,8 +404,6 @@ class KinectPlayback(RecordedSource):
         self._aligner: DepthAligner | None = None
 
     def _open_media(self) -> None:
-        from ites_agent.media import read_audio
-
         path = self.path
         if not path.exists():
             raise MediaError(path, "file not found")

@@ -19,7 +19,13 @@ import time
 import numpy as np
 
 from ites_agent.capture.base import AudioChunk, PacketBuffer, mono_float32
-from ites_agent.capture.devices import MicrophoneInfo, quiet_stderr
+from ites_agent.capture.devices import (
+    MicrophoneInfo,
+    find_microphone,
+    list_microphones,
+    portaudio_error,
+    quiet_stderr,
+)
 from ites_agent.errors import DeviceNotFound
 
 log = logging.getLogger(__name__)
@@ -87,7 +93,7 @@ class Microphone:
 
     def start(self) -> None:
         """Open and start the stream at 48 kHz, or at the device's own rate if it refuses."""
-        import sounddevice as sd
+        import sounddevice as sd  # deferred: loads PortAudio, only when a microphone starts
 
         channels = max(1, min(self.device.channels, 8))
         last_error: Exception | None = None
@@ -165,8 +171,6 @@ def open_microphone(
 ) -> Microphone | None:
     """Find and start the microphone `spec` names (see `find_microphone`); None when `spec` is
     `none`, or when none is found and it is not `required`."""
-    from ites_agent.capture.devices import find_microphone, list_microphones, portaudio_error
-
     if spec is not None and str(spec).strip().lower() == "none":
         return None
     info = find_microphone(spec, prefer=prefer)

@@ -42,8 +42,11 @@ from pathlib import Path
 import numpy as np
 
 from ites_agent.capture.base import AudioChunk, FramePacket, Intrinsics, Packet, PacketBuffer
+from ites_agent.config import CaptureSettings, Settings
 from ites_agent.errors import MediaError
+from ites_agent.media import probe_video
 from ites_agent.private_files import FILE_MODE, ensure_dir
+from ites_agent.session import Inputs, atomic_write_text
 
 log = logging.getLogger(__name__)
 
@@ -165,8 +168,6 @@ class Recording:
 
     def inputs(self):
         """The session's `Inputs` pointing at these files (absolute paths)."""
-        from ites_agent.session import Inputs
-
         return Inputs(
             video=str(self.video.resolve()),
             audio=str(self.audio.resolve()) if self.audio else None,
@@ -197,12 +198,11 @@ class Recorder:
         source_name: str = "",
         lossless: bool = False,
         sample_rate: int = WAV_RATE,
-        settings=None,
+        settings: Settings | None = None,
     ) -> None:
-        from ites_agent.config import get_settings
-
-        self.settings = settings or get_settings()
-        cap = self.settings.capture
+        """`settings`: the command's (None: the built-in capture settings)."""
+        self._capture = settings.capture if settings is not None else CaptureSettings()
+        cap = self._capture
         self.folder = Path(folder)
         self.fps = float(fps)
         self.frame_size = (int(frame_size[0]), int(frame_size[1]))
@@ -302,11 +302,9 @@ class Recorder:
     # -- files ----------------------------------------------------------------------------
 
     def _open_files(self) -> None:
-        import av
+        import av  # deferred: PyAV costs ~0.15 s to import, only when a recording is written
 
-        from ites_agent.session import atomic_write_text
-
-        cap = self.settings.capture
+        cap = self._capture
         width, height = self.frame_size
         rate = Fraction(self.fps).limit_denominator(1001)
         _private_open(self.video_path, "wb").close()  # PyAV writes into it, keeping its 600
@@ -378,8 +376,6 @@ class Recorder:
         self._last_flush = time.monotonic()
 
     def _write_meta(self, final: bool) -> None:
-        from ites_agent.session import atomic_write_text
-
         meta = {
             "fps": self.fps,
             "frame_size": list(self.frame_size),
@@ -446,7 +442,7 @@ class Recorder:
                          packet.host_t, repeated=True)
         frame = packet.color_bgr
         if (frame.shape[1], frame.shape[0]) != self.frame_size:
-            import cv2
+            import cv2  # deferred: OpenCV costs ~0.3 s to import, only for a frame to resize
 
             frame = cv2.resize(frame, self.frame_size, interpolation=cv2.INTER_AREA)
         depth = packet.depth_mm
@@ -460,7 +456,7 @@ class Recorder:
         self.stats.write_ms_mean = self._write_ms_total / self.stats.frames_received
 
     def _encode(self, frame, depth, source_index, t, host_t, repeated: bool) -> None:
-        import av
+        import av  # deferred: PyAV, as in _open_files (already loaded there)
 
         width, height = self._stream.width, self._stream.height
         if frame.shape[1] != width or frame.shape[0] != height:
@@ -569,8 +565,6 @@ def open_recording(folder: str | Path) -> Recording:
         meta = json.loads((folder / META_FILE).read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError):
         meta = {}
-    from ites_agent.media import probe_video
-
     info = probe_video(video)
     fps = float(meta.get("fps") or info.fps)
     return Recording(
@@ -591,8 +585,6 @@ def recorder_for_session(session, source, settings=None) -> Recorder:
     """
     folder = Path(session.root) / RECORDING_DIR
     recorder = Recorder.for_source(folder, source, settings=settings)
-    from ites_agent.session import Inputs
-
     session.state.inputs = Inputs(
         video=str((folder / VIDEO_FILE).resolve()),
         audio=str((folder / AUDIO_FILE).resolve()) if source.has_audio else None,

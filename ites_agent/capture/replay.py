@@ -30,17 +30,20 @@ from __future__ import annotations
 from pathlib import Path
 
 from ites_agent.capture.base import Source
+from ites_agent.capture.devices import quiet_k4a_log, quiet_stderr
+from ites_agent.capture.files import FileSource
+from ites_agent.capture.kinect import KinectPlayback
+from ites_agent.capture.recorder import open_recording_files
+from ites_agent.config import CaptureSettings, Settings
 from ites_agent.errors import MediaError
 
 
 def is_kinect_recording(path: Path) -> bool:
     """Whether libk4arecord opens `path` (an Azure Kinect MKV rather than any Matroska file)."""
-    from ites_agent.capture.devices import quiet_k4a_log, quiet_stderr
-
     quiet_k4a_log()
     try:
         with quiet_stderr():
-            from pyk4a import PyK4APlayback
+            from pyk4a import PyK4APlayback  # deferred: optional; loads libk4a
 
             playback = PyK4APlayback(path)
             playback.open()
@@ -54,14 +57,15 @@ def is_kinect_recording(path: Path) -> bool:
         return False
 
 
-def recorded_source(path: Path, settings, **options) -> Source:
+def recorded_source(path: Path, settings: Settings | None, **options) -> Source:
     """The (unopened) source that plays the recording at `path`; `options` go to the source
     (start_s, stop_s, realtime, speed, audio, depth, intrinsics).
 
     Realtime pacing, audio rate, chunk length and the ring's size default to the capture
-    settings, so a recording is played with the buffers of a live device.
+    settings (None: the built-in ones), so a recording is played with the buffers of a live
+    device.
     """
-    cap = settings.capture
+    cap = settings.capture if settings is not None else CaptureSettings()
     file_options = {
         "realtime": cap.realtime, "sample_rate": cap.sample_rate, "chunk_s": cap.audio_chunk_s,
         "buffer_frames": cap.buffer_frames, "settings": settings,
@@ -69,9 +73,6 @@ def recorded_source(path: Path, settings, **options) -> Source:
     file_options.update(options)
     path = Path(path).expanduser()
     if path.is_dir():
-        from ites_agent.capture.files import FileSource
-        from ites_agent.capture.recorder import open_recording_files
-
         files = open_recording_files(path)
         file_options.setdefault("audio", files.audio)
         file_options.setdefault("depth", files.depth)
@@ -80,17 +81,13 @@ def recorded_source(path: Path, settings, **options) -> Source:
     if not path.exists():
         raise MediaError(path, "file not found (and not kinect, webcam or webcam:N)")
     if path.suffix.lower() == ".mkv" and is_kinect_recording(path):
-        from ites_agent.capture.kinect import KinectPlayback
-
         file_options.pop("depth", None)
         file_options.pop("intrinsics", None)
         return KinectPlayback(path, **file_options)
-    from ites_agent.capture.files import FileSource
-
     return FileSource(path, **file_options)
 
 
-def replay_source(path: Path, settings, speed: float = 1.0, lossless: bool = True,
+def replay_source(path: Path, settings: Settings | None, speed: float = 1.0, lossless: bool = True,
                   **options) -> Source:
     """The recording at `path` as a live camera and microphone: always paced in real time (times
     `speed`), by its reader unless not `lossless` (see the module docstring), named

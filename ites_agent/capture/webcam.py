@@ -22,6 +22,8 @@ import numpy as np
 
 from ites_agent.capture.base import FramePacket, Intrinsics, Packet, PacketBuffer, SlotClock, Source
 from ites_agent.capture.devices import opencv_backend, quiet_stderr, video_device_paths
+from ites_agent.capture.microphone import open_microphone
+from ites_agent.config import CameraSettings, CaptureSettings, Settings
 from ites_agent.errors import DeviceNotFound
 
 log = logging.getLogger(__name__)
@@ -30,12 +32,12 @@ log = logging.getLogger(__name__)
 class WebcamSource(Source):
     """Camera `index` (OpenCV numbering; /dev/video`index` on Linux) and a microphone."""
 
-    def __init__(self, index: int | None = None, settings=None) -> None:
+    def __init__(self, index: int | None = None, settings: Settings | None = None) -> None:
+        """`settings`: the command's (None: the built-in capture and camera settings)."""
         super().__init__()
-        from ites_agent.config import get_settings
-
-        self._settings = settings or get_settings()
-        cap_settings = self._settings.capture
+        self._capture = settings.capture if settings is not None else CaptureSettings()
+        self._camera = settings.camera if settings is not None else CameraSettings()
+        cap_settings = self._capture
         self.index = cap_settings.webcam_index if index is None else int(index)
         self.name = f"webcam:{self.index}"
         self._fps = float(cap_settings.webcam_fps)
@@ -50,13 +52,11 @@ class WebcamSource(Source):
         self._intrinsics: Intrinsics | None = None
 
     def open(self) -> None:
-        import cv2
-
-        from ites_agent.capture.microphone import open_microphone
+        import cv2  # deferred: OpenCV costs ~0.3 s to import, only when the webcam opens
 
         if self._opened:
             return
-        settings = self._settings.capture
+        settings = self._capture
         if platform.system() == "Linux" and not Path(f"/dev/video{self.index}").exists():
             found = ", ".join(str(p) for p in video_device_paths()) or "no /dev/video* at all"
             raise DeviceNotFound(
@@ -84,7 +84,7 @@ class WebcamSource(Source):
         if np.isfinite(reported) and 1.0 <= reported <= 120.0:
             self._fps = reported
             self._clock = SlotClock(self._fps)
-        self._intrinsics = Intrinsics.from_camera(self._settings.camera, self._size)
+        self._intrinsics = Intrinsics.from_camera(self._camera, self._size)
         try:
             self._mic = open_microphone(
                 settings.microphone, self._buffer, required=settings.require_microphone,
@@ -144,7 +144,7 @@ class WebcamSource(Source):
 
     @property
     def sample_rate(self) -> int:
-        return self._mic.rate if self._mic is not None else self._settings.capture.sample_rate
+        return self._mic.rate if self._mic is not None else self._capture.sample_rate
 
     @property
     def dropped(self) -> int:
