@@ -231,7 +231,7 @@ def _run_segments(path, segs, size, world, laterality, mode, daemons, Intrinsics
         dt = time.perf_counter() - t
         times[label].append(dt)
         needed = set(sp.boundary_frames("start")[:1]) | set(sp.boundary_frames("end")[:1])
-        if label in daemons._TRAJECTORY_TASKS:
+        if daemons.TASKS[label].extractions:  # the task's own parameters need its path
             needed |= set(sp.trajectory_frames())
         hits = sum(sp.hand_of(f, sp.side) is not None for f in needed)
         need += len(needed)

@@ -1,9 +1,10 @@
-"""A frame's pose depends on that frame and its video only (real demonstrations).
+"""A frame's pose depends on that frame only (real demonstrations).
 
 Why: segments are analysed on several threads and ahead of time, and a batch worker encodes
-many recordings; when seeds remembered from other frames decided a frame's tracked pose, one
+many recordings; when seeds remembered from other frames decided a frame's pose, one
 recording gave different Labanotation from run to run (seen in CI: `right-middle` against
-`right-backward-middle` for the same recording encoded twice in one process).
+`right-backward-middle` for the same recording encoded twice in one process). The region
+search (`pose.search_regions`) keeps no state between frames; these tests hold it to that.
 """
 
 from __future__ import annotations
@@ -12,36 +13,44 @@ import numpy as np
 
 from ites_agent.media import read_frames
 from ites_agent.perception import pose as P
+from ites_agent.perception.hands import default_hand_detector
 
 
 def _rgb(video, idx):
     return {i: np.ascontiguousarray(f[:, :, ::-1]) for i, f in read_frames(video, idx).items()}
 
 
-def _estimate(video, idx):
-    return P.estimate_poses(_rgb(video, idx), video, load_frames=lambda g: _rgb(video, g))
+def _estimate(video, idx, estimator):
+    frames = _rgb(video, idx)
+    hands = {i: default_hand_detector().detect(rgb) for i, rgb in frames.items()}
+    return P.estimate_poses(frames, video, estimator,
+                            accept=lambda i, p: P.pose_problem(p, hands[i]) is None)
 
 
-def test_seed_grid_is_nearest_first_and_leaves_the_frame_out():
-    grid = P.seed_grid(95, 40, 30)
-    assert grid == [90, 120, 60]
-    assert 95 not in P.seed_grid(95, 300, 5)
-    assert P.seed_grid(10, 300, 30, n_frames=100) == [0, 30, 60, 90]
+def test_region_from_auxiliary_points_is_mediapipe_s_square():
+    # hips' centre at (100, 200), the scale point 80 px straight above: upright, 2.5 x 80 wide
+    region = P.Region.from_auxiliary(np.array([[100.0, 200.0], [100.0, 120.0]]))
+    assert (region.cx, region.cy) == (100.0, 200.0)
+    assert abs(region.size - 200.0) < 1e-9 and abs(region.rotation) < 1e-9
+    leaning = P.Region.from_auxiliary(np.array([[100.0, 200.0], [180.0, 200.0]]))
+    assert abs(leaning.rotation - np.pi / 2) < 1e-9  # the body lies along +x: turned 90 degrees
+    assert region.settled(P.Region(102.0, 201.0, 205.0))
+    assert not region.settled(P.Region(130.0, 200.0, 200.0))
 
 
-def test_a_frame_s_pose_does_not_depend_on_what_was_asked_before(demos_dir, monkeypatch):
+def test_a_frame_s_pose_does_not_depend_on_what_was_asked_before(demos_dir):
     video = demos_dir / "place.webm"
-    frames = [180, 240, 300]
-    monkeypatch.setattr(P, "SEEDS", P.SeedBank())
-    alone = {f: _estimate(video, [f])[f] for f in frames}
-    assert any(p is not None and p.tracked for p in alone.values()), "no tracked pose to check"
-    # another process history: other frames first, all asked together, in a new bank
-    monkeypatch.setattr(P, "SEEDS", P.SeedBank(max_seeds=2))
-    _estimate(video, [30, 420, 600])
-    together = _estimate(video, frames)
+    frames = [320, 501, 857]
+    fresh = P.MediaPipePose()
+    alone = {f: _estimate(video, [f], fresh)[f] for f in frames}
+    assert all(p is not None and p.found_by == "region search" for p in alone.values()), (
+        "the region search found no plausible pose on a frame it finds one on")
+    # another history: other frames first, then all asked together, on another graph
+    other = P.MediaPipePose()
+    _estimate(video, [30, 420, 694], other)
+    together = _estimate(video, frames, other)
     for f in frames:
         a, b = alone[f], together[f]
-        assert (a is None) == (b is None), f
-        if a is not None:
-            assert a.tracked == b.tracked, f
-            np.testing.assert_array_equal(a.world, b.world, err_msg=f"frame {f}")
+        assert b is not None and a.found_by == b.found_by, f
+        np.testing.assert_array_equal(a.world, b.world, err_msg=f"frame {f}")
+        np.testing.assert_array_equal(a.image, b.image, err_msg=f"frame {f}")

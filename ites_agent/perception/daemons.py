@@ -59,7 +59,7 @@ from ites_agent.perception.hands import (
     default_hand_detector,
     detect_zoomed,
 )
-from ites_agent.perception.laban import body_axes, laban_from_pose
+from ites_agent.perception.laban import body_axes, estimated_segments, laban_from_pose
 from ites_agent.perception.laterality import (
     decide,
     determine_laterality,
@@ -439,7 +439,7 @@ class SegmentPerception:
 
 def _laban(sp: SegmentPerception, at: str) -> ParamValue:
     # two frames at most: a pose lost at a stop stays lost a few frames on, and each failed
-    # frame costs a detection and up to four tracking attempts
+    # frame costs a detection and a region search (`pose.search_regions`)
     frames = sp.boundary_frames(at)[:2]
     first_problem = None
     for f in frames:
@@ -456,14 +456,18 @@ def _laban(sp: SegmentPerception, at: str) -> ParamValue:
         if problem:
             first_problem = first_problem or f"frame {f}: {problem}"
             continue
-        value = laban_from_pose(oriented(pose, hands))
+        pose = oriented(pose, hands)
+        value = laban_from_pose(pose)
         if all(v is None for v in value.values()):
             first_problem = first_problem or f"frame {f}: the arms are not visible"
             continue
         missing = [k for k, v in value.items() if v is None]
         reason = f"not visible in frame {f}: {', '.join(missing)}" if missing else None
-        return ParamValue(value, reason=reason, coordinate_system="body",
-                          extra={"frame": f, "pose": "tracked" if pose.tracked else "detected"})
+        extra: dict[str, Any] = {"frame": f, "pose": pose.found_by}
+        estimated = {k: why for k, why in estimated_segments(pose).items() if value[k]}
+        if estimated:  # the task model says which directions are estimates, and why
+            extra["estimated"] = estimated
+        return ParamValue(value, reason=reason, coordinate_system="body", extra=extra)
     return ParamValue(None, reason=first_problem, coordinate_system="body")
 
 

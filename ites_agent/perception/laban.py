@@ -12,8 +12,13 @@ left-forward and level high / middle / low (45 / 90 / 135 degrees from straight 
 The frame is the body's own, from MediaPipe Pose's metric world landmarks: up from the hips'
 midpoint to the shoulders' midpoint, right from the left shoulder to the right one (made
 perpendicular to up), forward = up x right. So "forward" is where the chest faces whatever the
-camera's position, and "right" is the demonstrator's right. A segment whose end landmarks
-MediaPipe does not see (visibility below `min_visibility`) is null.
+camera's position, and "right" is the demonstrator's right.
+
+A segment is given when its far end (the elbow for the upper arm, the wrist for the lower) is
+in view (MediaPipe's visibility at least `min_visibility`), else null. Its near end may be out
+of view: on tabletop recordings the shoulders are usually at or above the frame's top edge,
+and the pose model places them from the torso it sees. Such a segment's direction is an
+estimate, and `estimated_segments` names it (the task model carries the list: daemons).
 """
 
 from __future__ import annotations
@@ -86,7 +91,23 @@ def laban_from_pose(pose: P.Pose, min_visibility: float = 0.5) -> dict[str, str 
     for seg in LABAN_SEGMENTS:
         a, b = SEGMENT_LANDMARKS[seg]
         vec = pose.world[b] - pose.world[a]
-        seen = min(pose.visibility[a], pose.visibility[b]) >= min_visibility
+        seen = pose.visibility[b] >= min_visibility
         out[seg] = (direction_name(vec, axes)
                     if axes is not None and seen and np.linalg.norm(vec) > 0 else None)
+    return out
+
+
+ESTIMATED_BECAUSE = {
+    "upper": "the shoulder is out of view: the pose model placed it from the torso",
+    "lower": "the elbow is out of view: the pose model placed it from the arm",
+}
+
+
+def estimated_segments(pose: P.Pose, min_visibility: float = 0.5) -> dict[str, str]:
+    """The segments `laban_from_pose` gives whose near end is out of view, with why."""
+    out: dict[str, str] = {}
+    for seg in LABAN_SEGMENTS:
+        a, b = SEGMENT_LANDMARKS[seg]
+        if pose.visibility[b] >= min_visibility and pose.visibility[a] < min_visibility:
+            out[seg] = ESTIMATED_BECAUSE[seg.split("_")[1]]
     return out

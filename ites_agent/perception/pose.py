@@ -5,16 +5,20 @@ offline), so that is what runs. A `Pose` holds the 33 landmarks in pixels with t
 visibility, and MediaPipe's metric world landmarks (metres, origin between the hips, axes
 aligned with the camera: x right, y down, z away from the camera).
 
-Why seeded tracking: MediaPipe's pose detector finds people by their face. The demonstrations
-are framed on the hands and table, so the head is usually cut off and the detector fails on
-most frames even though the torso and arms are in full view (on the real demos it finds a
-person in about 1 frame in 5). The landmark model itself does not need a face: in tracking
-mode it starts from the region of the previous frame's pose. So when detection fails on a frame,
-a frame of the same video where it succeeded (a seed; the demonstrator stands in one place) is
-fed to a tracking graph first, then the wanted frame; the landmark model then refines the
-pose on the wanted frame from the seed's region, and reports whether a person is there. Seeds
-are frames of a fixed grid near the wanted frame (so a frame's pose does not depend on which
-frames were asked for before), and the detector's answers on them are remembered per video.
+Why a region search: MediaPipe's pose detector finds people by their face. The demonstrations
+are framed on the hands and table, so the head is usually cut off and the detector fails, or
+worse, finds a "face" in the shirt and returns a skeleton upside down inside the torso (seen on
+the real demos: hips above the shoulders), though the torso and arms are in full view. The
+landmark model itself does not need a face: given the region of the image where a body is, it
+finds the 33 landmarks and two auxiliary points from which MediaPipe derives the next region.
+So when the detector's pose is missing or implausible, the landmark model is run directly (the
+wheel's `PoseLandmarkByRoiCpu` subgraph, the wheel's own weights) from a few fixed starting
+regions (`REGION_STARTS`: centre, left, right of the frame, each about the size of a body
+whose hips are near the image's middle), each refined from the model's own auxiliary points
+(as MediaPipe's tracking does from frame to frame, here on the same frame) until it settles;
+the first pose that the caller's plausibility check accepts is taken. Everything depends on the
+frame alone: no seed frames, no state kept between frames (an earlier design tracked from other
+frames of the video, and results then depended on what had been asked before).
 
 Why a pose can come out mirrored: without the face the model cannot always tell front from
 back, and then it swaps the body's sides. `Pose.mirrored_against(hands)`
@@ -25,14 +29,12 @@ it; Labanotation relies on this.
 from __future__ import annotations
 
 import threading
-from collections import OrderedDict
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from ites_agent.config import get_settings
 from ites_agent.perception.graphs import GraphPool
 from ites_agent.perception.hands import Hand, quiet_mediapipe
 
@@ -62,8 +64,9 @@ class Pose:
     """33 visibilities in [0, 1] (MediaPipe's estimate that the landmark is in view)."""
     world: np.ndarray
     """33 x 3 metric landmarks: origin between the hips, x right, y down, z away from camera."""
-    tracked: bool = False
-    """True when found by tracking from a seed frame rather than by the detector."""
+    found_by: str = "detector"
+    """What found it: "detector" (MediaPipe's full graph) or "region search" (the landmark
+    model alone on regions of the frame, when the detector found no plausible body)."""
 
     def wrist_px(self, side: str) -> np.ndarray:
         """Pixel of the wrist of the person's `side` hand."""
@@ -83,13 +86,14 @@ class Pose:
     def mirrored_against(self, hands: Sequence[Hand], max_px: float | None = None) -> bool | None:
         """Whether the pose's sides disagree with the hands' side labels (None: no evidence).
 
-        Each hand votes (weighted by its label's score) for the pose wrist nearest its palm,
-        when that wrist is within `max_px` (default: 2 hand sizes).
+        Each hand votes (weighted by its label's score) for the pose wrist nearest its own wrist,
+        when that wrist is within `max_px` (default: 3 palm lengths; the pose's wrist is often
+        a palm length off when the arm reaches toward the camera).
         """
         votes = 0.0
         for hand in hands:
-            side, dist = self.side_of_pixel(hand.palm)
-            limit = max_px if max_px is not None else 2.0 * hand.size_px
+            side, dist = self.side_of_pixel(hand.image[0])
+            limit = max_px if max_px is not None else 3.0 * hand.size_px
             if dist > limit:
                 continue
             weight = hand.score - 0.5
@@ -110,34 +114,101 @@ class Pose:
                        visibility=self.visibility[_SWAP].copy(), world=self.world[_SWAP].copy())
 
 
-def _to_pose(result, w: int, h: int, tracked: bool) -> Pose | None:
-    if not result.pose_landmarks or not result.pose_world_landmarks:
+def _pose_from(landmarks, world_landmarks, w: int, h: int, found_by: str) -> Pose | None:
+    if not landmarks or not world_landmarks:
         return None
-    lm = result.pose_landmarks.landmark
+    lm = landmarks.landmark
     image = np.array([[p.x * w, p.y * h] for p in lm], dtype=float)
     vis = np.array([p.visibility for p in lm], dtype=float)
-    world = np.array([[p.x, p.y, p.z] for p in result.pose_world_landmarks.landmark], dtype=float)
-    return Pose(image=image, visibility=vis, world=world, tracked=tracked)
+    world = np.array([[p.x, p.y, p.z] for p in world_landmarks.landmark], dtype=float)
+    return Pose(image=image, visibility=vis, world=world, found_by=found_by)
+
+
+@dataclass(frozen=True)
+class Region:
+    """Where the landmark model looks: a square of `size` pixels centred on (`cx`, `cy`),
+    turned by `rotation` radians (MediaPipe's `NormalizedRect`, in pixels)."""
+
+    cx: float
+    cy: float
+    size: float
+    rotation: float = 0.0
+
+    @staticmethod
+    def from_auxiliary(aux: np.ndarray) -> Region:
+        """The region MediaPipe derives from a pose's two auxiliary points (hips' centre, and
+        a point whose distance sets the body's scale and whose direction sets its rotation):
+        a square 2.5 times that distance wide, as in its `pose_landmarks_to_roi` graph."""
+        (x0, y0), (x1, y1) = aux[0], aux[1]
+        size = 2.0 * float(np.hypot(x1 - x0, y1 - y0)) * 1.25
+        rotation = np.pi / 2 - np.arctan2(-(y1 - y0), x1 - x0)
+        rotation = (rotation + np.pi) % (2 * np.pi) - np.pi
+        return Region(float(x0), float(y0), size, float(rotation))
+
+    def settled(self, other: Region, tolerance: float = 0.05) -> bool:
+        """Whether `other` is this region within `tolerance` of its size."""
+        return (np.hypot(self.cx - other.cx, self.cy - other.cy) < tolerance * self.size
+                and abs(self.size - other.size) < tolerance * self.size)
+
+
+REGION_STARTS = ((0.5, 0.65, 2.5), (0.5, 0.5, 2.0), (0.25, 0.6, 2.5), (0.75, 0.6, 2.5))
+"""Starting regions of the search, (centre x / width, centre y / height, size / height),
+most likely first: a person standing behind the table in the middle of the frame, hips below
+the image's middle and the head above the frame (on the demos' 24 segment ends this one alone
+gave a plausible pose on 19), then smaller, then left and right of the middle. Each is then
+refined by the model."""
+
+REGION_STEPS = 2
+"""Landmark runs per starting region: the first, then one refinement from its auxiliary points
+(on the demos a second refinement moved the region by less than 5 % of its size)."""
+
+LANDMARK_MODEL = "modules/pose_landmark/pose_landmark_full.tflite"
+"""MediaPipe Pose's landmark model (complexity 1), inside the mediapipe wheel."""
+
+_INPUT = 256
+"""The landmark model's input: a 256 x 256 RGB crop in [0, 1]."""
+
+
+def _sigmoid(x: np.ndarray) -> np.ndarray:
+    return 1.0 / (1.0 + np.exp(-x))
 
 
 class MediaPipePose:
-    """MediaPipe Pose: a static graph (detector on every image) and a tracking graph."""
+    """MediaPipe Pose: the full graph in static mode (detector on every image), and its
+    landmark model alone on a region the caller gives (`in_region`).
+
+    Why the landmark model runs outside MediaPipe's graph: the graph (`PoseLandmarkByRoiCpu`)
+    drops every pose whose presence flag is below 0.5, and with the head out of view the flag
+    is low on most frames even where the landmarks are right (checked on the demos' segment
+    ends: flags 0.00-0.3 on poses that lie on the arms). The model's own file from the wheel is
+    run by LiteRT (`ai-edge-litert`), and the pose is judged by the caller's plausibility check
+    instead (`pose_problem`).
+    """
 
     name = "mediapipe-pose"
 
     def __init__(self, model_complexity: int = 1, min_confidence: float = 0.5) -> None:
         quiet_mediapipe()
-        import mediapipe as mp  # deferred: MediaPipe is heavy to import; only the detectors need it
+        # deferred: MediaPipe, LiteRT and OpenCV are heavy to import; only the detectors need them
+        import cv2
+        import mediapipe as mp
+        from ai_edge_litert.interpreter import Interpreter
 
+        if model_complexity != 1:
+            raise ValueError("only MediaPipe Pose's complexity 1 ships with the wheel")
         self._static = mp.solutions.pose.Pose(
             static_image_mode=True, model_complexity=model_complexity,
             min_detection_confidence=min_confidence,
         )
-        # smoothing off: a tracked frame must not be blended with the seed it started from
-        self._tracking = mp.solutions.pose.Pose(
-            static_image_mode=False, model_complexity=model_complexity, smooth_landmarks=False,
-            min_detection_confidence=min_confidence, min_tracking_confidence=min_confidence,
-        )
+        model = Path(mp.__file__).parent / LANDMARK_MODEL
+        self._landmarks = Interpreter(model_path=str(model), num_threads=1)
+        self._landmarks.allocate_tensors()
+        self._input = self._landmarks.get_input_details()[0]["index"]
+        outputs = {d["name"]: d["index"] for d in self._landmarks.get_output_details()}
+        # the model's outputs: 39 x (x, y, z, visibility, presence) in crop pixels, the pose
+        # flag, a segmentation mask, heatmaps, and 39 x 3 world landmarks in metres
+        self._points, self._world = outputs["Identity"], outputs["Identity_4"]
+        self._cv2 = cv2
         self._lock = threading.Lock()
 
     def detect(self, rgb: np.ndarray) -> Pose | None:
@@ -145,23 +216,40 @@ class MediaPipePose:
         h, w = rgb.shape[:2]
         with self._lock:
             result = self._static.process(np.ascontiguousarray(rgb))
-        return _to_pose(result, w, h, tracked=False)
+        return _pose_from(result.pose_landmarks, result.pose_world_landmarks, w, h, "detector")
 
-    def track(self, seed_rgb: np.ndarray, rgb: np.ndarray) -> Pose | None:
-        """The pose in `rgb`, tracked from the region of the pose found in `seed_rgb`.
+    def in_region(self, rgb: np.ndarray, region: Region) -> tuple[Pose | None, Region | None]:
+        """The pose the landmark model finds in `region` of `rgb`, and the region its two
+        auxiliary points give for the next run (as MediaPipe's tracking derives it).
 
-        The tracking graph is reset first: otherwise it starts from whatever its previous call
-        tracked (another segment, another recording, another thread's), and a recording's
-        poses would depend on what the process did before (a batch worker's earlier jobs).
+        The region is cut out turned by its rotation and scaled to the model's input (parts
+        outside the image are black, as in MediaPipe); the landmarks are mapped back to the
+        image, the world landmarks turned back by the rotation. No state is kept between calls.
         """
-        h, w = rgb.shape[:2]
+        cos, sin = np.cos(region.rotation), np.sin(region.rotation)
+        k = region.size / _INPUT
+        # crop pixel -> image pixel: centre + R(rotation) (crop - 128) * size / 256
+        to_image = np.array([[k * cos, -k * sin, 0.0], [k * sin, k * cos, 0.0]])
+        to_image[:, 2] = [region.cx, region.cy] - to_image[:, :2] @ [_INPUT / 2, _INPUT / 2]
+        crop = self._cv2.warpAffine(
+            np.ascontiguousarray(rgb), self._cv2.invertAffineTransform(to_image),
+            (_INPUT, _INPUT), flags=self._cv2.INTER_LINEAR,
+            borderMode=self._cv2.BORDER_CONSTANT, borderValue=0,
+        )
         with self._lock:
-            self._tracking.reset()
-            seeded = self._tracking.process(np.ascontiguousarray(seed_rgb))
-            if not seeded.pose_landmarks:
-                return None
-            result = self._tracking.process(np.ascontiguousarray(rgb))
-        return _to_pose(result, w, h, tracked=True)
+            self._landmarks.set_tensor(self._input,
+                                       (crop.astype(np.float32) / 255.0)[None])
+            self._landmarks.invoke()
+            raw = self._landmarks.get_tensor(self._points).reshape(39, 5).astype(float)
+            world = self._landmarks.get_tensor(self._world).reshape(39, 3).astype(float)
+        image = raw[:, :2] @ to_image[:, :2].T + to_image[:, 2]
+        turn = np.array([[cos, -sin], [sin, cos]])
+        world[:, :2] = world[:, :2] @ turn.T
+        if not (np.isfinite(image).all() and np.isfinite(world).all()):
+            return None, None
+        pose = Pose(image=image[:33], visibility=_sigmoid(raw[:33, 3]), world=world[:33],
+                    found_by="region search")
+        return pose, Region.from_auxiliary(image[33:35])
 
 
 class PooledPose:
@@ -177,10 +265,10 @@ class PooledPose:
         with self.pool.lend() as graph:
             return graph.detect(rgb)
 
-    def track(self, seed_rgb: np.ndarray, rgb: np.ndarray) -> Pose | None:
-        """See `MediaPipePose.track`."""
+    def in_region(self, rgb: np.ndarray, region: Region) -> tuple[Pose | None, Region | None]:
+        """See `MediaPipePose.in_region`."""
         with self.pool.lend() as graph:
-            return graph.track(seed_rgb, rgb)
+            return graph.in_region(rgb, region)
 
 
 _default: PooledPose | None = None
@@ -188,178 +276,142 @@ _default_lock = threading.Lock()
 
 
 POSE_GRAPHS = 1
-"""Graph pairs of the process's MediaPipe Pose. One: a pair (detector and tracker) holds about
-240 MB resident, and the pose is asked for at two frames per segment end only, so a second
-pair bought little time for a large part of the 2 GB an encoding may use (the hands, asked
-for along every path, keep one graph per core)."""
+"""Graph pairs of the process's MediaPipe Pose. One: the pose is asked for at a frame or two
+per segment end only, so a second pair bought little time for a large part of the 2 GB an
+encoding may use (the hands, asked for along every path, keep one graph per core)."""
 
 
-def default_pose_estimator() -> PooledPose:
-    """The process's MediaPipe Pose (graphs loaded on first use; `POSE_GRAPHS` of them)."""
+def default_pose_estimator(model_complexity: int = 1) -> PooledPose:
+    """The process's MediaPipe Pose (graphs loaded on first use; `POSE_GRAPHS` of them).
+
+    `model_complexity`: 1, the only model the wheel ships (`PerceptionSettings`)."""
     global _default
     with _default_lock:
         if _default is None:
-            _default = PooledPose(get_settings().perception.pose_model_complexity,
-                                  size=POSE_GRAPHS)
+            _default = PooledPose(model_complexity, size=POSE_GRAPHS)
         return _default
 
 
-class SeedBank:
-    """What the pose detector found on frames of each video (the most recent videos only).
-
-    A cache, never an input: the detector's answer on a frame depends on that frame alone, so
-    remembering it changes no result, only the time. Per video it holds the detector's pose (or
-    None) on each frame tried, and the RGB of the most recent frames where a person was found
-    (`max_seeds`; a seed that fell out is read again from the video).
-    """
-
-    def __init__(self, max_videos: int = 4, max_seeds: int = 32) -> None:
-        self._found: OrderedDict[str, dict[int, Pose | None]] = OrderedDict()
-        self._rgb: dict[str, OrderedDict[int, np.ndarray]] = {}
-        self.max_videos, self.max_seeds = max_videos, max_seeds
-        self._lock = threading.Lock()
-
-    @staticmethod
-    def key(video: str | Path) -> str:
-        """A video's identity: its path, size and modification time (a re-recording differs)."""
-        p = Path(video)
-        try:
-            st = p.stat()
-            return f"{p.resolve()}:{st.st_size}:{st.st_mtime_ns}"
-        except OSError:
-            return str(p)
-
-    def lookup(self, key: str, index: int) -> tuple[bool, Pose | None, np.ndarray | None]:
-        """Frame `index` of the video `key` (`SeedBank.key`): whether the detector has been
-        run on it, its pose (None: no person, or not tried) and its RGB if still held."""
-        with self._lock:
-            found = self._found.get(key, {})
-            return (int(index) in found, found.get(int(index)),
-                    self._rgb.get(key, {}).get(int(index)))
-
-    def record(self, k: str, index: int, rgb: np.ndarray | None, pose: Pose | None) -> None:
-        """Remember the detector's answer on frame `index` of the video `k` (`SeedBank.key`;
-        its RGB is kept when `pose` is)."""
-        with self._lock:
-            self._found.setdefault(k, {})[int(index)] = pose
-            self._found.move_to_end(k)
-            if pose is not None and rgb is not None:
-                held = self._rgb.setdefault(k, OrderedDict())
-                held[int(index)] = rgb
-                held.move_to_end(int(index))
-                while len(held) > self.max_seeds:
-                    held.popitem(last=False)
-            while len(self._found) > self.max_videos:
-                gone, _ = self._found.popitem(last=False)
-                self._rgb.pop(gone, None)
-
-
-SEEDS = SeedBank()
-
-
-def seed_grid(index: int, window: int, step: int, n_frames: int | None = None) -> list[int]:
-    """The frames tried as seeds for frame `index`, nearest first: every `step`-th frame of the
-    video within `window` frames, the frame itself left out.
-
-    Why a fixed grid: the seeds of a frame must not depend on which frames were asked for
-    before or alongside it (segments are analysed on several threads and ahead of time), or one
-    recording gives different poses from run to run; on a grid shared by all frames the
-    detector's answers are also reused between neighbouring frames.
-    """
-    lo = max(0, index - window)
-    hi = index + window if n_frames is None else min(index + window, n_frames - 1)
-    grid = [g for g in range(lo + (-lo) % step, hi + 1, step) if g != index]
-    return sorted(grid, key=lambda g: (abs(g - index), g))
+def search_regions(est, rgb: np.ndarray, accept: Callable[[Pose], bool],
+                   starts: Sequence[tuple[float, float, float]] = REGION_STARTS,
+                   steps: int = REGION_STEPS) -> Pose | None:
+    """The first pose the landmark model finds from `starts` (see the module docstring) that
+    `accept` passes, or None. Each start is refined from the model's auxiliary points until the
+    region settles (`steps` runs at most); the pose of the last run is the one judged."""
+    h, w = rgb.shape[:2]
+    for fx, fy, fs in starts:
+        region: Region | None = Region(fx * w, fy * h, fs * h)
+        pose = None
+        for _ in range(max(1, steps)):
+            assert region is not None
+            pose, nxt = est.in_region(rgb, region)
+            if pose is None or nxt is None:
+                break
+            done = region.settled(nxt)
+            region = nxt
+            if done:
+                break
+        if pose is not None and accept(pose):
+            return pose
+    return None
 
 
 def estimate_poses(
     frames: Mapping[int, np.ndarray],
     video: str | Path | None = None,
-    estimator: MediaPipePose | None = None,
+    estimator=None,
     load_frames: Callable[[list[int]], dict[int, np.ndarray]] | None = None,
-    n_frames: int | None = None,
-    seed_attempts: int | None = None,
     accept: Callable[[int, Pose], bool] | None = None,
-    seed_step: int = 10,
-    seed_window: int = 300,
-    tries_per_frame: int = 4,
 ) -> dict[int, Pose | None]:
-    """The pose in each of `frames` (index -> RGB): detected, else tracked from a seed frame.
+    """The pose in each of `frames` (index -> RGB): the detector's, else a region search's.
 
-    Each frame's answer depends on that frame and its video alone, never on the other frames
-    asked for or on what the process did before. `accept(index, pose)` (optional) is the
-    caller's plausibility check: a pose it refuses counts as not found. A frame whose detection
-    fails is tracked from seeds: frames of the video's seed grid (`seed_grid`: every
-    `seed_step`-th frame within `seed_window`, spaced so that about `seed_attempts` frames
-    span the window) where the detector finds a person, read through `load_frames`; the
-    nearest `tries_per_frame` of them are tried, those whose pose `accept` passes first.
+    Each frame's answer depends on that frame alone, never on the other frames asked for or
+    on what the process did before. `accept(index, pose)` (optional) is the caller's
+    plausibility check: a pose it refuses counts as not found. `video` and `load_frames` are
+    no longer needed (poses were once tracked from other frames of the video) and are ignored;
+    they stay for the callers that pass them.
     """
+    del video, load_frames
     est = estimator or default_pose_estimator()
     ok = accept or (lambda _i, _p: True)
-    if seed_attempts is None:
-        seed_attempts = get_settings().perception.pose_seed_attempts
     out: dict[int, Pose | None] = {}
-    key = SEEDS.key(video) if video is not None else None  # once: it stats the file
     for i, rgb in sorted(frames.items()):
         pose = est.detect(rgb)
-        out[i] = pose if pose is not None and ok(i, pose) else None
-        if key is not None:
-            SEEDS.record(key, i, rgb, pose)
-    failed = [i for i, p in out.items() if p is None]
-    if not failed or key is None or load_frames is None or seed_attempts <= 0:
-        return out
-    # spaced so that the window holds about `seed_attempts` grid frames
-    step = seed_step * max(1, -(-2 * seed_window // (seed_step * seed_attempts)))
-    for i in failed:
-        seeds: list[tuple[int, np.ndarray, Pose]] = []
-        for g in seed_grid(i, seed_window, step, n_frames):
-            if len(seeds) >= tries_per_frame:
-                break
-            tried, seed_pose, rgb = SEEDS.lookup(key, g)
-            if tried and seed_pose is None:
-                continue
-            if rgb is None:
-                rgb = load_frames([g]).get(g)
-                if rgb is None:
-                    SEEDS.record(key, g, None, None)
-                    continue
-                if seed_pose is None:
-                    seed_pose = est.detect(rgb)
-                SEEDS.record(key, g, rgb, seed_pose)
-            if seed_pose is not None:
-                seeds.append((g, rgb, seed_pose))
-        seeds.sort(key=lambda s: (not ok(s[0], s[2]), abs(s[0] - i), s[0]))
-        for _g, seed_rgb, _p in seeds:
-            pose = est.track(seed_rgb, frames[i])
-            if pose is not None and ok(i, pose):
-                out[i] = pose
-                break
+        if pose is None or not ok(i, pose):
+            pose = search_regions(est, rgb, lambda p, i=i: ok(i, p))
+        out[i] = pose
     return out
 
 
-def pose_problem(pose: Pose, hands: Sequence[Hand]) -> str | None:
+PALM_M = 0.10
+"""A person's palm length (wrist to the middle finger's knuckle), metres: the hand detector's
+`size_px` measures the same length in pixels."""
+
+_BODY = [L_SHOULDER, R_SHOULDER, L_ELBOW, R_ELBOW, L_WRIST, R_WRIST, L_HIP, R_HIP]
+
+
+def image_scale(pose: Pose) -> tuple[float, float]:
+    """Pixels per metre of the pose, and how far its image skeleton is from its 3D one.
+
+    MediaPipe's world landmarks have the camera's axes (x right, y down), so a body seen by a
+    camera a metre or more away is, to a good approximation, its world landmarks' x, y scaled
+    and shifted. The scale and shift are fitted by least squares over the torso and arms; the
+    misfit is the RMS pixel distance left, relative to the torso's length in pixels. A pose
+    whose 2D landmarks were squeezed into the torso (the model lost the body) keeps a
+    person-shaped 3D skeleton, and the two disagree.
+    """
+    world, image = pose.world[_BODY, :2], pose.image[_BODY]
+    w0, i0 = world - world.mean(axis=0), image - image.mean(axis=0)
+    denom = float((w0 * w0).sum())
+    if denom <= 0:
+        return 0.0, float("inf")
+    scale = float((w0 * i0).sum()) / denom
+    misfit = float(np.sqrt(((scale * w0 - i0) ** 2).sum(axis=1).mean()))
+    torso = np.linalg.norm((pose.world[L_SHOULDER] + pose.world[R_SHOULDER]) / 2
+                           - (pose.world[L_HIP] + pose.world[R_HIP]) / 2)
+    torso_px = max(abs(scale) * float(torso), 1e-6)
+    return scale, misfit / torso_px
+
+
+def pose_problem(pose: Pose, hands: Sequence[Hand], max_misfit: float = 0.2) -> str | None:
     """Why `pose` cannot be trusted, or None when it is plausible.
 
-    The check is the body's scale against the hands': a person's shoulders are about four
-    palm lengths (wrist to middle knuckle) apart and the torso about five long. When the head is
-    out of view, MediaPipe's model often returns a small skeleton drawn inside the torso, with
-    shoulders two palm lengths apart; such poses give wrong arm directions, so they are refused.
-    Without a detected hand there is nothing to measure the pose against, and it is refused too.
+    Checks, each against a failure seen on the real demos (head out of view):
+    - upright: the shoulders above the hips in the image (the detector, taking a shirt for a
+      face, returns skeletons upside down);
+    - its image skeleton agrees with its 3D one (`image_scale`; within `max_misfit` of the
+      torso's length): the landmark model, lost, draws a small skeleton inside the torso;
+    - its size against the hands': pixels per metre times a palm's length must not be much
+      less than the largest hand's palm in pixels (a hand seen end-on looks smaller, never
+      larger), so a body too small for its hands is refused. This holds for a body seen
+      from the side too, whose shoulders are close together in the image;
+    - a wrist on a hand: one of its wrists within two palm lengths of a detected hand's wrist,
+      so the arms are where the hands are.
+    Without a detected hand there is nothing to measure the pose against, and it is refused.
     """
     if not hands:
         return "no hand in view to check the pose against"
     palm = max(h.size_px for h in hands)
-    shoulders = float(np.linalg.norm(pose.image[L_SHOULDER] - pose.image[R_SHOULDER]))
-    torso = float(np.linalg.norm(
-        (pose.image[L_SHOULDER] + pose.image[R_SHOULDER]) / 2
-        - (pose.image[L_HIP] + pose.image[R_HIP]) / 2
-    ))
-    if shoulders < 2.8 * palm or torso < 3.8 * palm:
+    up = ((pose.image[L_SHOULDER] + pose.image[R_SHOULDER]) / 2
+          - (pose.image[L_HIP] + pose.image[R_HIP]) / 2)
+    torso = float(np.linalg.norm(up))
+    if torso == 0 or -up[1] / torso < 0.5:  # image y points down: up[1] < 0 when upright
+        return "the pose found is not upright (its hips are not below its shoulders)"
+    scale, misfit = image_scale(pose)
+    if misfit > max_misfit:
+        return (f"the pose found does not hold together (its image and 3D skeletons differ by "
+                f"{misfit:.2f} torso lengths): the pose model lost the body, which happens "
+                "when the head is out of view")
+    if scale * PALM_M < 0.7 * palm:
         return (
-            f"the pose found is too small for the hands (shoulders {shoulders / palm:.1f} and "
-            f"torso {torso / palm:.1f} palm lengths; a person's are about 4 and 5): the pose "
+            f"the pose found is too small for the hands (a palm would be "
+            f"{scale * PALM_M:.0f} px, the largest hand's is {palm:.0f} px): the pose "
             "model lost the body, which happens when the head is out of view"
         )
+    near = min(float(np.linalg.norm(pose.image[w] - h.image[0])) / h.size_px
+               for h in hands for w in (L_WRIST, R_WRIST))
+    if near > 2.0:
+        return "neither wrist of the pose found is on a detected hand"
     return None
 
 
