@@ -35,6 +35,7 @@ rotation angle is positive (right-hand rule), i.e. the robot turns by +angle abo
 
 from __future__ import annotations
 
+import functools
 import threading
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -63,6 +64,7 @@ from ites_agent.perception.laban import body_axes, estimated_segments, laban_fro
 from ites_agent.perception.laterality import (
     decide,
     determine_laterality,
+    laterality_frames,
     holder_at_grasp,
     travel_by_side,
     vote_side,
@@ -86,8 +88,8 @@ from ites_agent.perception.pose import (
 __all__ = [
     "EXTRACTIONS", "Extraction", "Findings", "ParamValue", "SegmentContext", "SegmentPerception",
     "extract_skill_parameters",
-    "extract_with", "determine_laterality", "find_world_frame", "prefetch_findings",
-    "task_parameter_names",
+    "extract_with", "determine_laterality", "find_hands", "find_world_frame",
+    "laterality_frames", "prefetch_findings", "task_parameter_names", "wanted_frames",
 ]
 
 
@@ -166,6 +168,32 @@ class Findings:
     hands: dict[int, list[Hand]] = field(default_factory=dict)
     poses: dict[int, Any] = field(default_factory=dict)
     pose_problems: dict[int, str] = field(default_factory=dict)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
+    _finding: dict[int, threading.Event] = field(default_factory=dict, repr=False,
+                                                  compare=False)
+
+    def hands_at(self, i: int, find: Callable[[], list[Hand]]) -> list[Hand]:
+        """The hands of frame i, found by `find()` once: a thread asking for a frame another
+        thread is finding waits for its answer instead of running the detector again (the
+        answer is the same, a frame's hands depend on that frame alone)."""
+        while True:
+            with self._lock:
+                if i in self.hands:
+                    return self.hands[i]
+                pending = self._finding.get(i)
+                if pending is None:
+                    pending = self._finding[i] = threading.Event()
+                    break
+            pending.wait()
+        try:
+            found = find()
+            with self._lock:
+                self.hands[i] = found
+            return found
+        finally:
+            with self._lock:
+                self._finding.pop(i, None)
+            pending.set()
 
 
 class SegmentPerception:
@@ -187,7 +215,7 @@ class SegmentPerception:
         self.intr = (ctx.intrinsics or Intrinsics.from_camera()).scaled_to((w, h))
         self.frames: dict[int, np.ndarray] = {}
         found = findings if findings is not None else Findings()
-        self._hands = found.hands
+        self._found = found
         self._zoomed: dict[int, list[Hand]] = {}
         """Hands in enlarged crops; per segment, since the crops centre on this segment's hand."""
         self.pose_problems = found.pose_problems
@@ -215,10 +243,11 @@ class SegmentPerception:
 
     def hands(self, i: int) -> list[Hand]:
         """Hands the detector finds in the whole of frame i."""
-        if i not in self._hands:
+        def find() -> list[Hand]:
             rgb = self.rgb(i)
-            self._hands[i] = self.detector.detect(rgb) if rgb is not None else []
-        return self._hands[i]
+            return self.detector.detect(rgb) if rgb is not None else []
+
+        return self._found.hands_at(i, find)
 
     def poses(self, indices: Iterable[int]) -> dict[int, Any]:
         """Poses of `indices` (None where no person), estimated together (shared seeds)."""
@@ -842,6 +871,63 @@ def warm_up() -> threading.Thread:
     return thread
 
 
+def find_hands(
+    video: Path,
+    frames: Iterable[int],
+    findings: Findings,
+    *,
+    detector: HandDetector | None = None,
+    workers: int = 1,
+    stop: Callable[[], bool] = lambda: False,
+    first: Iterable[Callable[[], object]] = (),
+) -> Findings:
+    """The hands in `frames` of `video`, into `findings`, found on `workers` threads.
+
+    Why frame by frame on every core: the hand detector is most of an encoding's perception,
+    and per segment the work is uneven (a long segment finished alone at the end kept one core
+    idle). A frame's hands depend on that frame alone, so the threads' order changes nothing.
+    `first`: other work (the poses, on their one graph) the first thread does before it joins
+    the frames. `stop()` is checked between frames; an error in a thread is raised here.
+    """
+    det = detector or default_hand_detector()
+    todo = iter(sorted({int(f) for f in frames if int(f) >= 0} - set(findings.hands)))
+    lock = threading.Lock()
+    errors: list[BaseException] = []
+
+    def next_frame() -> int | None:
+        with lock:
+            return next(todo, None)
+
+    def find(i: int) -> None:
+        def detect() -> list[Hand]:
+            frame = read_frames(video, [i]).get(i)
+            return det.detect(bgr_to_rgb(frame)) if frame is not None else []
+
+        findings.hands_at(i, detect)
+
+    def run(jobs: Iterable[Callable[[], object]]) -> None:
+        try:
+            for job in jobs:
+                if stop():
+                    return
+                job()
+            while not stop() and (i := next_frame()) is not None:
+                find(i)
+        except BaseException as exc:  # noqa: BLE001 - raised in the caller's thread
+            errors.append(exc)
+
+    threads = [threading.Thread(target=run, args=(list(first) if k == 0 else [],),
+                                name=f"ites-hands-{k}", daemon=True)
+               for k in range(max(1, int(workers)))]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    if errors:
+        raise errors[0]
+    return findings
+
+
 def prefetch_findings(
     video: Path,
     spans: Iterable[tuple[int, int]],
@@ -858,26 +944,39 @@ def prefetch_findings(
     its boundaries and along its path, and the pose at its boundaries (Labanotation). The
     pipeline runs this while the speech is still being transcribed, so the models' time overlaps
     whisper's; stage 2 then finds the answers in `findings`. Poses are asked for exactly as
-    `_laban` asks, so the answers are the ones stage 2 would have computed. `stop()` is checked
+    `_laban` asks, so the answers are the ones stage 2 would have computed; they run on one
+    thread (one pose graph) while the others find the hands (`find_hands`). `stop()` is checked
     between frames.
     """
+    settings = settings or PerceptionSettings()
     found = findings if findings is not None else Findings()
+    frames: list[int] = []
+    ends: list[Callable[[], object]] = []
     for start, end in spans:
         ctx = SegmentContext(video=Path(video), task=MOVE, start_frame=int(start),
                              end_frame=int(end), fps=fps, frame_size=frame_size,
                              intrinsics=intrinsics)
         sp = SegmentPerception(ctx, findings=found, settings=settings)
-        frames = sp.boundary_frames("start") + sp.boundary_frames("end") + sp.trajectory_frames()
-        sp.load(frames)
-        for f in frames:
-            if stop():
-                return found
-            sp.hands(f)
-        for at in ("start", "end"):
-            if stop():
-                return found
-            _laban(sp, at)
-    return found
+        frames += sp.boundary_frames("start") + sp.boundary_frames("end") + sp.trajectory_frames()
+        ends += [functools.partial(_laban, sp, "start"), functools.partial(_laban, sp, "end")]
+    return find_hands(Path(video), frames, found, workers=settings.workers, stop=stop,
+                      first=ends)
+
+
+def wanted_frames(sp: SegmentPerception, searched: bool = True) -> set[int]:
+    """The frames `extract_with` looks at for the segment's task (decoded in one pass).
+
+    `searched=False` leaves out the frames an extraction searches only until it finds what it
+    wants (a grasp's frames after the object was taken: most are never looked at), for a
+    caller finding the hands ahead."""
+    extractions = [EXTRACTIONS.get(e) for e in TASKS[sp.ctx.task].extractions]
+    wanted = set(sp.boundary_frames("start")) | set(sp.boundary_frames("end"))
+    if extractions or sp.side is None:
+        wanted |= set(sp.trajectory_frames())
+    for how in extractions:
+        if searched and how is not None and how.frames is not None:
+            wanted |= set(how.frames(sp))
+    return wanted
 
 
 def extract_with(sp: SegmentPerception) -> dict[str, ParamValue]:
@@ -891,14 +990,7 @@ def extract_with(sp: SegmentPerception) -> dict[str, ParamValue]:
     extractions = [(e, EXTRACTIONS.get(e)) for e in TASKS[task].extractions]
     needs_path = bool(extractions)
 
-    # one decoding pass for everything this task will look at
-    wanted = set(sp.boundary_frames("start")) | set(sp.boundary_frames("end"))
-    if needs_path or sp.side is None:
-        wanted |= set(sp.trajectory_frames())
-    for _, how in extractions:
-        if how is not None and how.frames is not None:
-            wanted |= set(how.frames(sp))
-    sp.load(wanted)
+    sp.load(wanted_frames(sp))  # one decoding pass for everything this task will look at
 
     out["hand_laterality"] = sp.decide_side()
     cs = sp.coordinate_system
