@@ -153,6 +153,30 @@ def _rgb(bgr: np.ndarray) -> np.ndarray:
     return bgr_to_rgb(bgr)
 
 
+def _vote_frames(
+    n_frames: int, grasp_end_frames: list[int], operation_frames: tuple[int, int],
+    motion_samples: int, still_offsets: Sequence[int],
+) -> tuple[list[int], dict[int, list[int]]]:
+    """The frames `determine_laterality` votes on: evenly spread motion frames across the
+    operation, and per grasp end the still frames around it."""
+    start = max(0, int(operation_frames[0]))
+    end = min(n_frames - 1, int(operation_frames[1]))
+    grasps = [int(g) for g in grasp_end_frames if 0 <= int(g) < n_frames]
+    motion = sorted({int(round(f)) for f in np.linspace(start, end, motion_samples)})
+    still = {g: [g + o for o in still_offsets if 0 <= g + o < n_frames] for g in grasps}
+    return motion, still
+
+
+def laterality_frames(video: str | Path, grasp_end_frames: list[int],
+                      operation_frames: tuple[int, int], motion_samples: int = 15,
+                      still_offsets: Sequence[int] = (-8, -4, 4, 8)) -> list[int]:
+    """Every frame `determine_laterality` looks at with the same arguments (for a caller that
+    finds their hands ahead, on all cores, and passes them as `known_hands`)."""
+    motion, still = _vote_frames(probe_video(video).n_frames, grasp_end_frames,
+                                 operation_frames, motion_samples, still_offsets)
+    return sorted(set(motion) | set(still) | {f for fs in still.values() for f in fs})
+
+
 def determine_laterality(
     video: str | Path,
     grasp_end_frames: list[int],
@@ -171,12 +195,11 @@ def determine_laterality(
     """
     det = detector or default_hand_detector()
     info = probe_video(video)
-    start = max(0, int(operation_frames[0]))
     end = min(info.n_frames - 1, int(operation_frames[1]))
-    grasps = [int(g) for g in grasp_end_frames if 0 <= int(g) < info.n_frames]
     hint = _hint_centre(object_hint)
-    motion = sorted({int(round(f)) for f in np.linspace(start, end, motion_samples)})
-    still = {g: [g + o for o in still_offsets if 0 <= g + o < info.n_frames] for g in grasps}
+    motion, still = _vote_frames(info.n_frames, grasp_end_frames, operation_frames,
+                                 motion_samples, still_offsets)
+    grasps = list(still)
     wanted = set(motion) | set(grasps) | {f for fs in still.values() for f in fs}
     frames = read_frames(video, sorted(wanted))
     known = known_hands if known_hands is not None else {}

@@ -2,7 +2,8 @@
 
 Why: the hands and poses at the segments' frames do not depend on what was said, and whisper
 leaves part of the two cores idle (its beam search runs mostly on one), so finding them while
-the speech is transcribed takes the larger part of stage 2 off the wall clock.
+the speech is transcribed (on `perception.workers` threads) takes the larger part of stage 2
+off the wall clock.
 """
 
 from __future__ import annotations
@@ -23,8 +24,9 @@ log = logging.getLogger(__name__)
 class Prefetch:
     """The perception of one session's segments, found on a background thread.
 
-    A plain daemon thread with a stop flag, joined at exit, so a process that ends early (an
-    error in stage 1, the app quitting) neither waits for it nor kills it inside MediaPipe.
+    A plain daemon thread (and the daemon threads of `daemons.find_hands`) with a stop flag,
+    joined at exit, so a process that ends early (an error in stage 1, the app quitting)
+    neither waits for it nor kills it inside MediaPipe.
     """
 
     def __init__(self, session: Session, settings: Settings) -> None:
@@ -80,18 +82,16 @@ class Prefetches:
         self._jobs[session.root.resolve()] = Prefetch(session, settings)
 
     def take(self, session: Session) -> daemons.Findings:
-        """The session's findings from `start` so far (empty when none ran); its thread is
-        stopped at its next frame.
+        """The session's findings from `start` (empty when none ran), once it has finished.
 
-        Why not wait for it to finish: it works on one thread, in segment order, while stage
-        2's workers use every core; what it has not reached they find themselves, and since a
-        frame's hands and pose depend on that frame and its video only, the answers are the
-        same whichever thread finds them.
+        Why wait rather than stop it: it finds the hands frame by frame on every core
+        (`daemons.find_hands`), which is what stage 2 would do next with the same frames; and
+        since a frame's hands and pose depend on that frame and its video only, the answers
+        are the same whichever thread finds them.
         """
         job = self._jobs.pop(session.root.resolve(), None)
         if job is None:
             return daemons.Findings()
-        job.stop(timeout=None)
         return job.result()
 
     def stop_all(self) -> None:

@@ -71,10 +71,17 @@ def skill_parameters(
                                      settings.camera, intrinsics=intr)
 
     findings = PREFETCHES.take(session)
+    workers = max(1, settings.perception.workers)
+    # the hands every operation's laterality vote looks at, on every core first
+    groups = operations([s.task for s in todo_steps])
+    votes = [([todo_steps[i].end_frame for i in group if todo_steps[i].task == "GRASP"],
+              (todo_steps[group[0]].start_frame, todo_steps[group[-1]].end_frame))
+             for group in groups]
+    daemons.find_hands(video, [f for ends, span in votes
+                               for f in daemons.laterality_frames(video, ends, span)],
+                       findings, workers=workers)
     laterality: dict[int, Any] = {}
-    for group in operations([s.task for s in todo_steps]):
-        grasp_ends = [todo_steps[i].end_frame for i in group if todo_steps[i].task == "GRASP"]
-        span = (todo_steps[group[0]].start_frame, todo_steps[group[-1]].end_frame)
+    for group, (grasp_ends, span) in zip(groups, votes, strict=True):
         value = daemons.determine_laterality(video, grasp_ends, span,
                                              known_hands=findings.hands)
         for i in group:
@@ -83,25 +90,34 @@ def skill_parameters(
     def key(seg: SegmentRecord) -> str:
         return f"{seg.index}:{seg.task}:{seg.start_frame}-{seg.end_frame}"
 
-    def work(seg: SegmentRecord) -> tuple[SegmentRecord, dict[str, Any]]:
+    def context(seg: SegmentRecord) -> daemons.SegmentContext:
         lat = laterality.get(seg.index)
-        ctx = daemons.SegmentContext(
+        return daemons.SegmentContext(
             video=video, task=seg.task, start_frame=seg.start_frame, end_frame=seg.end_frame,
             fps=fps, frame_size=size, text=seg.transcript or "", object_name=seg.object,
             object_attribute=seg.attribute,
             laterality=lat.value if lat is not None else None,
             depth=depth, intrinsics=intr, world=world,
         )
-        params = daemons.extract_skill_parameters(ctx, findings=findings,
+
+    def work(seg: SegmentRecord) -> tuple[SegmentRecord, dict[str, Any]]:
+        lat = laterality.get(seg.index)
+        params = daemons.extract_skill_parameters(context(seg), findings=findings,
                                                   settings=settings.perception)
         if lat is not None:
             params["hand_laterality"] = lat
         return seg, {name: param_json(v) for name, v in params.items()}
 
     todo = [s for s in todo_steps if key(s) not in cache and s.task in TASKS]
+    # the hands in every frame the tasks look at, frame by frame on every core (the segments'
+    # work is uneven); what is left per segment is mostly arithmetic
+    daemons.find_hands(video, [f for seg in todo for f in daemons.wanted_frames(
+        daemons.SegmentPerception(context(seg), findings=findings,
+                                  settings=settings.perception), searched=False)],
+                       findings, workers=workers)
     done = 0
     progress("extracting skill parameters", 0, len(todo))
-    workers = max(1, min(settings.perception.workers, len(todo) or 1))
+    workers = max(1, min(workers, len(todo) or 1))
     with ThreadPoolExecutor(max_workers=workers) as pool:
         for seg, params in pool.map(work, todo):
             cache[key(seg)] = params
