@@ -957,7 +957,7 @@ def prefetch_findings(
                              end_frame=int(end), fps=fps, frame_size=frame_size,
                              intrinsics=intrinsics)
         sp = SegmentPerception(ctx, findings=found, settings=settings)
-        frames += sp.boundary_frames("start") + sp.boundary_frames("end") + sp.trajectory_frames()
+        frames += wanted_frames(sp, searched=False)  # the poses' frames: `_laban` asks itself
         ends += [functools.partial(_laban, sp, "start"), functools.partial(_laban, sp, "end")]
     return find_hands(Path(video), frames, found, workers=settings.workers, stop=stop,
                       first=ends)
@@ -966,11 +966,15 @@ def prefetch_findings(
 def wanted_frames(sp: SegmentPerception, searched: bool = True) -> set[int]:
     """The frames `extract_with` looks at for the segment's task (decoded in one pass).
 
-    `searched=False` leaves out the frames an extraction searches only until it finds what it
-    wants (a grasp's frames after the object was taken: most are never looked at), for a
-    caller finding the hands ahead."""
+    `searched=False` leaves out the frames searched only until what is wanted is found (the
+    frames next to a segment's first and last, looked at when the hand or the pose is not
+    found there; a grasp's frames after the object was taken), for a caller finding the hands
+    ahead: most of them are never looked at."""
     extractions = [EXTRACTIONS.get(e) for e in TASKS[sp.ctx.task].extractions]
-    wanted = set(sp.boundary_frames("start")) | set(sp.boundary_frames("end"))
+    if searched:
+        wanted = set(sp.boundary_frames("start")) | set(sp.boundary_frames("end"))
+    else:
+        wanted = {sp.ctx.start_frame, sp.ctx.end_frame}
     if extractions or sp.side is None:
         wanted |= set(sp.trajectory_frames())
     for how in extractions:
