@@ -160,11 +160,12 @@ def warm_seconds(video: Path, out_dir: Path) -> float:
     """A second encoding of `video` inside one process (its first one loads the models)."""
     code = (
         "import sys, time; from pathlib import Path\n"
+        "from ites_agent.config import load_settings\n"
         "from ites_agent.pipeline.encode import encode_recording\n"
-        "v, d = Path(sys.argv[1]), Path(sys.argv[2])\n"
-        "encode_recording(v, output=d / 'w1.json', session_dir=d / 'w1')\n"
+        "v, d, s = Path(sys.argv[1]), Path(sys.argv[2]), load_settings()\n"
+        "encode_recording(v, output=d / 'w1.json', session_dir=d / 'w1', settings=s)\n"
         "t = time.perf_counter()\n"
-        "encode_recording(v, output=d / 'w2.json', session_dir=d / 'w2')\n"
+        "encode_recording(v, output=d / 'w2.json', session_dir=d / 'w2', settings=s)\n"
         "print(time.perf_counter() - t)\n"
     )
     proc = subprocess.run([sys.executable, "-c", code, str(video), str(out_dir)], cwd=REPO,

@@ -86,7 +86,8 @@ def test_video_without_audio_is_a_clear_error(tmp_path):
         writer.write(np.full((48, 64, 3), i * 8, np.uint8))
     writer.release()
     with pytest.raises(MediaError, match="silent.mp4: has no audio track; give .* --audio"):
-        pipeline.open_or_create_session(silent, session_dir=tmp_path / "s")
+        pipeline.open_or_create_session(silent, session_dir=tmp_path / "s",
+                                        settings=load_settings())
     r = subprocess.run([sys.executable, "-m", "ites_agent.cli", "encode", str(silent), "--yes"],
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 1 and "Traceback" not in r.stderr
@@ -99,7 +100,7 @@ def test_depth_with_wrong_frame_count(demos_dir, tmp_path):
     np.save(depth, np.zeros((10, 36, 64), np.uint16))
     with pytest.raises(ItesError, match="10 depth frames, but the video has 1003"):
         pipeline.open_or_create_session(demos_dir / "place.webm", depth=depth,
-                                        session_dir=tmp_path / "s")
+                                        session_dir=tmp_path / "s", settings=load_settings())
 
 
 def test_audio_shorter_than_video(demos_dir, tmp_path, settings):

@@ -85,7 +85,8 @@ def test_inputs_checked_before_anything_is_written(tmp_path):
     not_video = tmp_path / "notes.webm"
     not_video.write_text("hello")
     with pytest.raises(MediaError, match="notes.webm"):
-        pipeline.open_or_create_session(not_video, session_dir=tmp_path / "s")
+        pipeline.open_or_create_session(not_video, session_dir=tmp_path / "s",
+                                        settings=load_settings())
     assert not (tmp_path / "s").exists()
 
 

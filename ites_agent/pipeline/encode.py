@@ -12,9 +12,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ites_agent import editing, taskmodel
-from ites_agent.config import Settings, get_settings
+from ites_agent.config import Settings
 from ites_agent.pipeline.inputs import Progress, no_progress, open_or_create_session
-from ites_agent.pipeline.stage1 import run_stage1
+from ites_agent.pipeline.stage1 import run_stage1, start_early_work
 from ites_agent.pipeline.stage2 import run_stage2
 from ites_agent.pipeline.summary import summary_lines
 from ites_agent.session import Session
@@ -36,7 +36,7 @@ def encode_recording(
     output: Path | None = None,
     session_dir: Path | None = None,
     resume: Path | None = None,
-    settings: Settings | None = None,
+    settings: Settings,
     progress: Progress | None = None,
     review: Review = editing.accept_proposals,
     say: Callable[[str], None] = _silent,
@@ -44,12 +44,16 @@ def encode_recording(
     """Encode a recording (or continue session `resume`); returns the task model's path and
     the session. `say` gets the session folder, the review's changes, the sequence warnings
     and one summary line per step."""
-    settings = settings or get_settings()
     progress = progress or no_progress
+    early = None
+    if resume is None and video is not None:
+        # whisper and MediaPipe load while the inputs are checked (one core's work); a bad
+        # input's error is raised below all the same
+        early = start_early_work(Path(audio if audio is not None else video), settings)
     session = open_or_create_session(video, audio, depth, intrinsics, session_dir=session_dir,
                                      resume=resume, settings=settings)
     say(f"ites: session {session.root}")
-    run_stage1(session, settings, progress)
+    run_stage1(session, settings, progress, early)
     if not session.reached("reviewed"):
         for line in review(session):
             say(f"ites: {line}")

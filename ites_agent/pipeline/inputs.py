@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from ites_agent import media
-from ites_agent.config import Settings, get_settings
+from ites_agent.config import Settings
 from ites_agent.errors import ItesError, MediaError
 from ites_agent.intrinsics import Intrinsics
 from ites_agent.language.tasks import TaskRecognizer, recognizer_for
@@ -62,7 +62,8 @@ def open_or_create_session(
     intrinsics: Path | None = None,
     session_dir: Path | None = None,
     resume: Path | None = None,
-    settings: Settings | None = None,
+    *,
+    settings: Settings,
 ) -> Session:
     """Check the inputs and create a session for them, or reopen `resume`.
 
@@ -71,7 +72,6 @@ def open_or_create_session(
     `media_checks` finds what decodes but is damaged or mismatched (a video cut short, silent
     audio, depth in metres...). The session is locked: a second process is refused.
     """
-    settings = settings or get_settings()
     if resume is not None:
         return Session.open(resume, lock=True)
     if video is None:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from ites_agent import media
-from ites_agent.config import Settings, get_settings
+from ites_agent.config import Settings
 from ites_agent.language.scene import scene_objects, worth_hearing_again
 from ites_agent.language.sequence import recognize_sequence
 from ites_agent.language.utterances import has_words
@@ -91,11 +91,13 @@ class EarlyHearing:
     segmenting exits without waiting for whisper.
     """
 
-    def __init__(self, session: Session, settings: Settings) -> None:
+    def __init__(self, path: Path, settings: Settings) -> None:
+        """Start hearing `path` (the session's `audio_source`: its audio file, else the video)."""
+        self.path = Path(path).resolve()
         self._done = threading.Event()
         self._result: tuple[Any, Transcript] | None = None
         self._error: BaseException | None = None
-        path = audio_source(session)
+        path = self.path
 
         def run() -> None:
             try:
@@ -313,20 +315,38 @@ def rehear_out_of_sequence(
             session.save()
 
 
+def start_early_work(audio: Path, settings: Settings) -> EarlyHearing:
+    """Whisper's pass 1 on `audio`, and MediaPipe's loading, started on background threads.
+
+    Why a function of its own: `encode_recording` calls it before the inputs are checked
+    (reading the video's frames and the audio, on one core), so the models load meanwhile;
+    `run_stage1` calls it when nobody did. Neither changes a result (see `EarlyHearing`,
+    `daemons.warm_up`).
+    """
+    early = EarlyHearing(audio, settings)
+    if settings.perception.prefetch:
+        daemons.warm_up()
+    return early
+
+
 def run_stage1(
-    session: Session, settings: Settings | None = None, progress: Progress | None = None
+    session: Session, settings: Settings, progress: Progress | None = None,
+    early: EarlyHearing | None = None,
 ) -> None:
-    """Segments, clips, transcripts and proposals; skips what the session already has."""
-    settings = settings or get_settings()
+    """Segments, clips, transcripts and proposals; skips what the session already has.
+
+    `early`: `start_early_work`'s, when the caller started it (on this session's
+    `audio_source`; another file's is not used)."""
     progress = progress or no_progress
-    early = None
+    if early is not None and early.path != audio_source(session).resolve():
+        early = None
     if not session.reached("segmented"):
-        early = EarlyHearing(session, settings)
-        if settings.perception.prefetch:
-            daemons.warm_up()
+        early = early or start_early_work(audio_source(session), settings)
         progress("segmenting", 0, 1)
         segment_session(session, settings)
         progress("segmenting", 1, 1)
+    else:
+        early = None  # resumed after segmenting: pass 1's words are in the session
     if not session.reached("transcribed"):
         PREFETCHES.start(session, settings)
         transcribe_session(session, settings, progress, early)

@@ -201,12 +201,11 @@ def build_task_model(session: Session, skills: dict[int, dict[str, Any]]) -> Tas
 
 def run_stage2(
     session: Session,
-    settings: Settings | None = None,
+    settings: Settings,
     output: Path | None = None,
     progress: Progress | None = None,
 ) -> Path:
     """Recognize tasks, extract skill parameters, write the task model; returns its path."""
-    settings = settings or get_settings()
     progress = progress or no_progress
     recognize_tasks(session, settings)
     session.advance("recognized")
