@@ -7,11 +7,15 @@ Errors (issue 3): a stop outside every annotated pause, an annotated instruction
 stop, or a second stop in the same pause (which would split a step in two, so the segment count
 would differ from the number of steps). Counted for the `ites` default and the `paper` baseline
 on each real demonstration and on copies generated here, in a temporary folder:
-  0.7x / 1.5x  played slower / faster (frames blended at the new times, audio tempo-changed with
-               its pitch kept), annotations scaled by the speed;
+  0.6x .. 1.5x played slower / faster (frames blended at the new times, audio tempo-changed with
+               its pitch kept), annotations scaled by the speed; "-dup": the nearest frame
+               repeated instead of blended (how a player or a starved camera slows video);
   dark         darkened to 45 %, per-frame flicker (+-6 %), auto-exposure jumps (+-20 % every
                4-6 s), Gaussian sensor noise (sigma 4 levels), re-encoded with x264;
   720p         resized to 1280x720.
+Side by side: CPU seconds of `segment_video` for each method over every row (decoding, motion
+signal, speech, stops; the process's own CPU time, so less sensitive to a shared machine than
+wall time), and of the stop detector alone on the same signals.
 Throughput: frames per second on one core (the process is pinned to one CPU and OpenCV to one
 thread) at 1280x720 for decoding alone, for the motion signal alone on decoded frames, and
 for both. Timing figures on a shared machine are noisy.
@@ -40,7 +44,22 @@ from ites_agent.config import SegmentationSettings  # noqa: E402
 from ites_agent.perception.segmentation import segment_video  # noqa: E402
 
 DEFAULT_DEMOS = REPO_ROOT.parent / "shared" / "data" / "demos"
-VARIANTS = ("original", "0.7x", "1.5x", "dark", "720p")
+#: Every copy issue 17 names: slowed, sped up, darkened, resized. A speed copy is named "<speed>x"
+#: (frames blended at the new times) or "<speed>x-dup" (the nearest frame repeated).
+VARIANTS = ("original", "0.6x", "0.7x", "0.8x", "0.7x-dup", "1.25x", "1.5x", "dark", "720p")
+#: The suffix of a speed copy whose frames are repeated rather than blended.
+REPEATED = "-dup"
+
+
+def speed_of(kind: str) -> float | None:
+    """The playback speed of a speed copy ("0.7x", "0.7x-dup" -> 0.7), None for the others."""
+    kind = kind.removesuffix(REPEATED)
+    if kind.endswith("x"):
+        try:
+            return float(kind[:-1])
+        except ValueError:
+            return None
+    return None
 
 
 # ----------------------------------------------------------------------------- variants
@@ -61,6 +80,16 @@ def _read_video(path: Path) -> tuple[list[np.ndarray], float]:
     return frames, fps
 
 
+def atempo_factors(tempo: float) -> list[float]:
+    """`tempo` as a product of factors in 0.5..2, the range ffmpeg's atempo takes at once."""
+    factors = []
+    while tempo < 0.5 or tempo > 2.0:
+        step = 0.5 if tempo < 0.5 else 2.0
+        factors.append(step)
+        tempo /= step
+    return factors + [tempo]
+
+
 def _audio_filtered(path: Path, tempo: float | None) -> tuple[np.ndarray, int]:
     """The audio track (float32, channels x samples), tempo-changed with its pitch kept."""
     import av
@@ -71,7 +100,8 @@ def _audio_filtered(path: Path, tempo: float | None) -> tuple[np.ndarray, int]:
         graph = av.filter.Graph()
         nodes = [graph.add_abuffer(template=stream)]
         if tempo is not None:
-            nodes.append(graph.add("atempo", f"{tempo}"))
+            for factor in atempo_factors(tempo):
+                nodes.append(graph.add("atempo", f"{factor}"))
         fmt = f"sample_fmts=fltp:sample_rates={rate}:channel_layouts=stereo"
         nodes.append(graph.add("aformat", fmt))
         nodes.append(graph.add("abuffersink"))
@@ -124,8 +154,9 @@ def _write_video(
             out.mux(packet)
 
 
-def _retimed(frames: list[np.ndarray], speed: float):
-    """Frames of the video played `speed` times as fast, blended at the new sampling times."""
+def _retimed(frames: list[np.ndarray], speed: float, blend: bool = True):
+    """Frames of the video played `speed` times as fast, blended at the new sampling times, or
+    (`blend=False`) the nearest frame, as a player or a camera that repeats frames shows it."""
     import cv2
 
     n_out = int(len(frames) / speed)
@@ -133,7 +164,9 @@ def _retimed(frames: list[np.ndarray], speed: float):
         t = j * speed
         i = int(t)
         w = t - i
-        if w < 1e-3 or i + 1 >= len(frames):
+        if not blend:
+            yield frames[min(int(round(t)), len(frames) - 1)]
+        elif w < 1e-3 or i + 1 >= len(frames):
             yield frames[min(i, len(frames) - 1)]
         else:
             yield cv2.addWeighted(frames[i], 1.0 - w, frames[i + 1], w, 0.0)
@@ -161,10 +194,10 @@ def make_variant(src: Path, dst: Path, kind: str) -> Path:
 
     frames, fps = _read_video(src)
     h, w = frames[0].shape[:2]
-    tempo = {"0.7x": 0.7, "1.5x": 1.5}.get(kind)
+    tempo = speed_of(kind)
     audio, rate = _audio_filtered(src, tempo)
     if tempo is not None:
-        out = _retimed(frames, tempo)
+        out = _retimed(frames, tempo, blend=not kind.endswith(REPEATED))
         size = (w, h)
     elif kind == "dark":
         out = _darkened(frames, fps)
@@ -180,7 +213,7 @@ def make_variant(src: Path, dst: Path, kind: str) -> Path:
 
 def scaled_truth(video: dict, kind: str) -> dict:
     """The annotations of a copy: frame numbers divided by the speed for the retimed ones."""
-    speed = {"0.7x": 0.7, "1.5x": 1.5}.get(kind, 1.0)
+    speed = speed_of(kind) or 1.0
     keys = ("pause_start", "pause_end", "stop_frame", "speech_start", "speech_end")
     steps = [{k: int(round(s[k] / speed)) for k in keys} for s in video["steps"]]
     return {"name": video["name"], "steps": steps, "n_frames": int(video["n_frames"] / speed)}
@@ -260,6 +293,18 @@ def latencies(result, truth: dict) -> tuple[list[float], list[float]]:
         hits = [f for f in moving if b - 0.5 * fps <= f <= b + 1.5 * fps]
         move_lat.append((hits[0] - (b + 1)) / fps if hits else float("inf"))
     return stop_lat, move_lat
+
+
+def detection_seconds(result, settings: SegmentationSettings, repeats: int = 3) -> float:
+    """CPU seconds of the stop detector alone on the result's signal (best of `repeats`)."""
+    from ites_agent.perception.stops import detect_stops
+
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.process_time()
+        detect_stops(result.signal, result.fps, speech=result.speech or None, settings=settings)
+        best = min(best, time.process_time() - t0)
+    return best
 
 
 def _seconds(x: float) -> str:
@@ -410,6 +455,10 @@ def main() -> int:
         f"{'stop lat':>8} {'move lat':>8} | {'paper errors':22} {'segs':>4}"
     )
     totals = {"ites": 0, "paper": 0}
+    cpu = {"ites": 0.0, "paper": 0.0}
+    detect = {"ites": 0.0, "paper": 0.0}
+    frames_total = 0
+    rows_with_errors: list[str] = []
     all_stop: list[float] = []
     all_move: list[float] = []
     plain_stop: list[float] = []
@@ -433,10 +482,17 @@ def main() -> int:
                 truth = scaled_truth(video, kind)
                 row = {}
                 for method in ("ites", "paper"):
-                    result = segment_video(path, settings=SegmentationSettings(method=method))
+                    settings = SegmentationSettings(method=method)
+                    t0 = time.process_time()
+                    result = segment_video(path, settings=settings)
+                    cpu[method] += time.process_time() - t0
+                    detect[method] += detection_seconds(result, settings)
                     errors = count_errors(result.stops, truth)
                     totals[method] += errors.total
                     row[method] = (errors, result)
+                frames_total += row["ites"][1].n_frames
+                if row["ites"][0].total:
+                    rows_with_errors.append(f"{video['name']} {kind}")
                 ites_err, ites_res = row["ites"]
                 paper_err, paper_res = row["paper"]
                 speech_bad = speech_inside_pauses(ites_res, truth)
@@ -453,7 +509,18 @@ def main() -> int:
                     f" | {str(paper_err):22} {len(paper_res.segments):>4}",
                     flush=True,
                 )
-        print(f"total errors: ites {totals['ites']}, paper {totals['paper']}")
+        print(
+            f"total errors: ites {totals['ites']}, paper {totals['paper']} "
+            f"({len(rows_with_errors)} of the ites rows with errors"
+            + (f": {', '.join(rows_with_errors)})" if rows_with_errors else ")")
+        )
+        print(
+            f"side by side, CPU seconds for all {frames_total} frames (decode, motion signal, "
+            f"speech, stops): ites {cpu['ites']:.1f} s, paper {cpu['paper']:.1f} s "
+            f"({'not slower' if cpu['ites'] <= cpu['paper'] else 'SLOWER'}); stop detection "
+            f"alone on the signal: ites {1e6 * detect['ites'] / frames_total:.0f} us/frame, "
+            f"paper {1e6 * detect['paper'] / frames_total:.0f} us/frame"
+        )
         print(
             "(segs: segments found; speech: segments whose pause misses the step's speech; "
             "stop/move lat: worst delay of the live detector's \"hand stopped\" after an annotated "

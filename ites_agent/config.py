@@ -100,7 +100,12 @@ class AzureSettings(BaseModel):
 
 
 class SegmentationSettings(BaseModel):
-    """Finding the hand's stops in the luminance motion signal."""
+    """Finding the hand's stops in the luminance motion signal.
+
+    The `ites` durations that tell a pause from a dip or a twitch (`still_confirm_s`,
+    `move_confirm_s`, `min_move_s`, `split_gap_s`, `min_pause_s`, `long_silent_pause_s`,
+    `min_silent_pause_s`) are given at the reference tempo (`reference_move_s`) and scaled by
+    the demonstration's own (`perception.stops.Tempo`)."""
 
     method: Literal["ites", "paper"] = "ites"
     """`paper`: the published method as a baseline; `ites`: the robust default."""
@@ -158,6 +163,15 @@ class SegmentationSettings(BaseModel):
     """ites, with audio: a pause without speech is still a stop when it lasts this long."""
     min_silent_pause_s: float = 0.8
     """ites, without audio: shortest still stretch that counts as a stop."""
+    reference_move_s: float = 1.0
+    """ites: how long a movement between two pauses takes at the tempo the durations above are
+    given for; a demonstration whose movements take twice as long has them all doubled."""
+    tempo_min_moves: int = 2
+    """ites: movements seen before the tempo is estimated (until then it is the reference)."""
+    tempo_min: float = 0.5
+    """ites: the fastest tempo assumed (durations halved at most)..."""
+    tempo_max: float = 2.5
+    """ites: ...and the slowest (durations at most 2.5 times the configured ones)."""
 
 
 class PerceptionSettings(BaseModel):

@@ -142,8 +142,12 @@ def test_speech_tells_a_pause_from_a_dip_in_a_movement():
     assert 0 <= found.stops[0] < 60 and 200 <= found.stops[1] < 290
     rejected = [p for p in found.candidates if not p.instruction]
     assert any(380 <= p.start <= 435 for p in rejected)  # the silent dip
+    # without speech, a 1 s stillness is a stop at the reference tempo...
+    reference = SegmentationSettings(tempo_min=1.0, tempo_max=1.0)
+    assert len(detect_stops(signal, FPS, speech=None, settings=reference).stops) == 3
+    # ...but not between movements of 4-5 s: at that tempo it is a hesitation
     no_audio = detect_stops(signal, FPS, speech=None, settings=SegmentationSettings())
-    assert len(no_audio.stops) == 3  # without speech, a 1 s stillness is a stop
+    assert no_audio.stops == found.stops
 
 
 def test_paper_method_is_available_as_baseline():

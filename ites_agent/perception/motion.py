@@ -21,6 +21,12 @@ Why `compensate=True` (the default; the paper's baseline uses `False`), four rob
   a moving hand changes a cell over several frames. Each cell keeps the smallest of its last
   `TRANSIENT_FRAMES` absolute differences, which removes one- and two-frame changes (subtitles,
   codec key-frame pulses) but keeps movement.
+- Repeated frames: a camera or encoder that holds a frame when light or bandwidth is short, or a
+  video slowed without blending, shows a moving hand as change, no change, change. The minimum
+  over consecutive frames would erase that movement, so a frame whose whole-picture change drops
+  below `REPEAT_DROP` of the previous frame's is taken for a repeat: it adds nothing to the
+  transient filter and keeps the previous value (at most `REPEAT_HOLD_FRAMES` in a row). A
+  hand that really stops only gets its stillness a frame or two later.
 - Noise: sensor and codec noise is spread over the whole frame, a hand is not. The per-frame
   noise level is the median cell change (the hand moves a minority of cells); only the part of
   each cell's change above `NOISE_FACTOR` times that level counts. (The medians are taken on
@@ -50,6 +56,10 @@ REFERENCE_HEIGHT = 720
 _MIN_GAIN_LUMA = 16.0
 #: A cell must change for this many consecutive frames to count (removes overlay steps).
 TRANSIENT_FRAMES = 3
+#: A frame that changes less than this fraction of the frame before it is taken for a repeat...
+REPEAT_DROP = 0.3
+#: ...at most this many frames in a row (longer, the picture has really stopped changing).
+REPEAT_HOLD_FRAMES = 2
 #: Only the part of a cell's change above this many times the frame's median change counts.
 NOISE_FACTOR = 4.0
 
@@ -90,6 +100,9 @@ class MotionMeter:
         self.compensate = compensate
         self._previous: np.ndarray | None = None
         self._recent: list[np.ndarray] = []
+        self._last_raw: float | None = None
+        self._last_value = 0.0
+        self._held = 0
 
     @property
     def delay(self) -> int:
@@ -100,6 +113,7 @@ class MotionMeter:
         """Forget the previous frames (after a gap in the stream)."""
         self._previous = None
         self._recent = []
+        self._last_raw, self._last_value, self._held = None, 0.0, 0
 
     def smooth(self, frame: np.ndarray) -> np.ndarray:
         """Luminance of `frame` on the working grid, box-averaged, as float32."""
@@ -145,6 +159,17 @@ class MotionMeter:
         diff = current - gain * previous
         diff -= np.median(diff.ravel()[::4])
         np.abs(diff, out=diff)
+        raw = float(np.mean(diff))
+        last = self._last_raw
+        if (
+            last is not None
+            and raw < REPEAT_DROP * last
+            and self._held < REPEAT_HOLD_FRAMES
+            and len(self._recent) == TRANSIENT_FRAMES  # a value to keep that is not a transient
+        ):
+            self._held += 1  # a repeated frame (see the module docstring): nothing new in it
+            return self._last_value
+        self._held, self._last_raw = 0, raw
         self._recent.append(diff)
         if len(self._recent) > TRANSIENT_FRAMES:
             self._recent.pop(0)
@@ -154,7 +179,8 @@ class MotionMeter:
         noise = NOISE_FACTOR * float(np.median(lasting.ravel()[::4]))
         excess = np.maximum(lasting - noise, 0.0)
         level = max(float(np.mean(current)), 1.0)
-        return float(np.mean(excess)) * 100.0 / level
+        self._last_value = float(np.mean(excess)) * 100.0 / level
+        return self._last_value
 
 
 @dataclass(frozen=True)

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ites_agent.config import SegmentationSettings, get_settings
+from ites_agent.config import SegmentationSettings
 from ites_agent.errors import MediaError
 from ites_agent.media import has_audio, read_audio
 from ites_agent.perception.motion import motion_signal
@@ -135,7 +135,7 @@ def segment_video(
     video, has no frames, or (when `audio` is given) has no audio.
     """
     if settings is None:
-        settings = get_settings().segmentation
+        settings = SegmentationSettings()  # the defaults, never the global settings (issue 14)
     video = Path(video)
     track = motion_signal(
         video,

@@ -14,6 +14,14 @@ on their own. Every decision is causal: `StillnessTracker` sees one value at a t
 `PauseAssembler` makes the final call on each still stretch; the live detector
 (`streaming.py`) drives the same two objects, so offline and live agree.
 
+Time scales follow the demonstration's own tempo (`Tempo`): a slow demonstrator's movements,
+twitches and hesitations last longer, a fast one's shorter, so every duration that tells a
+pause from a dip or a twitch (confirmation times, the shortest movement that splits a pause,
+the shortest pause, the silence between two instructions) is the configured one at the
+reference tempo, scaled by how long this recording's movements have taken so far (the median
+of the movements between still stretches, against `reference_move_s`). The estimate is causal
+and lives in the tracker, so the live detector adapts exactly as the offline one does.
+
 Speech is the second signal. The instruction of a stop-and-go demonstration is spoken while the
 hand is still, so (1) while someone speaks, leaving a pause needs longer evidence of movement
 (a gesture during the instruction is not the next movement), and (2) a still stretch is an
@@ -135,6 +143,37 @@ class TrackerEvent:
     """For "moving": the pause that just ended (stop frame chosen, speech not yet judged)."""
 
 
+class Tempo:
+    """How slow this demonstration is: its movements' median duration over `reference_move_s`.
+
+    1.0 until `tempo_min_moves` movements have been seen (a single movement may be a reach
+    across the table or a nudge); then the ratio, clamped to `tempo_min`..`tempo_max`. A
+    twitch (shorter than `min_move_s` at the fastest tempo) does not count, so it cannot make
+    the demonstrator look fast; the bound is fixed, not the current tempo's, so the estimate
+    cannot feed on itself. `frames(seconds)` converts a duration given at
+    the reference tempo into frames of this recording.
+    """
+
+    def __init__(self, fps: float, settings: SegmentationSettings) -> None:
+        self.fps = float(fps)
+        self.s = settings
+        self.moves: list[int] = []
+        self.scale = 1.0
+
+    def moved(self, frames: int) -> None:
+        """A movement of `frames` ended in a still stretch."""
+        if frames < self.s.min_move_s * self.s.tempo_min * self.fps:
+            return
+        self.moves.append(int(frames))
+        if len(self.moves) >= self.s.tempo_min_moves:
+            ratio = float(np.median(self.moves)) / self.fps / self.s.reference_move_s
+            self.scale = min(max(ratio, self.s.tempo_min), self.s.tempo_max)
+
+    def frames(self, seconds: float) -> int:
+        """`seconds` at the reference tempo, in frames at this demonstration's tempo (>= 1)."""
+        return max(1, int(round(seconds * self.scale * self.fps)))
+
+
 class StillnessTracker:
     """Causal still/moving decisions on the motion signal, one value per frame.
 
@@ -142,7 +181,8 @@ class StillnessTracker:
     flashes), averaged over `smooth_s`, and compared with the stillness level of the last
     `history_s` seconds: still after `still_confirm_s` below `level + still_margin`, moving
     after `move_confirm_s` above `level + move_margin` (margins in log10 units, at least the
-    configured minimum and otherwise a multiple of the stillness spread).
+    configured minimum and otherwise a multiple of the stillness spread). The confirmation
+    times follow the demonstration's tempo (`self.tempo`, learnt from the movements it ends).
     """
 
     def __init__(self, fps: float, settings: SegmentationSettings | None = None) -> None:
@@ -151,9 +191,8 @@ class StillnessTracker:
         self.s = s
         self._median_n = _odd(s.outlier_s * fps)
         self._smooth_n = max(1, int(round(s.smooth_s * fps)))
-        self._still_n = max(1, int(round(s.still_confirm_s * fps)))
-        self._move_n = max(1, int(round(s.move_confirm_s * fps)))
-        self._move_speaking_n = max(self._move_n, int(round(s.move_confirm_speaking_s * fps)))
+        self.tempo = Tempo(fps, s)
+        self._moving_since: int | None = None
         self._history: deque[float] = deque(maxlen=max(10, int(s.history_s * fps)))
         self._raw: deque[float] = deque(maxlen=self._median_n)
         self._med: deque[float] = deque(maxlen=self._smooth_n)
@@ -168,7 +207,6 @@ class StillnessTracker:
         self._warm_n = max(1, int(round(s.warmup_s * fps)))
         self._warm: list[tuple[float, bool]] | None = []
         self._moved = False
-        self._opening_n = int(round(s.min_move_s * fps))
 
     @property
     def in_pause_since(self) -> int | None:
@@ -230,19 +268,25 @@ class StillnessTracker:
         if self.still:
             self._count = self._count + 1 if y > move_thr else 0
             clear = y > move_thr + self.s.clear_move_margin
-            needed = self._move_speaking_n if speaking and not clear else self._move_n
+            needed = self.tempo.frames(self.s.move_confirm_s)
+            if speaking and not clear:
+                needed = max(needed, int(round(self.s.move_confirm_speaking_s * self.fps)))
             if self._count >= needed:
                 end = max(self._pause_start or 0, frame - self._count)
                 pause = self._close(end)
                 self.still, self._count = False, 0
                 self._moved = True
+                self._moving_since = end + 1
                 events.append(TrackerEvent("moving", end + 1, now, pause))
         else:
             self._count = self._count + 1 if y < still_thr else 0
-            if self._count >= self._still_n:
-                start = max(0, frame - self._still_n + 1)
-                if not self._moved and start <= self._opening_n:
+            still_n = self.tempo.frames(self.s.still_confirm_s)
+            if self._count >= still_n:
+                start = max(0, frame - still_n + 1)
+                if not self._moved and start <= self.tempo.frames(self.s.min_move_s):
                     start = 0  # still from (nearly) the first frame: the opening stretch
+                if self._moving_since is not None:
+                    self.tempo.moved(start - self._moving_since)
                 self.still, self._count = True, 0
                 self._pause_start = start
                 events.append(TrackerEvent("stopped", start, now))
@@ -336,15 +380,17 @@ def judge(
     fps: float,
     speech: list[tuple[float, float]] | None,
     settings: SegmentationSettings,
+    tempo: float = 1.0,
 ) -> Pause:
-    """Whether a closed pause (movement followed it) is an instruction pause."""
+    """Whether a closed pause (movement followed it) is an instruction pause; the pause lengths
+    are the configured ones at the reference tempo, times the demonstration's `tempo`."""
     if speech is None:
-        ok = pause.frames >= settings.min_silent_pause_s * fps
+        ok = pause.frames >= settings.min_silent_pause_s * tempo * fps
         return replace(pause, speech=False, instruction=ok)
     frames = [(a * fps, b * fps) for a, b in speech]
     spoken = speech_overlap(pause, frames) >= settings.min_speech_in_pause_s * fps
-    ok = spoken or pause.frames >= settings.long_silent_pause_s * fps
-    long_enough = pause.frames >= settings.min_pause_s * fps
+    ok = spoken or pause.frames >= settings.long_silent_pause_s * tempo * fps
+    long_enough = pause.frames >= settings.min_pause_s * tempo * fps
     return replace(pause, speech=spoken, instruction=ok and long_enough)
 
 
@@ -353,14 +399,18 @@ class PauseAssembler:
 
     A stretch is final once the movement after it has lasted `min_move_s`; a new stretch that
     begins sooner is merged with it (a twitch does not split a pause). Final stretches are
-    judged with the speech known by then (`judge`).
+    judged with the speech known by then (`judge`). Durations follow the tracker's tempo.
     """
 
     def __init__(self, tracker: StillnessTracker, settings: SegmentationSettings) -> None:
         self.tracker = tracker
         self.s = settings
-        self.min_move = max(1, int(round(settings.min_move_s * tracker.fps)))
         self.pending: Pause | None = None
+
+    @property
+    def min_move(self) -> int:
+        """Frames of movement that split two still stretches, at the current tempo."""
+        return self.tracker.tempo.frames(self.s.min_move_s)
 
     def _merge(self, a: Pause, b: Pause) -> Pause:
         start, end = a.start, b.end
@@ -386,7 +436,9 @@ class PauseAssembler:
 
     def _final(self, pause: Pause, speech: list[tuple[float, float]] | None) -> list[Pause]:
         """Judge a final still stretch, split first where two instructions were spoken in it."""
-        return [judge(p, self.tracker.fps, speech, self.s) for p in self.split(pause, speech)]
+        tempo = self.tracker.tempo.scale
+        fps = self.tracker.fps
+        return [judge(p, fps, speech, self.s, tempo) for p in self.split(pause, speech)]
 
     def split(self, pause: Pause, speech: list[tuple[float, float]] | None) -> list[Pause]:
         """One stretch per instruction: two utterances in one still stretch, `split_gap_s` of
@@ -401,7 +453,7 @@ class PauseAssembler:
             for a, b in speech
             if b * fps > pause.start and a * fps < pause.end + 1
         )
-        gap = self.s.split_gap_s * fps
+        gap = self.s.split_gap_s * tracker.tempo.scale * fps
         cuts: list[int] = []
         for (_, end_a), (start_b, _) in zip(inside, inside[1:]):
             lo, hi = max(pause.start, int(np.ceil(end_a))), min(pause.end, int(start_b))

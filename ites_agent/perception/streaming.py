@@ -23,7 +23,7 @@ import numpy as np
 
 from ites_agent.config import SegmentationSettings
 from ites_agent.perception.motion import MotionMeter
-from ites_agent.perception.stops import Pause, PauseAssembler, StillnessTracker
+from ites_agent.perception.stops import Pause, PauseAssembler, StillnessTracker, speaking_frames
 
 
 @dataclass(frozen=True)
@@ -57,11 +57,8 @@ Event = HandStopped | HandMoving | PauseFound
 
 
 def _settings(settings: SegmentationSettings | None) -> SegmentationSettings:
-    if settings is not None:
-        return settings
-    from ites_agent.config import get_settings
-
-    return get_settings().segmentation
+    """The caller's settings; the defaults when it passes none (never the global settings)."""
+    return settings if settings is not None else SegmentationSettings()
 
 
 class StreamingStopDetector:
@@ -174,8 +171,6 @@ def replay(
     """Run the live detector over an offline (aligned) motion signal, with speech switched on
     and off at the frames the offline detector sees it; for benchmarks and tests without
     decoding the video again. Returns the detector (its `pauses`, `stops`) and every event."""
-    from ites_agent.perception.stops import speaking_frames
-
     s = _settings(settings)
     detector = StreamingStopDetector(fps, (2, 2), s)
     talking = speaking_frames(speech if s.use_speech else None, fps, len(signal))
