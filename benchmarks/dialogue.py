@@ -75,12 +75,13 @@ async def typed_latency(rounds: int) -> list[tuple[float, float]]:
     from ites_agent.tui.app import ItesApp
     from ites_agent.tui.screens.review_screen import ReviewScreen
 
-    warm_up()
+    settings = load_settings()
+    warm_up(settings)
     root = Path(tempfile.mkdtemp(prefix="ites-bench-"))
     video = make_video(root / "demo.avi", n_frames=210)
     session = make_session(root / "session", video=video)
     app = ItesApp(session=session, start_view="review", executor=RealRecognitionExecutor(session),
-                  cursor_blink=False, warm=False)
+                  cursor_blink=False, warm=False, settings=settings)
 
     submitted: list[float] = []
     original = ReviewScreen.on_input_submitted
@@ -179,7 +180,7 @@ def spoken_latency(speaker, settings, rounds: int) -> list[dict]:
     for r in range(rounds):
         for text in COMMANDS + CORRECTIONS:
             session = make_session(root / f"s{r}-{len(out)}")
-            manager = DialogueManager(session)
+            manager = DialogueManager(session, settings=settings)
             manager.handle(Started())
             q = manager.question
             asked = Listen("command", q.text, q.key, manager.object_hints())

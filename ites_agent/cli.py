@@ -132,7 +132,7 @@ def demo(
 
     settings = _settings(ctx)
     typer.echo("ites: rendering the sample demonstration (first run only)...", err=True)
-    video = ensure_sample(settings.paths.cache_dir)
+    video = ensure_sample(settings)
     stamp = dt.datetime.now().strftime("%Y%m%d-%H%M%S")
     root = output_dir or settings.paths.sessions_dir / f"demo-{stamp}"
     # lossless: on a busy machine the sample waits rather than losing frames (and steps)

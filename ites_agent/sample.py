@@ -19,7 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from ites_agent.config import Settings
 from ites_agent.speech.audio import resample
+from ites_agent.speech.speakers import make_speaker
 
 WIDTH, HEIGHT, FPS = 640, 360, 30
 SAMPLE_VERSION = 2
@@ -59,7 +61,7 @@ def _background() -> np.ndarray:
     wall = np.linspace(200, 170, 180).astype(np.uint8)
     img[:180] = np.stack([wall, wall + 10, wall + 20], axis=1)[:, None, :]  # BGR, warm wall
     img[180:] = (60, 100, 150)  # table
-    import cv2
+    import cv2  # deferred: OpenCV (~0.3 s), only when the sample is rendered (once per cache)
 
     cv2.rectangle(img, (420, 232), (540, 246), (150, 150, 150), -1)  # tray
     cv2.rectangle(img, (420, 232), (540, 246), (90, 90, 90), 2)
@@ -68,7 +70,7 @@ def _background() -> np.ndarray:
 
 def _draw(bg: np.ndarray, hand: tuple[float, float], cup: tuple[float, float],
           rng: np.random.Generator) -> np.ndarray:
-    import cv2
+    import cv2  # deferred: as in _background
 
     img = bg.copy()
     cx, cy = int(cup[0]), int(cup[1])
@@ -84,22 +86,22 @@ def _draw(bg: np.ndarray, hand: tuple[float, float], cup: tuple[float, float],
     return np.clip(img.astype(np.float32) + noise, 0, 255).astype(np.uint8)
 
 
-def _default_synthesize(text: str) -> tuple[np.ndarray, int]:
-    from ites_agent.config import get_settings
-    from ites_agent.speech.speakers import make_speaker
-
-    settings = get_settings().model_copy(deep=True)
+def piper_voice(settings: Settings) -> Callable[[str], tuple[np.ndarray, int]]:
+    """The sample's narrator: piper with the settings' voice options, whatever engine the
+    settings name for the agent (the sample must sound the same on every machine)."""
+    settings = settings.model_copy(deep=True)
     settings.tts.engine = "piper"
-    return make_speaker(settings).synthesize(text)
+    return make_speaker(settings).synthesize
 
 
 def render(
     out: Path, synthesize: Callable[[str], tuple[np.ndarray, int]] | None = None
 ) -> SampleTruth:
-    """Render the sample to `out` (webm) and return where its pauses are."""
-    import av
+    """Render the sample to `out` (webm) and return where its pauses are (`synthesize`: the
+    narrator's voice, None: piper with the built-in settings)."""
+    import av  # deferred: PyAV (~0.15 s), only when the sample is rendered
 
-    synthesize = synthesize or _default_synthesize
+    synthesize = synthesize or piper_voice(Settings())
     rng = np.random.default_rng(7)
     bg = _background()
     speech = [resample(samples, rate, to=AUDIO_RATE)
@@ -166,11 +168,12 @@ def render(
     return SampleTruth(pauses=pauses, texts=[t for t, _, _ in SCRIPT], labels=list(LABELS))
 
 
-def ensure_sample(cache_dir: Path) -> Path:
-    """The sample video, rendered on first use into `cache_dir/sample/`."""
-    out = Path(cache_dir) / "sample" / f"sample_place_cup_v{SAMPLE_VERSION}.webm"
+def ensure_sample(settings: Settings) -> Path:
+    """The sample video, rendered on first use into the settings' `paths.cache_dir/sample/`
+    (narrated by `piper_voice(settings)`)."""
+    out = Path(settings.paths.cache_dir) / "sample" / f"sample_place_cup_v{SAMPLE_VERSION}.webm"
     if not out.exists():
-        render(out)
+        render(out, piper_voice(settings))
     return out
 
 

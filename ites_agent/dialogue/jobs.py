@@ -2,7 +2,7 @@
 
 Why an adapter: the manager only says `Run("stage1")`, `Run("recognize")` or `Emit(path)`;
 the Textual app runs this in a worker thread and the scripted runner inline, and both get the
-same `JobDone` back. Pipeline imports are lazy, so importing the dialogue stays light.
+same `JobDone` back. The settings are the caller's (the command's), never a process global.
 """
 
 from __future__ import annotations
@@ -11,10 +11,13 @@ import gc
 import re
 from pathlib import Path
 
-from ites_agent.config import Settings, get_settings
+from ites_agent import pipeline
+from ites_agent.config import Settings
 from ites_agent.dialogue.actions import Action, Emit, Run
 from ites_agent.dialogue.events import JobDone
 from ites_agent.errors import ItesError
+from ites_agent.language.intents import intent_parser
+from ites_agent.language.sequence import recognize_sequence
 from ites_agent.session import Session
 
 _STEP = re.compile(r"\bstep (\d+)\b")
@@ -33,7 +36,7 @@ def number_warnings(session: Session, warnings: list[str]) -> list[str]:
     return [_REPEATED.sub(r"\1", _STEP.sub(renumber, w)) for w in warnings]
 
 
-def warm_up(settings: Settings | None = None) -> None:
+def warm_up(settings: Settings) -> None:
     """Load the task recognizer and the reply parser before the first question needs them
     (about 4 s on this machine), so answers come back at once.
 
@@ -42,23 +45,14 @@ def warm_up(settings: Settings | None = None) -> None:
     process, and a full collection walking them all paused the screen for 40-140 ms now and
     then, the slowest answers of `benchmarks/dialogue.py`.
     """
-    from ites_agent import pipeline
-    from ites_agent.language.intents import parse_intent
-    from ites_agent.language.sequence import recognize_sequence
-
-    settings = settings or get_settings()
-    parse_intent("yes")
-    recognize_sequence(["Grasp the cup."], recognizer=pipeline._task_recognizer(settings))
+    intent_parser(settings)("yes")
+    recognize_sequence(["Grasp the cup."], recognizer=pipeline.task_recognizer(settings))
     gc.collect()
     gc.freeze()
 
 
-def run_job(action: Action, session: Session, settings: Settings | None = None,
-            progress=None) -> JobDone:
+def run_job(action: Action, session: Session, settings: Settings, progress=None) -> JobDone:
     """Do the work of a `Run` or `Emit` action; failures come back as `JobDone(error=...)`."""
-    from ites_agent import pipeline
-
-    settings = settings or get_settings()
     if isinstance(action, Run):
         name = action.job
     elif isinstance(action, Emit):

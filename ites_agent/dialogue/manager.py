@@ -29,7 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from ites_agent import editing
-from ites_agent.config import Settings, get_settings
+from ites_agent.config import Settings
 from ites_agent.dialogue.actions import (
     Action,
     Emit,
@@ -202,13 +202,17 @@ def without_short_tail(text: str) -> str:
     return " ".join(kept)
 
 
-def _norm(text: str) -> str:
+def norm(text: str) -> str:
+    """Lower case, punctuation gone, one space between words: how replies are compared."""
     return " ".join(re.sub(r"[^a-z0-9' ]+", " ", text.lower()).split())
+
+
+_norm = norm  # the name drivers/live.py imports today
 
 
 def task_from_words(text: str) -> str | None:
     """A task label from a reply that names one: "grasping", "it is picking", "PTG12"."""
-    words = _norm(text)
+    words = norm(text)
     if not words:
         return None
     for label in TASKS:
@@ -243,9 +247,9 @@ class DialogueManager:
         settings: Settings | None = None,
     ) -> None:
         self.session = session
-        # a public entry point: the drivers pass their settings (the process's otherwise),
-        # which give the prompts, the reply parser's phrase file and the confirm threshold
-        self.settings = settings or get_settings()
+        # the drivers pass the command's settings (None: the built-in ones), which give the
+        # prompts, the reply parser's phrase file and the confirm threshold
+        self.settings = settings if settings is not None else Settings()
         self.prompts = prompts or Prompts.load(default_file(self.settings.paths.prompts_dir))
         self.output = Path(output) if output else None
         if confirm_below is None:
@@ -548,7 +552,7 @@ class DialogueManager:
         if not text:
             return [self._say("not_understood_silence"), *self._reask()]
         if self.phase == "live" or (self.question and self.question.kind == "instruction"):
-            if _norm(text) in {_norm(f) for f in self.prompts.finish_phrases}:
+            if norm(text) in {norm(f) for f in self.prompts.finish_phrases}:
                 return self._command(Command("FINISH", text=text))
         intent = self._parse_reply(text)
         cmd = Command(
@@ -1049,7 +1053,7 @@ class DialogueManager:
 
     def _live_instruction(self, event: UtteranceHeard) -> list[Action]:
         self._live_step += 1
-        self._acknowledged.add(_norm(event.text))
+        self._acknowledged.add(norm(event.text))
         say = self._say("got_instruction", text=_end(event.text))
         self.question = None
         return [NoteInstruction(event.text.strip(), event.confidence), say]
@@ -1060,7 +1064,7 @@ class DialogueManager:
         when its recognizer answers; a segment that stays silent is asked about in review)."""
         out: list[Action] = [Save("segment"), Show("teach", event.index)]
         text = (event.text or "").strip()
-        if text and _norm(text) not in self._acknowledged:
+        if text and norm(text) not in self._acknowledged:
             out.insert(0, self._say("readback_step", n=event.index, text=_end(text)))
         return out
 

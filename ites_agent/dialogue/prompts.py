@@ -17,6 +17,7 @@ from pathlib import Path
 
 from ites_agent.config import PathSettings
 from ites_agent.errors import ConfigError
+from ites_agent.taskmodel import TASKS
 
 #: Every key the manager says, with the fields it fills in.
 FIELDS: dict[str, frozenset[str]] = {
@@ -148,8 +149,6 @@ class Prompts:
 
     def task_name(self, label: str | None) -> str:
         """How a task label is spoken: "grasping", "rotating a hinge to open", "unknown"."""
-        from ites_agent.taskmodel import TASKS
-
         if label is None:
             return self.names.get("UNKNOWN", "unknown")
         if label in self.names:

@@ -56,10 +56,6 @@ NOT_ASKED = frozenset({
 """Words whose change changes neither the task nor its target (with the pronouns of the
 object extractor and the fillers of the reply phrases, `not_asked`)."""
 
-_YES_NO = ("yes", "yeah", "yep", "right", "correct", "no", "nope", "wrong", "sorry")
-_ANSWER_FRAMES = ("the word is", "the word was", "the right word is", "the word i said was",
-                  "you heard", "that should be", "it is", "that is", "thats", "say", "said")
-
 
 @dataclass(frozen=True)
 class UnsureWord:
@@ -181,7 +177,7 @@ def answer_word(text: str, asked: str, phrases: Phrases | None = None) -> str | 
     asked_key = _key(asked)
     fillers = {f for f in phrases.fillers if " " not in f} | set(phrases.tail)
     words = [w for w in clean_words(text).split() if w not in fillers]
-    said_no = any(w in ("no", "nope", "wrong", "not") for w in words)
+    said_no = any(w in phrases.no_words or w == "not" for w in words)
     kept: list[str] = []
     i = 0
     while i < len(words):  # "not drawer", "not the drawer": the word taken back is no answer
@@ -196,8 +192,8 @@ def answer_word(text: str, asked: str, phrases: Phrases | None = None) -> str | 
         i += 1
     had_asked = asked_key in kept
     kept = [w for w in kept if w != asked_key]
-    frames = tuple(sorted(set(_YES_NO) | set(_ANSWER_FRAMES) | set(phrases.correct_explicit)
-                          | set(phrases.correct_if_instruction),
+    frames = tuple(sorted(set(phrases.yes_words) | set(phrases.no_words) | set(phrases.word_frames)
+                          | set(phrases.correct_explicit) | set(phrases.correct_if_instruction),
                           key=lambda p: (-len(p.split()), p)))
     kept = _strip_front(kept, frames + ("the", "a", "an"))
     if not kept:

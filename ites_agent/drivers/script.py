@@ -29,7 +29,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-from ites_agent.config import Settings, get_settings, redact
+from ites_agent.config import Settings, redact
 from ites_agent.dialogue.actions import Action, Listen
 from ites_agent.dialogue.events import Event, UtteranceHeard
 from ites_agent.dialogue.jobs import run_job
@@ -155,10 +155,10 @@ def dialogue_log_path(output: Path | None, session: Session) -> Path:
 class ScriptedAnswers:
     """Answers each `Listen` with the next reply; a WAV is heard through the voice loop."""
 
-    def __init__(self, replies: list[Reply], settings: Settings | None = None,
+    def __init__(self, replies: list[Reply], settings: Settings,
                  hearing: Hearing | None = None) -> None:
         self.replies = list(replies)
-        self.settings = settings or get_settings()
+        self.settings = settings
         self._next = 0
         self._repeat: Reply | None = None
         self.hearing = hearing or Hearing(self.settings)
@@ -199,11 +199,14 @@ def run_script(
     log_path: Path | None = None,
     execute: Executor | None = None,
 ) -> RunResult:
-    """Run the whole dialogue on `session` with scripted replies; writes the dialogue log."""
-    settings = settings or get_settings()
+    """Run the whole dialogue on `session` with scripted replies; writes the dialogue log.
+
+    `settings`: the command's (None: the built-in ones); the manager, the hearing of WAV
+    replies and the jobs all use them."""
+    settings = settings if settings is not None else Settings()
     if not isinstance(replies, list):
         replies = load_replies(replies)
-    manager = manager or DialogueManager(session, output=output)
+    manager = manager or DialogueManager(session, output=output, settings=settings)
     answers = answers or ScriptedAnswers(replies, settings)
     log = DialogueLog(log_path or dialogue_log_path(output, session))
     execute = execute or (lambda action: run_job(action, session, settings))

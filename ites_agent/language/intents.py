@@ -138,6 +138,12 @@ class Phrases:
     counted: frozenset[str]
     self_repair: tuple[str, ...]
     task_names: dict[str, str]
+    yes_words: tuple[str, ...]
+    """Short yes answers ("yes", "yeah", "right")."""
+    no_words: tuple[str, ...]
+    """Short no answers ("no", "nope", "wrong")."""
+    word_frames: tuple[str, ...]
+    """What a reply to the word question puts before the word meant ("the word is")."""
 
 
 def _longest_first(items) -> tuple[str, ...]:
@@ -178,6 +184,9 @@ def _load_phrases(path: Path) -> Phrases:
             counted=frozenset(data["instruction"]["counted"]),
             self_repair=_longest_first(data["instruction"]["self_repair"]),
             task_names=task_names,
+            yes_words=_longest_first(data["answers"]["yes"]),
+            no_words=_longest_first(data["answers"]["no"]),
+            word_frames=_longest_first(data["answers"]["word_frames"]),
         )
     except FileNotFoundError:
         raise ConfigError(f"{path}: phrase file of the reply intents not found") from None
@@ -392,7 +401,8 @@ def _contrast(text: str, phrases: Phrases) -> str | None:
     """The positive side of a contrast: "not X, Y", "not X but Y", "Y, not X", "it's Y not X"."""
     lowered = str(text).lower().replace("\u2019", "'")
     pieces = [normalize(p, phrases) for p in re.split(r"[,;:!?]|\bbut\b|\.(?:\s|$)", lowered)]
-    pieces = [p for p in pieces if p and p not in ("no", "nope", "sorry", "wrong", "no no")]
+    taken_back = set(phrases.no_words) | set(phrases.self_repair)  # "no", "no no", "sorry"
+    pieces = [p for p in pieces if p and not set(p.split()) <= taken_back]
     def said(piece: str) -> bool:  # an instruction or a task name, after "its", "i said"...
         piece = _trim(_strip_prefixes(piece, phrases.correct_if_instruction
                                       + phrases.correct_explicit), phrases)

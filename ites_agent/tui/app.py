@@ -29,7 +29,9 @@ from textual.message import Message
 from textual.reactive import reactive
 from textual.worker import get_current_worker
 
-from ites_agent.config import Settings, get_settings
+from ites_agent import media
+from ites_agent.config import Settings
+from ites_agent.dialogue import jobs
 from ites_agent.dialogue.actions import (
     Action,
     Emit,
@@ -49,17 +51,27 @@ from ites_agent.dialogue.events import (
     Started,
     UtteranceHeard,
 )
-from ites_agent.dialogue.manager import DialogueManager, Turn
+from ites_agent.dialogue.manager import DialogueManager, Turn, norm
 from ites_agent.dialogue.prompts import Prompts, default_file
+from ites_agent.drivers.script import DialogueLog
 from ites_agent.errors import ItesError, StorageError
+from ites_agent.pipeline import open_or_create_session
 from ites_agent.session import Session
+from ites_agent.speech.microphone import Microphone
+from ites_agent.taskmodel import read as read_task_model
 from ites_agent.tui.formatting import short_path
 from ites_agent.tui.screens.help_screen import HelpScreen
 from ites_agent.tui.screens.review_screen import ReviewScreen
 from ites_agent.tui.screens.task_screen import TaskScreen
 from ites_agent.tui.screens.teach_screen import TeachScreen
 from ites_agent.tui.view import AppView, build_view, now_text, taskmodel_path
+from ites_agent.tui.widgets.frame_preview import thumbnail
 from ites_agent.tui.widgets.key_bar import shown_keys
+from ites_agent.tui.widgets.motion_meter import MotionMeter
+from ites_agent.voice.events import HeardSpeech, Listening
+from ites_agent.voice.hearing import Hearing
+from ites_agent.voice.loop import VoiceLoop, make_speaker_or_none
+from ites_agent.voice.output import SilentPlayer, make_player
 
 Executor = Callable[..., JobDone]
 
@@ -128,9 +140,7 @@ class MotionSample(Message):
 
 def _default_executor(action: Action, session: Session, settings: Settings,
                       progress: Callable[[str, int, int], None] | None = None) -> JobDone:
-    from ites_agent.dialogue.jobs import run_job
-
-    return run_job(action, session, settings, progress=progress)
+    return jobs.run_job(action, session, settings, progress=progress)
 
 
 def _freeze_long_lived() -> None:
@@ -205,7 +215,8 @@ class ItesApp(App):
         self.session = session
         self.video = Path(video) if video else None
         self.output = Path(output) if output else None
-        self.settings = settings or get_settings()
+        self.settings = settings if settings is not None else Settings()
+        """The command's settings (None: the built-in ones and ITES_* variables, no file)."""
         self.start_view = start_view
         self.speak_enabled = speak
         self.executor = executor or _default_executor
@@ -280,8 +291,6 @@ class ItesApp(App):
     @work(thread=True, exclusive=True, group="open")
     def open_video(self, video: Path) -> None:
         """Check the video and create its session (probing decodes it: a second or two)."""
-        from ites_agent.pipeline import open_or_create_session
-
         try:
             session = open_or_create_session(video=video, session_dir=self.session_dir,
                                              settings=self.settings)
@@ -302,8 +311,6 @@ class ItesApp(App):
         self._begin()
 
     def _begin(self) -> None:
-        from ites_agent.drivers.script import DialogueLog
-
         assert self.session is not None
         self.manager = DialogueManager(self.session, prompts=self.prompts, output=self.output,
                                        parse=self.parse, live=self.live,
@@ -321,10 +328,8 @@ class ItesApp(App):
     @work(thread=True, exclusive=True, group="warm")
     def warm_up(self) -> None:
         """Load the language models while the user reads the first question."""
-        from ites_agent.dialogue.jobs import warm_up
-
         try:
-            warm_up(self.settings)
+            jobs.warm_up(self.settings)
         except ItesError as exc:
             self.call_from_thread(self.notify, str(exc), severity="error", timeout=20)
         if not self.is_running:  # the app ended while the models loaded: nothing to freeze for
@@ -356,8 +361,9 @@ class ItesApp(App):
     @work(thread=True, exclusive=True, group="live")
     def run_live(self) -> None:
         """The stop-and-go demonstration from the live source; the review follows here."""
+        # deferred: the live driver (stop detector, recorder; ~0.12 s of imports) is for live
+        # teaching only, and `ites review` should not wait for it before its first screen
         from ites_agent.drivers.live import LiveTeaching
-        from ites_agent.voice.loop import make_speaker_or_none
 
         try:
             speaker = make_speaker_or_none(self.settings) if self.speak_enabled else None
@@ -397,8 +403,6 @@ class ItesApp(App):
 
     def _live_event(self, event: Any) -> None:
         """The hand stopped or moves again: the meter says so."""
-        from ites_agent.tui.widgets.motion_meter import MotionMeter
-
         kind = type(event).__name__
         if kind in ("StopSeen", "MoveSeen") and isinstance(self.screen, TeachScreen):
             self.screen.query_one(MotionMeter).set_state(
@@ -454,9 +458,7 @@ class ItesApp(App):
         if not text.strip():
             return
         if self._teaching is not None and self.manager is not None:
-            from ites_agent.dialogue.manager import _norm
-
-            if _norm(text) in {_norm(f) for f in self.manager.prompts.finish_phrases}:
+            if norm(text) in {norm(f) for f in self.manager.prompts.finish_phrases}:
                 self._teaching.finish()
                 return
         self.dispatch(UtteranceHeard(text, confidence=1.0, via="typed"))
@@ -511,9 +513,6 @@ class ItesApp(App):
     @work(thread=True, exclusive=True, group="frames")
     def load_thumbnails(self) -> None:
         """Decode the segments' first and last frames once (one sequential pass)."""
-        from ites_agent import media
-        from ites_agent.tui.widgets.frame_preview import thumbnail
-
         session = self.session
         if session is None or not session.state.segments or not session.state.inputs.video:
             return
@@ -585,18 +584,12 @@ class ItesApp(App):
     def _voice_loop(self) -> Any:
         """The voice loop over the microphone (or `voice_source`), built on first use; None
         when there is no microphone (then the agent only speaks, and says so once)."""
-        from ites_agent.voice.hearing import Hearing
-        from ites_agent.voice.loop import VoiceLoop, make_speaker_or_none
-        from ites_agent.voice.output import SilentPlayer, make_player
-
         if self._voice is None and self._voice_error is None:
             if self._speaker is None:
                 self._speaker = make_speaker_or_none(self.settings) or False
             source = self.voice_source
             try:
                 if source is None:
-                    from ites_agent.speech.microphone import Microphone
-
                     self._microphone = Microphone.from_settings(self.settings).__enter__()
                     source = self._microphone
                 player = (make_player(self.settings.tts.output_device)
@@ -614,8 +607,6 @@ class ItesApp(App):
 
     def _voice_event(self, event: Any) -> None:
         """What the voice loop reports (its thread): the screen says when it listens."""
-        from ites_agent.voice.events import HeardSpeech, Listening
-
         if isinstance(event, Listening):
             self.post_message(VoiceState("listening"))
         elif isinstance(event, HeardSpeech):
@@ -700,8 +691,6 @@ class ItesApp(App):
 
     def on_motion_sample(self, message: MotionSample) -> None:
         """Handle the motion sample message."""
-        from ites_agent.tui.widgets.motion_meter import MotionMeter
-
         if isinstance(self.screen, TeachScreen):
             self.screen.query_one(MotionMeter).push(message.value)
 
@@ -758,8 +747,6 @@ class ItesApp(App):
 
     def task_model(self):
         """The written task model (read once per change of the file), or None."""
-        from ites_agent.taskmodel import read
-
         path = self.taskmodel_path()
         if path is None or not path.is_file():
             return None
@@ -767,7 +754,7 @@ class ItesApp(App):
         if self._model_cache and self._model_cache[:2] == (str(path), stamp):
             return self._model_cache[2]
         try:
-            model = read(path)
+            model = read_task_model(path)
         except ItesError:
             return None
         self._model_cache = (str(path), stamp, model)

@@ -22,7 +22,7 @@ UPPER_HALF = "\u2580"
 
 def thumbnail(frame_bgr: np.ndarray, width: int = 96) -> np.ndarray:
     """A small RGB copy of a BGR frame (area-averaged), `width` pixels wide."""
-    import cv2
+    import cv2  # deferred: OpenCV (~0.3 s) off the app's first screen; loaded in a worker
 
     h, w = frame_bgr.shape[:2]
     height = max(2, round(h * width / w))
