@@ -23,7 +23,12 @@ each labelled with the instruction that starts it; one GMR operation per video.
   and throw (the demonstrator faces the camera), and whether every segment agrees;
 - hands found in the frames the parameters need (first/last and the trajectory's frames);
 - Labanotation present at the segments' starts and ends (the arms are in view in every place
-  and throw frame; in shelf the body is mostly out of view);
+  and throw frame; in shelf the body is mostly out of view), how many of its arm segments are
+  estimates (their shoulder or elbow out of view), and its agreement with the hand annotation
+  in benchmarks/annotations/laban.json (how it was made is written in the file): per annotated
+  arm segment at a segment end, the same direction (exact) or a neighbouring one (within 45
+  degrees, e.g. forward-low for place-low; the annotation's own doubts are of that size);
+  totals over the demos at the end;
 - the marker's world frame in shelf (frames seen, reprojection error, scatter, its distance);
 - position coverage (start/end positions and trajectories not null) per position source;
 - wall time per task.
@@ -44,9 +49,16 @@ import numpy as np
 REPO_ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO_ROOT))
 
+from ites_agent.config import get_settings  # noqa: E402
+from ites_agent.perception import daemons  # noqa: E402
 from ites_agent.perception import geometry as G  # noqa: E402
+from ites_agent.perception.geometry import Intrinsics  # noqa: E402
+from ites_agent.perception.hands import default_hand_detector  # noqa: E402
+from ites_agent.perception.laban import direction_angle, near_direction  # noqa: E402
+from ites_agent.perception.pose import default_pose_estimator  # noqa: E402
 
 DEFAULT_DEMOS = REPO_ROOT.parent / "shared" / "data" / "demos"
+LABAN_ANNOTATIONS = REPO_ROOT / "benchmarks" / "annotations" / "laban.json"
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -155,14 +167,72 @@ def _object_of(text: str) -> str | None:
     return None
 
 
-def run_demos(demos_dir: Path, only: str | None, position_modes: list[str]) -> None:
-    """Print the figures on the real demonstrations."""
-    from ites_agent.config import get_settings
-    from ites_agent.perception import daemons
-    from ites_agent.perception.geometry import Intrinsics
-    from ites_agent.perception.hands import default_hand_detector
-    from ites_agent.perception.pose import default_pose_estimator
+def load_laban_annotations(path: Path = LABAN_ANNOTATIONS) -> dict[tuple[str, int], dict]:
+    """(demo, frame) -> {arm segment: direction} of the hand annotation."""
+    data = json.loads(path.read_text())
+    return {(f["demo"], int(f["frame"])): f["arms"] for f in data["frames"]}
 
+
+class LabanTally:
+    """Labanotation at segment ends: presence, estimates, agreement with the annotation."""
+
+    def __init__(self) -> None:
+        self.ends = self.present = self.segments = self.estimated = 0
+        self.compared = self.exact = self.near = self.annotated = 0
+        self.by_pose: dict[str, int] = defaultdict(int)
+        self.misses: list[str] = []
+        """One line per compared arm segment that is not the annotated direction."""
+
+    def add(self, param, annotated: dict | None, where: str = "") -> None:
+        """One segment end's `ParamValue` and the annotation of its frame (or None)."""
+        self.ends += 1
+        value = param.value
+        extra = param.extra or {}
+        if value is not None:
+            self.present += 1
+            self.segments += sum(v is not None for v in value.values())
+            self.estimated += len(extra.get("estimated", {}))
+            self.by_pose[extra.get("pose", "?")] += 1
+        for seg, want in (annotated or {}).items():
+            self.annotated += 1
+            got = value.get(seg) if value is not None else None
+            if got is None:
+                continue
+            self.compared += 1
+            angle = direction_angle(got, want)
+            self.exact += angle < 1e-6
+            self.near += near_direction(got, want)
+            if angle > 1e-6:
+                self.misses.append(f"{where} {seg}: {got}, annotated {want} ({angle:.0f} deg)")
+
+    def merge(self, other: LabanTally) -> None:
+        """Add another tally's counts to this one."""
+        for k in ("ends", "present", "segments", "estimated", "compared", "exact", "near",
+                  "annotated"):
+            setattr(self, k, getattr(self, k) + getattr(other, k))
+        for k, v in other.by_pose.items():
+            self.by_pose[k] += v
+        self.misses += other.misses
+
+    def lines(self) -> list[str]:
+        """The printed figures."""
+        pct = 100 * self.present / max(self.ends, 1)
+        c = max(self.compared, 1)
+        return [
+            f"Labanotation present at segment ends: {self.present}/{self.ends} ({pct:.0f} %); "
+            f"arm segments given: {self.segments}/{4 * self.ends}, of which estimated "
+            f"(shoulder or elbow out of view): {self.estimated}; poses by "
+            f"{dict(sorted(self.by_pose.items()))}",
+            f"agreement with the hand annotation: {self.compared} of {self.annotated} "
+            f"annotated arm segments given; same direction {self.exact}/{self.compared} "
+            f"({100 * self.exact / c:.0f} %), within one neighbouring direction (45 deg) "
+            f"{self.near}/{self.compared} ({100 * self.near / c:.0f} %)",
+        ]
+
+
+def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
+              show_misses: bool = False) -> None:
+    """Print the figures on the real demonstrations."""
     gt = json.loads((demos_dir / "ground_truth.json").read_text())
     settings = get_settings()
     t0 = time.perf_counter()
@@ -171,6 +241,8 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str]) -> N
     print(f"\n== real demonstrations ({demos_dir}) ==")
     print(f"models loaded in {time.perf_counter() - t0:.2f} s")
     expected = {"place": "right", "throw": "right"}
+    annotations = load_laban_annotations()
+    overall = LabanTally()
     for video in gt["videos"]:
         name = video["name"]
         if only and name != only:
@@ -205,16 +277,24 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str]) -> N
               f"{lat.reason or ''} ({tl:.2f} s)")
         for mode in position_modes:
             settings.perception.positions_without_depth = mode
-            _run_segments(path, segs, size, world, lat.value, mode, daemons, Intrinsics)
+            tally = _run_segments(path, segs, size, world, lat.value, mode,
+                                  {f: a for (d, f), a in annotations.items() if d == name})
+            if mode == position_modes[0]:  # Labanotation does not depend on the position mode
+                overall.merge(tally)
+    print("\n== Labanotation over the demos ==")
+    for line in overall.lines():
+        print(f"  {line}")
+    if show_misses:
+        print("  directions that differ from the annotation:")
+        for line in overall.misses:
+            print(f"    {line}")
 
 
-def _run_segments(path, segs, size, world, laterality, mode, daemons, Intrinsics) -> None:
-    from ites_agent.config import get_settings
-
+def _run_segments(path, segs, size, world, laterality, mode,
+                  annotated: dict[int, dict]) -> LabanTally:
     intr = Intrinsics.from_camera(get_settings().camera)
     need = found = 0
-    laban_present = laban_total = 0
-    arms_present = arms_total = 0
+    laban = LabanTally()
     pos_ok = pos_total = traj_ok = traj_total = 0
     seg_sides = []
     times: dict[str, list[float]] = defaultdict(list)
@@ -236,13 +316,8 @@ def _run_segments(path, segs, size, world, laterality, mode, daemons, Intrinsics
         hits = sum(sp.hand_of(f, sp.side) is not None for f in needed)
         need += len(needed)
         found += hits
-        for key in ("start_laban", "end_laban"):
-            laban_total += 1
-            v = params[key].value
-            if v is not None:
-                laban_present += 1
-                arms_present += sum(x is not None for x in v.values())
-            arms_total += 4
+        for key, frame in (("start_laban", start), ("end_laban", end)):
+            laban.add(params[key], annotated.get(frame), f"{path.stem} {frame} ({key})")
         for key in ("start_position", "end_position"):
             pos_total += 1
             pos_ok += params[key].value is not None
@@ -267,13 +342,14 @@ def _run_segments(path, segs, size, world, laterality, mode, daemons, Intrinsics
               f"  [{params['start_position'].coordinate_system}]{extra}  {dt:.2f} s")
     share = 100 * found / max(need, 1)
     print(f"  hands found in the frames that need them: {found}/{need} ({share:.0f} %)")
-    print(f"  Labanotation present at segment ends: {laban_present}/{laban_total}; arm segments "
-          f"given: {arms_present}/{arms_total}")
+    for line in laban.lines():
+        print(f"  {line}")
     print(f"  start/end positions: {pos_ok}/{pos_total}; trajectories: {traj_ok}/{traj_total}")
     print(f"  hand_laterality per segment: {sorted(set(map(str, seg_sides)))}")
     per_task = ", ".join(f"{k} {np.mean(v):.2f} s (n={len(v)})" for k, v in sorted(times.items()))
     total = sum(sum(v) for v in times.values())
     print(f"  time per task: {per_task}; all segments {total:.1f} s")
+    return laban
 
 
 def main() -> None:
@@ -284,6 +360,8 @@ def main() -> None:
     ap.add_argument("--demos-dir", type=Path, default=DEFAULT_DEMOS)
     ap.add_argument("--trials", type=int, default=300)
     ap.add_argument("--positions", choices=["body", "hand_model", "both"], default="both")
+    ap.add_argument("--laban-misses", action="store_true",
+                    help="list each Labanotation direction that differs from the annotation")
     args = ap.parse_args()
     if args.only in (None, "geometry"):
         run_geometry(args.trials)
@@ -292,7 +370,7 @@ def main() -> None:
             print(f"real demonstrations not found in {args.demos_dir}; skipped")
             return
         modes = ["hand_model", "body"] if args.positions == "both" else [args.positions]
-        run_demos(args.demos_dir, args.demo, modes)
+        run_demos(args.demos_dir, args.demo, modes, args.laban_misses)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,16 @@ import pytest
 from ites_agent.perception import pose as P
 from ites_agent.perception.grasp import HandAngles, synthesize_hand
 from ites_agent.perception.hands import Hand
-from ites_agent.perception.laban import body_axes, direction_name, direction_vector, laban_from_pose
+from ites_agent.perception.laban import (
+    CAMERA_UP,
+    body_axes,
+    direction_angle,
+    direction_name,
+    direction_vector,
+    estimated_segments,
+    laban_from_pose,
+    near_direction,
+)
 from ites_agent.taskmodel import LABAN_DIRECTIONS
 
 
@@ -127,3 +136,51 @@ def test_wrist_confirmation_needs_the_forearm_to_point_into_the_hand():
     assert P.wrist_confirmed(pose, aligned)
     far = Hand("right", 0.9, aligned.image + 200, aligned.world)
     assert not P.wrist_confirmed(pose, far)
+
+
+def _tilted(deg: float) -> P.Pose:
+    """A person whose torso MediaPipe tilts `deg` toward the camera, arms hanging straight
+    down (gravity) and the right forearm pointing forward (toward the camera)."""
+    pose = _body(DOWN, FORWARD, DOWN, DOWN)
+    t = np.radians(deg)
+    world = pose.world.copy()
+    # turn the shoulders about the hips' line: up (camera -y) tips toward the camera (-z)
+    for i in (P.L_SHOULDER, P.R_SHOULDER):
+        y, z = world[i, 1], world[i, 2]
+        world[i, 1], world[i, 2] = y * np.cos(t) - z * np.sin(t), y * np.sin(t) + z * np.cos(t)
+    for elbow, shoulder in ((P.R_ELBOW, P.R_SHOULDER), (P.L_ELBOW, P.L_SHOULDER)):
+        world[elbow] = world[shoulder] + [0.0, 0.3, 0.0]  # straight down in the camera
+    world[P.L_WRIST] = world[P.L_ELBOW] + [0.0, 0.25, 0.0]
+    world[P.R_WRIST] = world[P.R_ELBOW] + [0.0, 0.0, -0.25]  # toward the camera
+    return P.Pose(image=pose.image, visibility=pose.visibility, world=world)
+
+
+def test_the_vertical_is_gravity_not_the_torso_s_tilt():
+    pose = _tilted(25.0)
+    by_gravity = laban_from_pose(pose, up=CAMERA_UP)
+    assert by_gravity == {"left_upper": "place-low", "left_lower": "place-low",
+                          "right_upper": "place-low", "right_lower": "forward-middle"}
+    by_torso = laban_from_pose(pose)  # the tilted torso makes hanging arms point forward
+    assert by_torso["left_upper"] == "forward-low"
+
+
+def test_a_segment_whose_near_end_is_out_of_view_is_given_as_an_estimate():
+    pose = _body(RIGHT, FORWARD, DOWN, DOWN)
+    pose.visibility[P.R_SHOULDER] = 0.2  # above the frame's top edge
+    out = laban_from_pose(pose)
+    assert out["right_upper"] == "right-middle" and out["right_lower"] == "forward-middle"
+    est = estimated_segments(pose)
+    assert list(est) == ["right_upper"] and "shoulder" in est["right_upper"]
+    pose.visibility[P.R_ELBOW] = 0.2  # the elbow hidden too: no upper arm, lower estimated
+    out = laban_from_pose(pose)
+    assert out["right_upper"] is None and out["right_lower"] == "forward-middle"
+    assert list(estimated_segments(pose)) == ["right_lower"]
+
+
+def test_direction_angle_between_bins():
+    assert direction_angle("forward-low", "forward-low") == 0.0
+    assert abs(direction_angle("forward-low", "place-low") - 45.0) < 1e-9
+    assert abs(direction_angle("right-middle", "forward-middle") - 90.0) < 1e-9
+    assert abs(direction_angle("place-high", "place-low") - 180.0) < 1e-9
+    assert near_direction("forward-low", "place-low")
+    assert not near_direction("right-middle", "forward-middle")

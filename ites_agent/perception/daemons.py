@@ -60,7 +60,12 @@ from ites_agent.perception.hands import (
     default_hand_detector,
     detect_zoomed,
 )
-from ites_agent.perception.laban import body_axes, estimated_segments, laban_from_pose
+from ites_agent.perception.laban import (
+    CAMERA_UP,
+    body_axes,
+    estimated_segments,
+    laban_from_pose,
+)
 from ites_agent.perception.laterality import (
     decide,
     determine_laterality,
@@ -486,7 +491,7 @@ def _laban(sp: SegmentPerception, at: str) -> ParamValue:
             first_problem = first_problem or f"frame {f}: {problem}"
             continue
         pose = oriented(pose, hands)
-        value = laban_from_pose(pose)
+        value = laban_from_pose(pose, up=_up(sp))
         if all(v is None for v in value.values()):
             first_problem = first_problem or f"frame {f}: the arms are not visible"
             continue
@@ -498,6 +503,17 @@ def _laban(sp: SegmentPerception, at: str) -> ParamValue:
             extra["estimated"] = estimated
         return ParamValue(value, reason=reason, coordinate_system="body", extra=extra)
     return ParamValue(None, reason=first_problem, coordinate_system="body")
+
+
+def _up(sp: SegmentPerception) -> np.ndarray:
+    """The vertical for Labanotation, in the camera's axes: the table's normal when the
+    marker's world frame is known and its z is within 45 degrees of the camera's up (a marker
+    lying on the table), else the camera's up (a level camera)."""
+    if sp.ctx.world is not None:
+        normal = sp.ctx.world.rotation.T @ np.array([0.0, 0.0, 1.0])
+        if normal @ CAMERA_UP > np.cos(np.radians(45.0)):
+            return normal
+    return CAMERA_UP
 
 
 def _position_param(p: Position, cs: str) -> ParamValue:

@@ -9,10 +9,14 @@ azimuth one of forward, right-forward, right, right-backward, backward, left-bac
 left-forward and level high / middle / low (45 / 90 / 135 degrees from straight up, each
 +-22.5 degrees), or `place-high` / `place-low` (within 22.5 degrees of straight up / down).
 
-The frame is the body's own, from MediaPipe Pose's metric world landmarks: up from the hips'
-midpoint to the shoulders' midpoint, right from the left shoulder to the right one (made
+The frame is Labanotation's standard cross of axes, from MediaPipe Pose's metric world
+landmarks: up is against gravity (`up`, given by the caller: the camera's up for a level camera,
+or the table's normal from the marker), right from the left shoulder to the right one (made
 perpendicular to up), forward = up x right. So "forward" is where the chest faces whatever the
-camera's position, and "right" is the demonstrator's right.
+camera's position, "right" is the demonstrator's right, and an arm hanging straight down is
+place-low however the torso leans. Without `up` the torso's own axis (hips' midpoint to
+shoulders' midpoint) is taken: with the head and hips out of view MediaPipe tilts it by about
+20 degrees toward the camera on the demos, which turned hanging arms into forward-low.
 
 A segment is given when its far end (the elbow for the upper arm, the wrist for the lower) is
 in view (MediaPipe's visibility at least `min_visibility`), else null. Its near end may be out
@@ -36,11 +40,20 @@ SEGMENT_LANDMARKS = {
 }
 
 
-def body_axes(world: np.ndarray) -> np.ndarray | None:
-    """Rows forward, right, up of the body frame (3 x 3), from 33 metric pose landmarks."""
-    shoulders = (world[P.L_SHOULDER] + world[P.R_SHOULDER]) / 2
-    hips = (world[P.L_HIP] + world[P.R_HIP]) / 2
-    up = shoulders - hips
+CAMERA_UP = np.array([0.0, -1.0, 0.0])
+"""Up for a level camera, in MediaPipe's world axes (those of the camera: y points down)."""
+
+
+def body_axes(world: np.ndarray, up: np.ndarray | None = None) -> np.ndarray | None:
+    """Rows forward, right, up of the body frame (3 x 3), from 33 metric pose landmarks.
+
+    `up`: the vertical (against gravity) in the landmarks' axes; None takes the torso's axis.
+    """
+    if up is None:
+        shoulders = (world[P.L_SHOULDER] + world[P.R_SHOULDER]) / 2
+        hips = (world[P.L_HIP] + world[P.R_HIP]) / 2
+        up = shoulders - hips
+    up = np.asarray(up, dtype=float)
     right = world[P.R_SHOULDER] - world[P.L_SHOULDER]
     if np.linalg.norm(up) < 1e-6 or np.linalg.norm(right) < 1e-6:
         return None
@@ -84,9 +97,10 @@ def direction_vector(name: str) -> np.ndarray:
     return np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
 
 
-def laban_from_pose(pose: P.Pose, min_visibility: float = 0.5) -> dict[str, str | None]:
+def laban_from_pose(pose: P.Pose, min_visibility: float = 0.5,
+                    up: np.ndarray | None = None) -> dict[str, str | None]:
     """The four arm segments' directions (see the module docstring); null where not seen."""
-    axes = body_axes(pose.world)
+    axes = body_axes(pose.world, up)
     out: dict[str, str | None] = {}
     for seg in LABAN_SEGMENTS:
         a, b = SEGMENT_LANDMARKS[seg]
@@ -111,3 +125,17 @@ def estimated_segments(pose: P.Pose, min_visibility: float = 0.5) -> dict[str, s
         if pose.visibility[b] >= min_visibility and pose.visibility[a] < min_visibility:
             out[seg] = ESTIMATED_BECAUSE[seg.split("_")[1]]
     return out
+
+
+def direction_angle(a: str, b: str) -> float:
+    """Degrees between the centres of two direction names' bins (0: the same direction; 45:
+    neighbours, e.g. forward-low and place-low). Used to compare directions against hand
+    annotations, where a neighbouring bin is a near miss rather than a wrong answer."""
+    cos = float(np.clip(direction_vector(a) @ direction_vector(b), -1.0, 1.0))
+    return float(np.degrees(np.arccos(cos)))
+
+
+def near_direction(a: str, b: str) -> bool:
+    """Whether two direction names are the same or neighbouring bins (at most 45 degrees
+    apart, the size of a hand annotation's usual doubt)."""
+    return direction_angle(a, b) <= 45.0 + 1e-6

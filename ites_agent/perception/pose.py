@@ -11,13 +11,12 @@ worse, finds a "face" in the shirt and returns a skeleton upside down inside the
 the real demos: hips above the shoulders), though the torso and arms are in full view. The
 landmark model itself does not need a face: given the region of the image where a body is, it
 finds the 33 landmarks and two auxiliary points from which MediaPipe derives the next region.
-So when the detector's pose is missing or implausible, the landmark model is run directly (the
-wheel's `PoseLandmarkByRoiCpu` subgraph, the wheel's own weights) from a few fixed starting
-regions (`REGION_STARTS`: centre, left, right of the frame, each about the size of a body
-whose hips are near the image's middle), each refined from the model's own auxiliary points
-(as MediaPipe's tracking does from frame to frame, here on the same frame) until it settles;
-the first pose that the caller's plausibility check accepts is taken. Everything depends on the
-frame alone: no seed frames, no state kept between frames (an earlier design tracked from other
+So the landmark model is run directly (the wheel's own weights, outside MediaPipe's graph: see
+`MediaPipePose`) from a few fixed starting regions of the frame (`REGION_STARTS`), each refined
+once from the model's own auxiliary points (as MediaPipe's tracking does from frame to frame,
+here on the same frame), and the first pose the caller's plausibility check accepts is taken;
+the detector is the fallback when none is (`estimate_poses`). Everything depends on the frame
+alone: no seed frames, no state kept between frames (an earlier design tracked from other
 frames of the video, and results then depended on what had been asked before).
 
 Why a pose can come out mirrored: without the face the model cannot always tell front from
@@ -323,7 +322,12 @@ def estimate_poses(
     load_frames: Callable[[list[int]], dict[int, np.ndarray]] | None = None,
     accept: Callable[[int, Pose], bool] | None = None,
 ) -> dict[int, Pose | None]:
-    """The pose in each of `frames` (index -> RGB): the detector's, else a region search's.
+    """The pose in each of `frames` (index -> RGB): a region search's, else the detector's.
+
+    The region search comes first: on tabletop recordings the head is out of view and the
+    detector's answer is missing or refused on nearly every frame (the demos: 0 of 24 segment
+    ends), so running it first cost a detection per frame for nothing; where a face is in view
+    the search's centred start finds the same body.
 
     Each frame's answer depends on that frame alone, never on the other frames asked for or
     on what the process did before. `accept(index, pose)` (optional) is the caller's
@@ -336,9 +340,10 @@ def estimate_poses(
     ok = accept or (lambda _i, _p: True)
     out: dict[int, Pose | None] = {}
     for i, rgb in sorted(frames.items()):
-        pose = est.detect(rgb)
-        if pose is None or not ok(i, pose):
-            pose = search_regions(est, rgb, lambda p, i=i: ok(i, p))
+        pose = search_regions(est, rgb, lambda p, i=i: ok(i, p))
+        if pose is None:
+            pose = est.detect(rgb)
+            pose = pose if pose is not None and ok(i, pose) else None
         out[i] = pose
     return out
 
