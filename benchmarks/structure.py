@@ -1,4 +1,4 @@
-"""Structure figures for issue 14: get_settings() call sites and imports inside functions.
+"""Structure figures for issue 14: get_settings() call sites, imports inside functions, circles.
 
 Counts, by reading the source with `ast` (nothing is imported):
 - calls of `get_settings()` outside config.py (the one place that loads settings, plus the cli
@@ -6,19 +6,23 @@ Counts, by reading the source with `ast` (nothing is imported):
 - `import` / `from ... import` statements inside a function body, split into the project's own
   modules (`ites_agent.*` or relative) and third-party ones, and how many of them have no
   comment saying why they are deferred (on the line, or above the block of imports it is in).
+And from the import graph (grimp, the library under import-linter; every import, those inside
+functions too): import circles between modules, and between the sibling modules or packages of
+each package (what the `acyclic` contract of `lint-imports` forbids).
 
-Run: .venv/bin/python benchmarks/structure.py [--list] [PATH ...]
+Run: .venv/bin/python benchmarks/structure.py [--list] [--tree DIR] [PATH ...]
+(`--tree DIR`: the figures of another checkout, e.g. an older commit's `git archive`.)
 """
 
 from __future__ import annotations
 
 import argparse
 import ast
+import sys
 from collections import Counter
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGE = ROOT / "ites_agent"
 
 
 def _is_get_settings(node: ast.AST) -> bool:
@@ -66,16 +70,16 @@ def _explained(lines: list[str], imp: ast.Import | ast.ImportFrom) -> bool:
     return False
 
 
-def scan(paths: list[Path]) -> dict[str, Counter]:
+def scan(paths: list[Path], root: Path = ROOT) -> dict[str, Counter]:
     """Per file: get_settings() calls and in-function imports (project, other, unexplained)."""
     per_file: dict[str, Counter] = {}
     for path in paths:
         source = path.read_text()
         lines = source.splitlines()
         tree = ast.parse(source, str(path))
-        rel = str(path.relative_to(ROOT))
+        rel = str(path.relative_to(root))
         c: Counter = Counter()
-        if path.name != "config.py" or path.parent != PACKAGE:
+        if path.name != "config.py" or path.parent != root / "ites_agent":
             c["get_settings"] = sum(_is_get_settings(n) for n in ast.walk(tree))
         for imp in _in_function_imports(tree):
             c["project_imports" if _is_project(imp) else "other_imports"] += 1
@@ -85,14 +89,77 @@ def scan(paths: list[Path]) -> dict[str, Counter]:
     return per_file
 
 
+def _strong_components(nodes: list[str], edges: dict[str, set[str]]) -> list[list[str]]:
+    """The import circles: strongly connected components of more than one node (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(edges.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10 * len(nodes) + 100))
+    for v in nodes:
+        if v not in index:
+            visit(v)
+    return found
+
+
+def import_circles(tree: Path) -> tuple[list[list[str]], list[list[str]]]:
+    """(circles between modules, circles between siblings of a package) of `tree`/ites_agent."""
+    import grimp  # deferred: only for this figure (import-linter's graph library)
+
+    sys.path.insert(0, str(tree))
+    try:
+        graph = grimp.build_graph("ites_agent", cache_dir=None)
+    finally:
+        sys.path.remove(str(tree))
+    modules = sorted(graph.modules)
+    edges = {m: graph.find_modules_directly_imported_by(m) & graph.modules for m in modules}
+    between_siblings: list[list[str]] = []
+    for package in modules:
+        children = sorted(graph.find_children(package))
+        if len(children) < 2:
+            continue
+        owner = {m: c for c in children for m in {c} | graph.find_descendants(c)}
+        sibling_edges: dict[str, set[str]] = {c: set() for c in children}
+        for module, child in owner.items():
+            sibling_edges[child] |= {owner[t] for t in edges[module] if owner.get(t, child) != child}
+        between_siblings += _strong_components(children, sibling_edges)
+    return _strong_components(modules, edges), between_siblings
+
+
 def main() -> None:
     """Print the totals (and with --list each file's figures)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("paths", nargs="*", type=Path, help="files to scan (default: the package)")
     parser.add_argument("--list", action="store_true", help="print each file's figures")
+    parser.add_argument("--tree", type=Path, default=ROOT, help="the checkout to measure")
     args = parser.parse_args()
-    paths = [p.resolve() for p in args.paths] or sorted(PACKAGE.rglob("*.py"))
-    per_file = scan(paths)
+    tree = args.tree.resolve()
+    package = tree / "ites_agent"
+    paths = [p.resolve() for p in args.paths] or sorted(package.rglob("*.py"))
+    per_file = scan(paths, tree)
     total: Counter = Counter()
     for rel, c in per_file.items():
         total.update(c)
@@ -107,6 +174,12 @@ def main() -> None:
     print(f"imports inside functions: project {total['project_imports']}, "
           f"third-party {total['other_imports']}; without a comment saying why "
           f"{total['unexplained']}")
+    if not args.paths:
+        modules, siblings = import_circles(tree)
+        print(f"import circles: {len(modules)} between modules, {len(siblings)} between the "
+              "siblings of a package")
+        for circle in modules + siblings:
+            print("  circle: " + " <-> ".join(circle))
 
 
 if __name__ == "__main__":
