@@ -96,7 +96,7 @@ def main() -> None:
     cases.append(("app first screen", (str(PYTHON), "-c", FIRST_SCREEN, session)))
     for name, argv in cases:
         results: dict[str, list[tuple[float, float]]] = {label: [] for label, _ in trees}
-        for label, path in trees:
+        for _label, path in trees:
             run_once(argv, path)  # warm-up: the file cache, not the figure
         for _ in range(args.runs):
             for label, path in trees:

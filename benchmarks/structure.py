@@ -144,7 +144,8 @@ def import_circles(tree: Path) -> tuple[list[list[str]], list[list[str]]]:
         owner = {m: c for c in children for m in {c} | graph.find_descendants(c)}
         sibling_edges: dict[str, set[str]] = {c: set() for c in children}
         for module, child in owner.items():
-            sibling_edges[child] |= {owner[t] for t in edges[module] if owner.get(t, child) != child}
+            sibling_edges[child] |= {owner[t] for t in edges[module]
+                                     if owner.get(t, child) != child}
         between_siblings += _strong_components(children, sibling_edges)
     return _strong_components(modules, edges), between_siblings
 
