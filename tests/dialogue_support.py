@@ -14,8 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from ites_agent import pipeline
+from ites_agent.config import Settings
 from ites_agent.dialogue.actions import Action, Emit, Run
 from ites_agent.dialogue.events import JobDone
+from ites_agent.dialogue.jobs import number_warnings
 from ites_agent.session import Inputs, SegmentRecord, Session
 
 #: (transcript, proposal) of the segments of the small session: an approach with no speech,
@@ -77,21 +80,19 @@ class RealRecognitionExecutor:
     task model from the recognized steps without skill-parameter daemons (they need video of a
     person), so the dialogue's own logic is what these tests check."""
 
-    def __init__(self, session: Session) -> None:
+    def __init__(self, session: Session, settings: Settings | None = None) -> None:
         self.session = session
+        self.settings = settings if settings is not None else Settings()
         self.jobs: list[str] = []
 
     def __call__(self, action: Action, *_args, **_kw) -> JobDone:
-        from ites_agent import pipeline
-        from ites_agent.dialogue.jobs import number_warnings
-
         if isinstance(action, Run) and action.job == "recognize":
             self.jobs.append("recognize")
-            warnings = pipeline.recognize_tasks(self.session)
+            warnings = pipeline.recognize_tasks(self.session, self.settings)
             return JobDone("recognize", warnings=tuple(number_warnings(self.session, warnings)))
         if isinstance(action, Emit):
             self.jobs.append("stage2")
-            pipeline.recognize_tasks(self.session)
+            pipeline.recognize_tasks(self.session, self.settings)
             model = pipeline.build_task_model(self.session, {})
             out = action.path or self.session.path("taskmodel.json")
             model.write(out)

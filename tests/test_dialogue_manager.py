@@ -14,6 +14,7 @@ import pytest
 from dialogue_support import RealRecognitionExecutor, make_session
 
 from ites_agent import editing, pipeline
+from ites_agent.config import Settings
 from ites_agent.dialogue.actions import Emit, Finish, Listen, NoteInstruction, Run, Say, Show
 from ites_agent.dialogue.events import (
     CommandGiven,
@@ -103,7 +104,7 @@ def test_all_yes_equals_accepting_every_proposal(session, tmp_path):
                         execute=RealRecognitionExecutor(session))
     assert result.code == 0 and result.taskmodel == out
     editing.accept_proposals(twin)
-    pipeline.recognize_tasks(twin)
+    pipeline.recognize_tasks(twin, Settings())
     expected = pipeline.build_task_model(twin, {})
     assert read(out).to_json() | {"rawdata_path": None} == expected.to_json() | {
         "rawdata_path": None}
