@@ -173,31 +173,42 @@ class Findings:
     hands: dict[int, list[Hand]] = field(default_factory=dict)
     poses: dict[int, Any] = field(default_factory=dict)
     pose_problems: dict[int, str] = field(default_factory=dict)
+    zoomed: dict[int, list[Hand]] = field(default_factory=dict)
+    """Hands in the four enlarged quarters of a frame (`detect_zoomed` with no centre), asked
+    for at the segments' boundaries, which consecutive segments share."""
     _lock: threading.Lock = field(default_factory=threading.Lock, repr=False, compare=False)
-    _finding: dict[int, threading.Event] = field(default_factory=dict, repr=False,
-                                                  compare=False)
+    _finding: dict[tuple[str, int], threading.Event] = field(default_factory=dict, repr=False,
+                                                             compare=False)
 
     def hands_at(self, i: int, find: Callable[[], list[Hand]]) -> list[Hand]:
         """The hands of frame i, found by `find()` once: a thread asking for a frame another
         thread is finding waits for its answer instead of running the detector again (the
         answer is the same, a frame's hands depend on that frame alone)."""
+        return self._once("hands", self.hands, i, find)
+
+    def zoomed_at(self, i: int, find: Callable[[], list[Hand]]) -> list[Hand]:
+        """`zoomed[i]`, found by `find()` once (as `hands_at`)."""
+        return self._once("zoomed", self.zoomed, i, find)
+
+    def _once(self, kind: str, table: dict[int, list[Hand]], i: int,
+              find: Callable[[], list[Hand]]) -> list[Hand]:
         while True:
             with self._lock:
-                if i in self.hands:
-                    return self.hands[i]
-                pending = self._finding.get(i)
+                if i in table:
+                    return table[i]
+                pending = self._finding.get((kind, i))
                 if pending is None:
-                    pending = self._finding[i] = threading.Event()
+                    pending = self._finding[(kind, i)] = threading.Event()
                     break
             pending.wait()
         try:
             found = find()
             with self._lock:
-                self.hands[i] = found
+                table[i] = found
             return found
         finally:
             with self._lock:
-                self._finding.pop(i, None)
+                self._finding.pop((kind, i), None)
             pending.set()
 
 
@@ -304,10 +315,17 @@ class SegmentPerception:
         return None
 
     def zoomed_hands(self, i: int, near: np.ndarray | None = None) -> list[Hand]:
-        """Hands found in enlarged crops of frame i (when the full frame showed none usable)."""
+        """Hands found in enlarged crops of frame i (when the full frame showed none usable).
+
+        The crops centre on `near`; with no `near` they are the frame's four quarters, which
+        depend on the frame alone, so those answers are shared between segments (`Findings`).
+        """
         if i not in self._zoomed:
-            rgb = self.rgb(i)
-            self._zoomed[i] = detect_zoomed(self.detector, rgb, near) if rgb is not None else []
+            def find() -> list[Hand]:
+                rgb = self.rgb(i)
+                return detect_zoomed(self.detector, rgb, near) if rgb is not None else []
+
+            self._zoomed[i] = find() if near is not None else self._found.zoomed_at(i, find)
         return self._zoomed[i]
 
     # positions ---------------------------------------------------------------------------------
