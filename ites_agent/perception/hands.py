@@ -108,9 +108,15 @@ class HandDetector(Protocol):
 
 
 def quiet_mediapipe() -> None:
-    """Keep MediaPipe's C++ log (glog / TFLite) to errors; call before importing mediapipe."""
+    """Keep MediaPipe's C++ log (glog / TFLite) to errors; call before importing mediapipe.
+
+    Also names matplotlib's non-interactive backend unless the user chose one: `import
+    mediapipe` imports its drawing utilities and so `matplotlib.pyplot`, which otherwise looks
+    for an interactive backend (a third of a second of CPU at every start; nothing here draws
+    on screen, `ites segment --plot` writes a PNG with Agg either way)."""
     os.environ.setdefault("GLOG_minloglevel", "2")
     os.environ.setdefault("TF_CPP_MIN_LOG_LEVEL", "2")
+    os.environ.setdefault("MPLBACKEND", "agg")
 
 
 def resolve_sides(hands: list[Hand]) -> list[Hand]:
