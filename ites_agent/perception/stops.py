@@ -33,6 +33,8 @@ stretch after the last movement is never a stop. Each pause's stop is its frame 
 
 from __future__ import annotations
 
+import bisect
+import math
 from collections import deque
 from dataclasses import dataclass, field, replace
 
@@ -131,6 +133,24 @@ def _odd(n: float) -> int:
     return n if n % 2 else n + 1
 
 
+def _median(values: deque[float]) -> float:
+    """Median of a few values (numpy's costs more than the tracker's whole frame)."""
+    ranked = sorted(values)
+    n = len(ranked)
+    return ranked[n // 2] if n % 2 else (ranked[n // 2 - 1] + ranked[n // 2]) / 2.0
+
+
+def percentile(ranked: list[float], q: float) -> float:
+    """The `q`th percentile of sorted values, interpolated as numpy's default ("linear")."""
+    n = len(ranked)
+    pos = (n - 1) * (q / 100.0)
+    lo = min(int(pos), n - 1)
+    hi = min(lo + 1, n - 1)
+    t = pos - lo
+    a, b = ranked[lo], ranked[hi]
+    return b - (b - a) * (1.0 - t) if t >= 0.5 else a + (b - a) * t
+
+
 @dataclass(frozen=True)
 class TrackerEvent:
     """A decision of the tracker: `kind` is "stopped" or "moving"; `frame` is when it happened
@@ -194,6 +214,9 @@ class StillnessTracker:
         self.tempo = Tempo(fps, s)
         self._moving_since: int | None = None
         self._history: deque[float] = deque(maxlen=max(10, int(s.history_s * fps)))
+        self._ranked: list[float] = []
+        """The history's values in order, kept by insertion: a percentile is then a lookup,
+        where sorting the history again at every frame cost more than all the rest."""
         self._raw: deque[float] = deque(maxlen=self._median_n)
         self._med: deque[float] = deque(maxlen=self._smooth_n)
         #: Frames by which `y` lags the input (half the median and half the mean window).
@@ -215,10 +238,9 @@ class StillnessTracker:
 
     def _level(self) -> tuple[float, float]:
         """(still threshold, moving threshold) from the recent past."""
-        h = np.fromiter(self._history, dtype=np.float64)
-        p5, p25, p90 = np.percentile(h, [5.0, 25.0, 90.0])
+        p5, p25, p90 = (percentile(self._ranked, q) for q in (5.0, 25.0, 90.0))
         spread = min(max((p25 - p5) / 0.97, self.s.min_spread), self.s.max_spread)
-        level = min(p25, np.log10(self.s.max_still_level))
+        level = min(p25, math.log10(self.s.max_still_level))
         span = max(p90 - level, 0.0)
         s = self.s
         still = max(s.still_margin_sigmas * spread, s.min_still_margin, s.still_fraction * span)
@@ -235,10 +257,13 @@ class StillnessTracker:
         from them (a handful of values says nothing about the level of stillness)."""
         self.t += 1
         t = self.t
-        self._raw.append(float(np.log10(max(value, SIGNAL_FLOOR))))
-        self._med.append(float(np.median(self._raw)))
-        y = float(np.mean(self._med))
+        self._raw.append(math.log10(max(value, SIGNAL_FLOOR)))
+        self._med.append(_median(self._raw))
+        y = sum(self._med) / len(self._med)
+        if len(self._history) == self._history.maxlen:
+            del self._ranked[bisect.bisect_left(self._ranked, self._history[0])]
         self._history.append(y)
+        bisect.insort(self._ranked, y)
         self.curve.append(y)
         if self._warm is not None:
             self._warm.append((y, speaking))
