@@ -40,7 +40,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from ites_agent.config import get_settings  # noqa: E402
+from ites_agent.config import load_settings  # noqa: E402
 from ites_agent.language import tasks as T  # noqa: E402
 
 FIRST_VERB_TABLE = {
@@ -175,7 +175,7 @@ def main() -> None:
     parser.add_argument("--sections", default=",".join(SECTIONS))
     args = parser.parse_args()
     sections = set(args.sections.split(","))
-    settings = get_settings()
+    settings = load_settings()
     print("language benchmark (timings are noisy while other jobs share the 2 cores)")
 
     # ------------------------------------------------------------------ loading

@@ -393,14 +393,14 @@ def section_context(synthetic: bool = True) -> None:
     """Section 0: stage 1 clip by clip vs in context, on the real and synthetic demos."""
     import tempfile
 
-    from ites_agent.config import get_settings
+    from ites_agent.config import load_settings
     from ites_agent.language.sequence import recognize_sequence
     from ites_agent.pipeline import stage1
     from ites_agent.speech.recognizers import make_recognizer
 
     print("\n== 0. context: stage 1 clip by clip vs the whole recording (segments = the "
           "annotated pauses)")
-    settings = get_settings()
+    settings = load_settings()
     tasks = task_recognizer()
     recognizer = make_recognizer(settings, purpose="instruction")
     quiet = lambda *_a: None  # noqa: E731 - no progress lines in the figures

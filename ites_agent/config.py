@@ -192,9 +192,6 @@ class PerceptionSettings(BaseModel):
     """MediaPipe Hands' palm-detection confidence below which a hand is not reported."""
     pose_model_complexity: Literal[1] = 1
     """MediaPipe Pose complexity; only 1 ships offline (0 and 2 try to download)."""
-    pose_seed_attempts: int = 24
-    """Frames tried, beyond the ones a task needs, to find a person to track the pose from
-    when the pose detector fails (it needs a face; the demonstrator's head is often cut off)."""
     positions_without_depth: Literal["body", "hand_model"] = "hand_model"
     """Hand positions without depth: `hand_model` = camera frame from MediaPipe's metric hand
     model and the intrinsics (an average-sized hand, so the distance from the camera is only
@@ -429,12 +426,20 @@ def secrets_of(settings: Settings | None) -> list[str]:
     return sorted((s for s in found if s), key=len, reverse=True)
 
 
+#: The secrets of the settings this process loaded (`install_redaction`, which `load_settings`
+#: calls), so that `redact` scrubs a key read from a config file also where no settings are at
+#: hand (a session's log line, an error message). Only the secrets: the settings themselves are
+#: passed down from the command, never kept here.
+_secrets: tuple[str, ...] = ()
+
+
 def redact(text: str, settings: Settings | None = None) -> str:
-    """`text` with every configured secret replaced by `***`.
+    """`text` with every secret replaced by `***`: those of `settings`, of the settings this
+    process loaded, and the Azure key variable.
 
     Never loads settings itself, so it is safe to call while reporting a settings error.
     """
-    for secret in secrets_of(settings or _current):
+    for secret in sorted(set(secrets_of(settings)) | set(_secrets), key=len, reverse=True):
         text = text.replace(secret, "***")
     return text
 
@@ -456,8 +461,11 @@ class RedactingFilter(logging.Filter):
 
 
 def install_redaction(settings: Settings) -> None:
-    """Attach the redacting filter to the root logger's handlers and to the `ites_agent` logger."""
+    """Attach the redacting filter to the root logger's handlers and to the `ites_agent` logger,
+    and let `redact` know the secrets."""
+    global _secrets
     secrets = secrets_of(settings)
+    _secrets = tuple(dict.fromkeys(_secrets + tuple(secrets)))
     if not secrets:
         return
     flt = RedactingFilter(secrets)

@@ -75,6 +75,17 @@ def test_azure_key_from_environment_beats_file_and_is_secret(tmp_path, monkeypat
     assert redact(f"key={SECRET}", s) == "key=***"
 
 
+def test_a_key_from_the_config_file_is_redacted_where_no_settings_are_at_hand(tmp_path):
+    """A session's log line or an error message has no settings to hand to `redact`: the key
+    of the settings the process loaded is scrubbed all the same."""
+    key = "filekey-redact-0123456789"
+    f = tmp_path / "c.toml"
+    f.write_text(f'[azure]\nkey = "{key}"\nregion = "westus"\n')
+    assert redact(f"401 for {key}") == f"401 for {key}"  # not loaded yet: an unknown string
+    load_settings(f)
+    assert redact(f"401 for {key}") == "401 for ***"
+
+
 def test_log_records_are_redacted(monkeypatch, caplog):
     monkeypatch.setenv("AZURE_SPEECH_KEY", SECRET)
     load_settings()

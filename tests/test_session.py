@@ -75,9 +75,6 @@ def test_save_leaves_no_temp_files(tmp_path):
 def test_azure_key_never_reaches_session_files(tmp_path, monkeypatch):
     secret = "0123456789abcdefSECRETKEY"
     monkeypatch.setenv("AZURE_SPEECH_KEY", secret)
-    from ites_agent import config
-
-    monkeypatch.setattr(config, "_current", config.load_settings())
     s = Session.create(tmp_path / "s")
     s.log("azure_failed", reason=f"401 for key {secret}")
     s.record_decision("correct", segment=1, text="x")

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import pytest
 
-from ites_agent.config import get_settings
+from ites_agent.config import Settings
 from ites_agent.speech.context import (
     Heard,
     anchor,
@@ -105,7 +105,7 @@ def test_place_heard_in_context_keeps_every_object(tmp_path, demos_dir, ground_t
             pause=(st["pause_start"], st["pause_end"])))
     session.state.fps = 30.0
     session.state.extra["segmentation"] = {"speech": [list(s) for s in speech]}
-    settings = get_settings()
+    settings = Settings()
     recognizer = make_recognizer(settings, purpose="instruction")
     assert stage1.hear_in_context(session, settings, recognizer, lambda *_: None)
     texts = [s.transcript.lower() for s in session.state.segments]
@@ -179,7 +179,7 @@ def test_second_pass_adds_no_word_without_speech_under_it(tmp_path):
     second = [*_pass1(0.95)[:7], w("Bring", 9.6, 9.9), w("the", 9.9, 10.0),
               w("spam.", 10.0, 10.3), *ghost]
     engine = TimedWords([_pass1(0.95), second])
-    assert stage1.hear_in_context(session, get_settings(), engine, lambda *_: None)
+    assert stage1.hear_in_context(session, Settings(), engine, lambda *_: None)
     assert engine.hints_seen == [(), ("spam",)]
     texts = [s.transcript for s in session.state.segments]
     assert texts == ["Grasp the spam.", "Pick up the spam.", "Bring the spam.", ""]
@@ -192,7 +192,7 @@ def test_an_object_heard_unsurely_is_no_hint(tmp_path):
 
     session = _session(tmp_path)
     engine = TimedWords([_pass1(0.3)])  # a second pass would fail: none is scripted
-    assert stage1.hear_in_context(session, get_settings(), engine, lambda *_: None)
+    assert stage1.hear_in_context(session, Settings(), engine, lambda *_: None)
     assert engine.hints_seen == [()]
     assert session.state.extra["object_hints"] == []
     assert unsure_words(session.state.extra, 1, "Grasp the spam.") == ["spam."]
@@ -203,12 +203,12 @@ def test_resumed_after_pass_one_hears_nothing_again(tmp_path):
     from ites_agent.pipeline import stage1
 
     session = _session(tmp_path)
-    assert stage1.hear_in_context(session, get_settings(), TimedWords([_pass1(0.3)]),
+    assert stage1.hear_in_context(session, Settings(), TimedWords([_pass1(0.3)]),
                                   lambda *_: None)
     assert session.state.extra["transcription_pass"] == 1
     before = [s.transcript for s in session.state.segments]
     engine = TimedWords([])  # any pass would fail: nothing is scripted
-    assert stage1.hear_in_context(session, get_settings(), engine, lambda *_: None)
+    assert stage1.hear_in_context(session, Settings(), engine, lambda *_: None)
     assert engine.hints_seen == [] and [s.transcript for s in session.state.segments] == before
 
 
@@ -233,6 +233,6 @@ def test_a_segment_the_whole_decode_skipped_is_heard_alone(tmp_path):
     media.write_wav(session.path(seg.audio_file), np.zeros(16000, np.float32), 16000)
     skipped = _pass1(0.95)[:7]  # "Bring it." (speech at 9.6-10.3 s) is missing
     engine = TimedWords([skipped, [w("Bring", 0.2, 0.5), w("it.", 0.5, 0.9)], []])
-    assert stage1.hear_in_context(session, get_settings(), engine, lambda *_: None)
+    assert stage1.hear_in_context(session, Settings(), engine, lambda *_: None)
     assert session.state.segments[2].transcript == "Bring it."
     assert session.state.segments[3].transcript == ""  # no speech there: not heard alone
