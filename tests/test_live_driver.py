@@ -3,14 +3,12 @@ the stop detector, the recognizer and the dialogue, and is recorded; plus the dr
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
-
 from capture_support import write_video
-from ites_agent.capture.base import AudioChunk
+
 from ites_agent.capture.files import FileSource
+from ites_agent.config import Settings
 from ites_agent.drivers.live import (
-    AudioTimeline,
     Ended,
     Heard,
     LiveTeaching,
@@ -19,7 +17,6 @@ from ites_agent.drivers.live import (
     StopSeen,
     _is_finish,
 )
-from ites_agent.config import Settings
 from ites_agent.session import Session
 
 
@@ -27,36 +24,6 @@ def quiet_settings() -> Settings:
     settings = Settings()
     settings.tts.engine = "none"
     return settings
-
-
-def test_audio_timeline_resamples_48k_chunks_as_the_offline_resampler_does():
-    """Chunks of 32 ms at 48 kHz through the audio room's streaming resampler: the same signal
-    and timing as one offline pass, no clicks at the chunk edges."""
-    from ites_agent.speech.audio import resample
-
-    rng = np.random.default_rng(0)
-    t = np.arange(48000) / 48000
-    x = (0.3 * np.sin(2 * np.pi * 300 * t) + 0.01 * rng.standard_normal(48000)).astype(np.float32)
-    line = AudioTimeline(origin_t=0.0)
-    for i in range(0, len(x), 1536):
-        line.push(AudioChunk(i / 48000, x[i : i + 1536], 48000))
-    y = line.cut(0.0, 1.0)
-    ref = resample(x, 48000)
-    n = min(len(y), len(ref))
-    assert abs(len(y) - 16000) <= 16 and line.padded == 0
-    assert np.abs(y[100 : n - 100] - ref[100 : n - 100]).max() < 0.01
-
-
-def test_audio_timeline_places_chunks_by_time_and_cuts_by_time():
-    line = AudioTimeline(origin_t=2.0)
-    one = np.ones(1600, np.float32)
-    line.push(AudioChunk(2.0, one, 16000))
-    line.push(AudioChunk(2.3, 2 * one, 16000))  # 0.2 s lost in between
-    assert line.total == int(0.4 * 16000) and line.padded == int(0.2 * 16000)
-    assert line.time_s() == pytest.approx(2.4)
-    cut = line.cut(2.05, 2.35)
-    assert len(cut) == 4800
-    assert cut[0] == 1 and cut[2000] == 0 and cut[-1] == 2
 
 
 def test_finish_phrases_are_those_of_the_dialogue():

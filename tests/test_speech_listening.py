@@ -87,11 +87,11 @@ def test_real_instructions_end_their_turns_promptly(demos_dir, ground_truth) -> 
 
 
 def test_one_end_of_turn_setting_for_every_listener(tmp_path) -> None:
-    """Replies, push-to-talk and the live teacher's instructions end a turn by the same
-    detector and the same `asr.end_of_turn_s`: on piper speech a longer setting decides the
+    """Replies, push-to-talk and the live teacher's instructions (all through the voice
+    loop's ear) end a turn by the same detector and the same `asr.end_of_turn_s`: on piper speech a longer setting decides the
     end that much later."""
-    from ites_agent.drivers.live import LiveTeaching
     from ites_agent.speech.listening import turn_vad
+    from ites_agent.voice.turns import Ear
 
     clip = spoken("Pick up the red box and bring it here.")
     delays = {}
@@ -101,8 +101,8 @@ def test_one_end_of_turn_setting_for_every_listener(tmp_path) -> None:
         u = listen(chunked(clip.samples), listener=TurnListener.from_settings(settings))
         assert u is not None and u.ended_by == "silence"
         delays[end_of_turn_s] = u.detected_s - clip.speech_end_s
-        live = LiveTeaching(object(), None, settings=settings)
-        assert live.end_of_turn_s == end_of_turn_s
+        ear = Ear(settings)  # the voice loop's ear, pulled (the app) or pushed (live)
+        assert ear.listener.vad.stop_s == end_of_turn_s
     assert 0.0 < delays[0.25] <= 0.6
     assert delays[0.5] - delays[0.25] == pytest.approx(0.25, abs=0.07)
     vad = turn_vad(0.25)

@@ -1,5 +1,7 @@
 """The one voice loop: echo gating, barge-in (and what must not barge in), hearing in context,
-and a misheard WAV reply of a script read back instead of carried out.
+and a misheard WAV reply of a script read back instead of carried out. Echo gating and
+barge-in run through both the app's path (the loop reads its room) and the live driver's
+(the driver pushes its microphone into its loop), with identical results: one implementation.
 
 The room is a recording the loop reads while the agent speaks, as a microphone would be read:
 piper speech (deterministic) for the user, the agent's own synthesized voice where an echo is
@@ -8,16 +10,23 @@ tested, seeded noise for the rest. The recognizers are the real ones.
 
 from __future__ import annotations
 
+import threading
+import time
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from dialogue_support import RealRecognitionExecutor, make_session
 from speech_support import RATE, quiet_room, speaker, spoken
 
 from ites_agent import media
+from ites_agent.capture.base import AudioChunk
 from ites_agent.config import load_settings
 from ites_agent.dialogue.actions import Expect, Listen
+from ites_agent.drivers.live import LiveTeaching
 from ites_agent.drivers.script import Reply, read_dialogue_log, run_script
 from ites_agent.speech.audio import resample
+from ites_agent.speech.listening import chunked
 from ites_agent.voice.dispatch import Dispatcher, ignore
 from ites_agent.voice.events import Answered, BargedIn, NotABargeIn
 from ites_agent.voice.hearing import Hearing, rescore
@@ -65,32 +74,102 @@ def loop_over(samples, hearing, settings, events) -> VoiceLoop:
     return loop
 
 
-def test_the_agent_never_hears_its_own_voice(hearing, settings):
-    """Half-duplex: the agent's prompt comes back through the room, loud; the turn heard
-    after it is the user's, and the echo did not barge in."""
+# -- one implementation for the app and the live driver ---------------------------------------
+# The push path is the live driver's own loop (`LiveTeaching.voice_loop`, its turns and speech
+# on/off wired to the driver), its audio pushed from the test's thread in step with the voice:
+# one 32 ms chunk each time the voice waits for the room, as the pull loop reads one chunk at
+# a time, so both paths see the same audio at the same points and must give the same results.
+
+def pulled(samples, hearing, settings, events=None) -> VoiceLoop:
+    """The app's path: the loop reads the room itself."""
+    return loop_over(samples, hearing, settings, [] if events is None else events)
+
+
+def live_driver(hearing, settings) -> tuple[LiveTeaching, VoiceLoop]:
+    """The live driver's path: its own push-mode loop, beside a loudspeaker."""
+    camera = SimpleNamespace(live=True, name="test", sample_rate=RATE)
+    live = LiveTeaching(camera, None, settings=settings, speaker=speaker(),
+                        gate_own_voice=True, record=False)
+    live._hearing = hearing  # the engines already loaded for the pull path (same settings)
+    loop = live.voice_loop()
+    loop.context = QUESTION
+    return live, loop
+
+
+def say_while_pushing(loop: VoiceLoop, samples: np.ndarray, text: str):
+    """`loop.say(text)` in a thread while this thread pushes the room in step with it (a
+    chunk when the voice waits for the room, none while it synthesizes), then the rest."""
+    said: list = []
+    voice = threading.Thread(target=lambda: said.append(loop.say(text)))
+    voice.start()
+    deadline = time.monotonic() + 600  # a hang fails the test instead of blocking the run
+    for i, chunk in enumerate(chunked(samples)):
+        while voice.is_alive() and not loop.ear.waiting:
+            assert time.monotonic() < deadline, "the voice never waited for the room"
+            time.sleep(0.001)
+        loop.push(chunk, RATE, i * 512 / RATE)
+    voice.join()
+    return said[0]
+
+
+def test_one_ear_gates_the_agents_voice_for_the_app_and_the_live_driver(hearing, settings):
+    """Half-duplex on both paths: the agent's prompt comes back through the room, loud; the
+    one turn heard is the user's, with the very same samples on both paths, and the live
+    driver's stop detector is told of the user's speech only."""
     prompt = "Tell me the next step, then show it."
     echo = 0.6 * agent_voice(prompt)
     user = spoken("Grasp the cup.", before_s=0.0, after_s=1.0)
     start = len(echo) / RATE + 0.8
+    samples = room(start + 4.0, (0.0, echo), (start, user.samples))
+
     events: list = []
-    loop = loop_over(room(start + 4.0, (0.0, echo), (start, user.samples)), hearing, settings,
-                     events)
-    assert loop.say(prompt) is None
+    app = pulled(samples, hearing, settings, events)
+    assert app.say(prompt) is None
     assert not any(isinstance(e, BargedIn) for e in events)
-    turn = loop.listen()
-    assert turn is not None and turn.start_s >= start - 0.6  # the user's words, not the echo
-    assert hearing.hear(turn.samples, QUESTION).text.lower().startswith("grasp the cup")
+    app_turn = app.listen()
+
+    live, loop = live_driver(hearing, settings)
+    assert say_while_pushing(loop, samples, prompt) is None
+    loop.close()
+    live_turns = live._turns
+    assert app_turn is not None and len(live_turns) == 1
+    assert app_turn.start_s >= start - 0.6  # the user's words, not the echo
+    assert (live_turns[0].start_s, live_turns[0].end_s) == (app_turn.start_s, app_turn.end_s)
+    assert np.array_equal(live_turns[0].samples, app_turn.samples)
+    assert hearing.hear(app_turn.samples, QUESTION).text.lower().startswith("grasp the cup")
+    assert [a for a, _ in live._speech_all] == [app_turn.start_s]
 
 
-def test_a_spoken_command_cuts_a_long_read_back_short(hearing, settings):
+def test_one_ear_hears_a_barge_in_for_the_app_and_the_live_driver(hearing, settings):
+    """A spoken command cuts a long read-back short on both paths, heard the same."""
     duration = len(agent_voice(READBACK)) / RATE
     command = spoken("ignore segment three", before_s=0.0, after_s=0.0).samples
+    samples = room(duration + 3.0, (1.5, command))
     events: list = []
-    loop = loop_over(room(duration + 3.0, (1.5, command)), hearing, settings, events)
-    heard = loop.say(READBACK)
-    assert heard is not None and "segment three" in heard.text.lower()
-    assert loop.time_s < duration - 1.0  # cut short, not read to the end
+    app = pulled(samples, hearing, settings, events)
+    barged = app.say(READBACK)
+    _, loop = live_driver(hearing, settings)
+    pushed = say_while_pushing(loop, samples, READBACK)
+    loop.close()
+    assert barged is not None and "segment three" in barged.text.lower()
+    assert pushed is not None and (pushed.text, pushed.confidence) == (barged.text,
+                                                                       barged.confidence)
     assert [type(e) for e in events if isinstance(e, (BargedIn, NotABargeIn))] == [BargedIn]
+    assert app.time_s < duration - 1.0  # cut short, not read to the end
+
+
+def test_the_live_driver_hands_its_microphone_to_the_voice_loop(hearing, settings):
+    """The driver's audio goes through the loop's ear on the recording's clock: a turn
+    spoken before any prompt is kept for the `Listen` of its pause."""
+    live, loop = live_driver(hearing, settings)
+    live._audio_on, live._first_t = True, 10.0  # the first frame came at source time 10 s
+    clip = spoken("Pick up the red box.")
+    for i, chunk in enumerate(chunked(clip.samples)):
+        live._on_audio(AudioChunk(10.0 + i * 512 / RATE, chunk, RATE))
+    assert len(live._turns) == 1
+    turn = live._turns[0]
+    assert turn.start_s == pytest.approx(clip.speech_start_s, abs=0.25)
+    assert [a for a, _ in live._speech_all] == [turn.start_s]
 
 
 @pytest.mark.parametrize("sound", ["okay", "mhm", "cough"])

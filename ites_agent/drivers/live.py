@@ -22,19 +22,19 @@ heard in the pause that begins it, matched by time, so a recognizer slower than 
 recording is heard again as batch encoding hears one (`_hear_again`), before the review: the
 live transcripts serve the conversation while teaching, the whole recording the task model.
 
-Why the instruction is searched from the stop on, not from the prompt: demonstrators start
-speaking as soon as the hand is still, often before any prompt could be heard (in the real
-demonstrations 0.2-0.6 s after the pause begins). A voice activity detector runs over the whole
-stream; when a `Listen` comes, the first utterance that ends after the pause began (and began at
-most `lead_s` before it) is the answer. That detector is the voice loop's end-of-turn detector
-(`speech.listening.turn_vad`) with the loop's settings (end of turn, listen timeout, longest
-turn, pre-roll). With a loudspeaker in the room the agent would hear itself: the voice loop
-gates its own room while it speaks, and `gate_own_voice` (on for live devices with a speaker)
-keeps the same gate on this stream: speech that starts while the loop speaks, or within the
-loop's `asr.echo_tail_s` after, is not the user's. (Why the driver keeps a stream of its own:
-`VoiceLoop` reads its source itself and cannot share one with the stop detector; see
-notes/requests-voice.md.) A stop right after an unanswered prompt (the hand twitched) does not
-prompt again.
+The microphone goes to the one voice loop (`voice.loop.VoiceLoop` in push mode, its ear
+`voice.turns.Ear`): the driver pushes each chunk with its time on the recording's clock, the
+loop resamples it, cuts the user's turns (voice activity, end of turn, the longest turn) and
+tells the driver each turn and each start and stop of speech (which go on to the stop
+detector). Why the instruction is searched from the stop on, not from the prompt:
+demonstrators start speaking as soon as the hand is still, often before any prompt could be
+heard (in the real demonstrations 0.2-0.6 s after the pause begins). The loop listens to the
+whole stream; when a `Listen` comes, the first turn that ends after the pause began (and
+began at most `lead_s` before it) is the answer. With a loudspeaker in the room the agent
+would hear itself: with `gate_own_voice` (on for live devices with a speaker) the loop gates
+its ear while it speaks and for `asr.echo_tail_s` after, and hears barge-ins meanwhile, as it
+does in the app. A stop right after an unanswered prompt (the hand twitched) does not prompt
+again.
 
 Frame numbers are those of the recording (0 = the first frame shown), on the source's constant
 frame clock: across frames the source lost, the motion is shared out over the gap, so a stop's
@@ -48,7 +48,6 @@ import os
 import queue
 import threading
 import time
-from collections import deque
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
@@ -57,78 +56,33 @@ from typing import Any
 
 import numpy as np
 
+from ites_agent import media
 from ites_agent.capture.base import AudioChunk, FramePacket, Source
+from ites_agent.capture.files import RecordedSource
+from ites_agent.capture.recorder import recorder_for_session
+from ites_agent.config import Settings
 from ites_agent.dialogue.actions import Emit, Finish, Listen, NoteInstruction, Run, Save, Say, Show
-from ites_agent.speech.audio import RATE, StreamResampler
-from ites_agent.speech.listening import PREROLL_S
+from ites_agent.dialogue.events import (
+    HandMoving,
+    HandStopped,
+    KeyPressed,
+    SegmentTranscribed,
+    Started,
+    UtteranceHeard,
+)
+from ites_agent.dialogue.manager import DialogueManager
+from ites_agent.dialogue.manager import _norm as norm
+from ites_agent.perception.streaming import StreamingStopDetector
+from ites_agent.session import SegmentRecord
+from ites_agent.speech.audio import RATE
+from ites_agent.speech.listening import Utterance
 from ites_agent.voice.dispatch import Dispatcher, ignore
 from ites_agent.voice.events import HeardSpeech, Spoke, VoiceEvent
+from ites_agent.voice.hearing import Hearing
+from ites_agent.voice.loop import VoiceLoop
+from ites_agent.voice.output import make_player
 
 log = logging.getLogger(__name__)
-
-class AudioTimeline:
-    """The microphone stream at the speech rate (16 kHz) on the recording's clock, with the last minute kept.
-
-    Chunks are placed by their time stamps: a gap is filled with silence and an overlap is
-    trimmed, so sample `i` is at `origin + i / 16000` s and VAD times are recording times.
-    """
-
-    def __init__(self, origin_t: float, keep_s: float = 60.0,
-                 resamplers: dict[int, Any] | None = None) -> None:
-        self.origin_t = origin_t
-        self.keep = int(keep_s * RATE)
-        self._parts: deque[np.ndarray] = deque()
-        self._kept = 0
-        self.total = 0
-        """Samples placed so far (also the stream position of the next one)."""
-        self.padded = 0
-        """Samples of silence put into gaps: microphone audio that never came (lost)."""
-        self._resamplers: dict[int, Any] = dict(resamplers or {})
-        """Per input rate, its resampler: made before the clock runs (`LiveTeaching`), as its
-        first making imports scipy (5.8 s measured on a loaded machine)."""
-
-    def _to_16k(self, chunk: AudioChunk) -> np.ndarray:
-        """The chunk at the speech rate, through the audio room's one streaming resampler
-        (state kept per input rate, so chunk edges leave no clicks)."""
-        rate = int(chunk.sample_rate)
-        if rate == RATE:
-            return np.asarray(chunk.samples, np.float32)
-        if rate not in self._resamplers:
-            self._resamplers[rate] = StreamResampler(rate)
-        return self._resamplers[rate].process(chunk.samples)
-
-    def push(self, chunk: AudioChunk) -> np.ndarray:
-        """Place a chunk; return the 16 kHz samples appended (silence first, if it had a gap)."""
-        x = self._to_16k(chunk)
-        position = int(round((chunk.t - self.origin_t) * RATE))
-        offset = position - self.total
-        if offset > int(0.002 * RATE):
-            x = np.concatenate([np.zeros(offset, np.float32), x])
-            self.padded += offset
-        elif offset < -int(0.002 * RATE):
-            x = x[min(len(x), -offset) :]
-        if len(x):
-            self._parts.append(x)
-            self._kept += len(x)
-            self.total += len(x)
-            while self._kept - len(self._parts[0]) >= self.keep:
-                self._kept -= len(self._parts.popleft())
-        return x
-
-    def cut(self, start_s: float, end_s: float) -> np.ndarray:
-        """Samples between two recording times (what is still kept of them)."""
-        first = self.total - self._kept
-        a = max(first, int(round((start_s - self.origin_t) * RATE)))
-        b = min(self.total, int(round((end_s - self.origin_t) * RATE)))
-        if b <= a:
-            return np.zeros(0, np.float32)
-        kept = np.concatenate(list(self._parts)) if self._parts else np.zeros(0, np.float32)
-        return kept[a - first : b - first]
-
-    def time_s(self) -> float:
-        """Recording time of the next sample."""
-        return self.origin_t + self.total / RATE
-
 
 # ----------------------------------------------------------------------------- events
 
@@ -326,24 +280,19 @@ class LiveTeaching:
         speaker=None,
         detector=None,
         record: bool = True,
-        settings=None,
+        settings: Settings,
         on_event: Callable[[LiveEvent | VoiceEvent], None] | None = None,
         on_action: Callable[[Any], None] | None = None,
         listen_timeout_s: float | None = None,
         lead_s: float = 1.0,
-        preroll_s: float = PREROLL_S,
-        end_of_turn_s: float | None = None,
-        max_utterance_s: float | None = None,
         gate_own_voice: bool | None = None,
         synchronous: bool | None = None,
         reprompt_after_s: float = 2.0,
         asr_threads: int | None = None,
     ) -> None:
-        from ites_agent.config import get_settings
-
         self.source = source
         self.session = session
-        self.settings = settings or get_settings()
+        self.settings = settings
         self._manager = manager
         self._recognizer = recognizer
         self.speaker = speaker
@@ -352,15 +301,10 @@ class LiveTeaching:
         self.on_event = on_event
         self.on_action = on_action
         asr = self.settings.asr
-        # the voice loop's turn-taking settings, one of each (listening.TurnListener's too)
+        # how long a Listen waits for a turn; the turns themselves are the voice loop's
         self.listen_timeout_s = asr.listen_timeout_s if listen_timeout_s is None \
             else listen_timeout_s
         self.lead_s = lead_s
-        self.preroll_s = preroll_s
-        self.end_of_turn_s = (self.settings.asr.end_of_turn_s if end_of_turn_s is None
-                              else end_of_turn_s)
-        """Silence that ends an utterance: the one end-of-turn setting of every listener."""
-        self.max_utterance_s = asr.max_turn_s if max_utterance_s is None else max_utterance_s
         self.gate_own_voice = gate_own_voice
         self.synchronous = synchronous
         self.reprompt_after_s = reprompt_after_s
@@ -388,17 +332,16 @@ class LiveTeaching:
         self._cut: list[tuple[Any, tuple[int, int], int]] = []
         """Segments cut so far, with their pause span and the frame their words must precede."""
         # the voice
-        self._timeline: AudioTimeline | None = None
-        self._vad = None
-        self._speech: list[tuple[float, float]] = []
+        self._turns: list[Utterance] = []
+        """The user's turns of the last minute not yet taken (recording seconds)."""
         self._speech_all: list[tuple[float, float]] = []
         """Every stretch of the user's speech (recording seconds), for the second hearing."""
-        self._speech_open: float | None = None
+        self._audio_on = False
+        """Whether the microphone reaches the voice loop (from the first frame on)."""
         self._heard_list: list[Instruction] = []
         self._listen: _ListenRequest | None = None
         self._pending_recognition = 0
         self._speaking = 0
-        self._speaking_until = 0.0
         self._last_prompt_s: float | None = None
         self._last_listen = None
         self._heard_since_prompt = False
@@ -410,9 +353,7 @@ class LiveTeaching:
         self._scheduled: list[tuple[float, Callable[[], Any], Any]] = []
         self._stop_frame: int | None = None
         self._voice_loop = None
-        self._room = None
         self._dropped_at_end: int | None = None
-        self._resamplers: dict[int, Any] = {}
         self._lags: list[float] = []
         """Per frame taken: how long after a camera would have delivered it (recording s)."""
         self._gap_frames = 0
@@ -467,43 +408,32 @@ class LiveTeaching:
     @property
     def manager(self):
         if self._manager is None:
-            from ites_agent.dialogue.manager import DialogueManager
-
             self._manager = DialogueManager(self.session, live=True)
         return self._manager
 
     def run(self, max_s: float | None = None) -> LiveResult:
         """Teach until the demonstration ends (or `max_s` seconds of it); the source is opened
         if it is not yet. The recording is closed before returning."""
-        from ites_agent.dialogue.events import Started
-
         source = self.source
         if not getattr(source, "_opened", True):
             source.open()
         self.fps = float(source.fps)
         width, height = source.frame_size
         if self._detector is None:
-            from ites_agent.perception.streaming import StreamingStopDetector
-
             self._detector = StreamingStopDetector(self.fps, (height, width, 3),
                                                    self.settings.segmentation)
         if self.synchronous is None:
             self.synchronous = not source.live
         if self.gate_own_voice is None:
-            from ites_agent.capture.files import RecordedSource
-
-            self.gate_own_voice = self.speaker is not None and not isinstance(source, RecordedSource)
+            self.gate_own_voice = (self.speaker is not None
+                                   and not isinstance(source, RecordedSource))
         self._workers = ThreadPoolExecutor(max_workers=1, thread_name_prefix="recognize",
                                            initializer=_yield_to_the_camera)
         if source.has_audio:
-            from ites_agent.speech.listening import turn_vad
-
-            self._vad = turn_vad(self.end_of_turn_s)
             # loaded in the recognizer's thread: the engine's own threads inherit its priority
             self._workers.submit(self._warm_up).result()
+            self.voice_loop().ear.prepare(int(source.sample_rate))
         if self.record and self.session is not None:
-            from ites_agent.capture.recorder import recorder_for_session
-
             self.recorder = recorder_for_session(self.session, source, settings=self.settings)
             self.recorder.start()
         dropped_before = source.dropped  # a camera opened earlier lost frames while models loaded
@@ -514,8 +444,8 @@ class LiveTeaching:
             self._loop(max_s)
         finally:
             self._workers.shutdown(wait=True)
-            if self._room is not None:
-                self._room.close()  # a voice still playing stops reading a room that has ended
+            if self._voice_loop is not None:
+                self._voice_loop.close()  # a voice still playing stops waiting for the room
             self._voice.shutdown(wait=True)
             self._take_results()  # the voices that ended meanwhile
             if self.recorder is not None:
@@ -533,8 +463,8 @@ class LiveTeaching:
             first_source_index=self._first_index or 0,
             dropped_frames=(source.dropped if self._dropped_at_end is None
                             else self._dropped_at_end) - dropped_before,
-            dropped_audio_s=(self._timeline.padded / RATE if self._timeline is not None
-                             else 0.0),
+            dropped_audio_s=(self._voice_loop.ear.padded / RATE
+                             if self._voice_loop is not None else 0.0),
             spent=[tag for _, _, tag in self._spent],
             gap_frames=self._gap_frames, lags_s=list(self._lags),
         )
@@ -603,7 +533,7 @@ class LiveTeaching:
         if self._first_index is None:
             self._first_index = packet.index
             self._first_t = packet.t
-            self._timeline = AudioTimeline(packet.t, resamplers=self._resamplers)
+            self._audio_on = self._voice_loop is not None
             self._emit(LiveStarted(self.source.name, self.fps, tuple(self.source.frame_size),
                                    self.source.has_audio, packet.index))
         slot = packet.index - self._first_index
@@ -654,8 +584,6 @@ class LiveTeaching:
                 self._pause_found(event.pause)
 
     def _hand_stopped(self, start: int, current: int) -> None:
-        from ites_agent.dialogue.events import HandStopped
-
         opening = not self._pauses and start <= round(0.5 * self.fps)
         pause = PauseSeen(no=len(self._pauses), start=start)
         self._pauses.append(pause)
@@ -674,8 +602,6 @@ class LiveTeaching:
         self._dispatch(HandStopped(t_s=start / self.fps, frame=start), stop_frame=start)
 
     def _hand_moving(self, event, current: int) -> None:
-        from ites_agent.dialogue.events import HandMoving
-
         frame = int(event.frame)
         pause = self._open_pause
         if pause is not None:
@@ -685,7 +611,7 @@ class LiveTeaching:
             self._emit(MoveSeen(frame, pause.start, pause.end, pause.no))
             listen = self._listen
             if (listen is not None and not listen.captured and listen.pause_no == pause.no
-                    and self._speech_open is None):
+                    and self._speech_open() is None):
                 self._listen = None
                 self._emit(ListenDropped(pause.no, "the hand moved on before speaking"))
         self._dispatch(HandMoving(t_s=frame / self.fps, frame=frame))
@@ -734,9 +660,6 @@ class LiveTeaching:
         )
 
     def _cut_segment(self, start: int, end: int, span: tuple[int, int], before: int) -> None:
-        from ites_agent.dialogue.events import SegmentTranscribed
-        from ites_agent.session import SegmentRecord
-
         if end <= start:
             return
         self._segments_cut += 1
@@ -761,8 +684,6 @@ class LiveTeaching:
 
     def _fill(self, record, heard: Instruction) -> None:
         """Put an utterance into a segment record (its transcript and its clip)."""
-        from ites_agent import media
-
         record.transcript = heard.text
         record.transcript_engine = heard.engine
         if heard.confidence is not None:
@@ -775,8 +696,6 @@ class LiveTeaching:
     def _fill_late(self, heard: Instruction) -> bool:
         """A recognition that came after its segment was cut (a slow recognizer): fill it in
         and tell the dialogue again. Returns whether a segment took it."""
-        from ites_agent.dialogue.events import SegmentTranscribed
-
         for record, span, before in self._cut:
             a, b = self._window(span, before)
             if record.transcript is None and heard.end_s > a and heard.start_s < b:
@@ -811,6 +730,8 @@ class LiveTeaching:
             self.recorder.close()  # the demonstration is over: its recording is complete
         self._hear_again()
         try:
+            # deferred: the pipeline loads the perception and language stages (0.3 s+),
+            # which only the end of a demonstration needs
             from ites_agent.pipeline import propose
 
             propose(self.session, self.settings)
@@ -830,6 +751,7 @@ class LiveTeaching:
         for "Grasp the juice"); the whole demonstration knows better. The segments stay the
         live ones; the speech stretches are those the live voice detector found. Without the
         recording's audio (no recorder and no input files) the live transcripts stand."""
+        # deferred: see `_close_demonstration`
         from ites_agent.pipeline import transcribe_session
 
         extra = self.session.state.extra
@@ -844,8 +766,6 @@ class LiveTeaching:
         self.session.save()
 
     def _end(self, reason: str) -> None:
-        from ites_agent.dialogue.events import KeyPressed
-
         self._done_reason = reason
         self._emit(Ended(reason, max(0, self._next_frame - 1)))
         self._close_demonstration()
@@ -854,60 +774,51 @@ class LiveTeaching:
     # -- audio ---------------------------------------------------------------------------
 
     def _on_audio(self, chunk: AudioChunk) -> None:
-        if self._timeline is None or self._vad is None:
+        if not self._audio_on:
             return  # audio before the first frame has no place on the recording's clock
-        from ites_agent.speech.vad import SpeechStarted, SpeechStopped
-
-        if self._room is not None and self._speaking:
-            self._room.push(chunk.samples, chunk.sample_rate)  # the voice loop reads the room
-        x = self._timeline.push(chunk)
-        for event in self._vad.push(x):
-            t = event.t  # the timeline starts at frame 0: VAD times are recording times
-            if isinstance(event, SpeechStarted):
-                if self.gate_own_voice and (self._speaking or t < self._speaking_until):
-                    continue  # the agent hearing itself through the room
-                self._speech_open = t
-                self._speech_to_detector(True, t)
-            elif isinstance(event, SpeechStopped) and self._speech_open is not None:
-                self._speech.append((self._speech_open, t))
-                self._speech_all.append((self._speech_open, t))
-                self._speech = [s for s in self._speech if s[1] > t - 60.0]
-                self._speech_open = None
-                self._speech_to_detector(False, t)
+        # the loop's stream starts at frame 0: its times are recording times
+        self._voice_loop.push(chunk.samples, chunk.sample_rate, chunk.t - self._first_t)
         self._check_listen()
 
-    def _speech_to_detector(self, active: bool, t: float) -> None:
+    def _speech_open(self) -> float | None:
+        """When the user's speech going on now began (recording seconds), else None."""
+        return self._voice_loop.ear.speech_open if self._voice_loop is not None else None
+
+    def _on_speech(self, active: bool, t: float) -> None:
+        """The voice loop heard the user's speech start or stop (not the agent's voice)."""
+        if not active and self._speech_open() is not None:
+            self._speech_all.append((self._speech_open(), t))
         push = getattr(self._detector, "push_speech", None)
         if push is not None:
             push(active, t)
 
+    def _on_turn(self, turn: Utterance) -> None:
+        """A turn the voice loop cut: kept a minute for the `Listen` it may answer."""
+        self._turns = [u for u in self._turns if u.end_s > turn.end_s - 60.0] + [turn]
+
     def _check_listen(self) -> None:
         listen = self._listen
-        if listen is None or listen.captured or self._timeline is None:
+        if listen is None or listen.captured or self._voice_loop is None:
             return
-        now = self._timeline.time_s() - self._first_t
-        for start, end in self._speech:
-            if end > listen.since_s + 0.1 and start >= listen.since_s - self.lead_s:
-                self._capture(listen, start, end)
+        for turn in self._turns:
+            if (turn.end_s > listen.since_s + 0.1
+                    and turn.start_s >= listen.since_s - self.lead_s):
+                self._capture(listen, turn)
                 return
-        if self._speech_open is not None:
-            if now - self._speech_open > self.max_utterance_s:
-                self._capture(listen, self._speech_open, now)
-            return
+        if self._speech_open() is not None:
+            return  # a turn is being heard (the loop cuts it at its longest)
+        now = self._voice_loop.time_s
         if now - max(listen.opened_s, listen.since_s) > self.listen_timeout_s:
-            from ites_agent.dialogue.events import UtteranceHeard
-
             self._listen = None
             self._emit(ListenDropped(listen.pause_no, "nobody spoke"))
             if self._open_pause is not None:
                 self._dispatch(UtteranceHeard("", via="speech"))
 
-    def _capture(self, listen: _ListenRequest, start: float, end: float) -> None:
+    def _capture(self, listen: _ListenRequest, turn: Utterance) -> None:
         listen.captured = True
-        origin = self._first_t
-        samples = self._timeline.cut(origin + start - self.preroll_s, origin + end + 0.15)
-        detected = self._timeline.time_s() - origin  # the turn taken: recognition starts
-        self._speech = [s for s in self._speech if s[0] > end]
+        samples, start, end = turn.samples, turn.start_s, turn.end_s
+        detected = self._voice_loop.time_s  # the turn taken: recognition starts
+        self._turns = [u for u in self._turns if u.start_s > end]
         hearing = self.hearing_for(listen.purpose)
 
         def work():
@@ -940,9 +851,6 @@ class LiveTeaching:
         (measured: 5.4 s for the command recognizer, 4.1 s for the parser's first reply on a
         loaded 2-core machine), during which a camera loses its frames and a replay falls
         behind. The clock of a replay starts at its first frame, after this."""
-        rate = int(self.source.sample_rate)
-        if rate != RATE:
-            self._resamplers[rate] = StreamResampler(rate)
         hearing = self.hearing_for("instruction")
         hearing.get("command")
         hearing.free_reply()
@@ -953,8 +861,6 @@ class LiveTeaching:
         with the recognizer given for instructions, or on a 2-core machine whisper on one
         thread, so that the camera loop keeps its core."""
         if self._hearing is None:
-            from ites_agent.voice.hearing import Hearing
-
             settings = self.settings
             threads = self.asr_threads
             if threads is None and self.source.live and (os.cpu_count() or 1) <= 2:
@@ -987,8 +893,6 @@ class LiveTeaching:
         """What the user said (heard, or a scripted reply) from `start` to `end`: the end of
         the demonstration when it is a finish phrase, else an instruction kept with its time
         (for the segment of its pause), and in any case the dialogue's next event."""
-        from ites_agent.dialogue.events import UtteranceHeard
-
         self._heard_since_prompt = True
         text = (text or "").strip()
         waited = min(max(0.0, end_of_turn_s), max(0.0, latency_s))
@@ -1052,8 +956,6 @@ class LiveTeaching:
         voice = self.voice_loop()
 
         def speak():
-            if self._room is not None:
-                self._room.drain()  # the room from now on, not what came while nobody spoke
             try:
                 return voice.say(say.text)
             except Exception as exc:  # no audio output: keep teaching by text
@@ -1066,21 +968,17 @@ class LiveTeaching:
             self._voice.submit(lambda: self._results.put(partial(self._spoken, speak())))
 
     def voice_loop(self):
-        """The voice loop the agent speaks through (`voice.loop.VoiceLoop`: synthesis, the
-        player, half-duplex echo gating and barge-in). With a loudspeaker in the room
-        (`gate_own_voice`) it reads the room while it speaks: the microphone chunks are pushed
-        to it (`voice.sources.PushedAudio`) for as long as it speaks."""
+        """The one voice loop (`voice.loop.VoiceLoop`), its audio pushed by this driver: it
+        cuts the user's turns out of the microphone stream and speaks (synthesis, the
+        player). With a loudspeaker in the room (`gate_own_voice`) its ear is gated while it
+        speaks, and it hears barge-ins meanwhile."""
         if self._voice_loop is None:
-            from ites_agent.voice.loop import VoiceLoop
-            from ites_agent.voice.output import make_player
-            from ites_agent.voice.sources import PushedAudio, Recording
-
-            self._room = PushedAudio() if self.gate_own_voice else None
-            room = self._room if self._room is not None else Recording(
-                np.zeros(0, np.float32), room=False)  # a replay: no loudspeaker in it
-            self._voice_loop = VoiceLoop(room, self.hearing_for("command"), speaker=self.speaker,
-                                         player=make_player(), settings=self.settings,
-                                         on_event=self._from_voice)
+            self._voice_loop = VoiceLoop(
+                None, self.hearing_for("command"), settings=self.settings,
+                speaker=self.speaker, player=(make_player(self.settings.tts.output_device)
+                        if self.speaker is not None else None),
+                on_event=self._from_voice, room=bool(self.gate_own_voice),
+                on_speech=self._on_speech, on_turn=self._on_turn)
         return self._voice_loop
 
     def _from_voice(self, event: VoiceEvent) -> None:
@@ -1092,8 +990,6 @@ class LiveTeaching:
         """The agent has finished saying something; `barged`: the user's command that cut it
         short (the voice loop heard it over the agent's voice), carried out as heard."""
         self._speaking -= 1
-        # the echo tail of the one voice loop's gate (asr.echo_tail_s), on this stream too
-        self._speaking_until = self._now_s() + float(self.settings.asr.echo_tail_s)
         if barged is not None:
             now = self._now_s()
             self._utterance(barged.text, barged.confidence, barged.engine, barged.audio, now,
@@ -1150,9 +1046,4 @@ def _is_finish(text: str, manager) -> bool:
     phrases = getattr(getattr(manager, "prompts", None), "finish_phrases", None) or ()
     if not text or not phrases:
         return False
-    try:
-        from ites_agent.dialogue.manager import _norm as norm
-    except ImportError:  # a manager of another kind: plain lower-case comparison
-        def norm(s: str) -> str:
-            return " ".join(s.lower().strip(" .!?").split())
     return norm(text) in {norm(p) for p in phrases}

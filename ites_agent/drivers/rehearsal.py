@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from ites_agent.capture.recorder import RECORDING_DIR
-from ites_agent.config import Settings, get_settings
+from ites_agent.config import Settings
 from ites_agent.dialogue.actions import Listen
 from ites_agent.dialogue.events import Started, UtteranceHeard
 from ites_agent.dialogue.jobs import run_job
@@ -84,7 +84,7 @@ def rehearse(
     replies: list,
     *,
     output: Path | None = None,
-    settings: Settings | None = None,
+    settings: Settings,
     show: Callable[[str, str], None] | None = None,
     on_event: Callable[[Any], None] | None = None,
     record: bool = True,
@@ -101,7 +101,6 @@ def rehearse(
     (a scripted user who reads the steps on screen before answering). The result's
     `code` is the script's exit code (0: the task model was written; 3: the replies ran out,
     the session saved and resumable with `ites review`)."""
-    settings = settings or get_settings()
     log_file = log_path or dialogue_log_path(output, session)
     answers = ScriptedAnswers([], settings)
     if session.reached("transcribed"):

@@ -169,28 +169,15 @@ def intervals_from_probabilities(
     return [(s / VAD_RATE, e / VAD_RATE) for s, e in speeches]
 
 
-def speech_intervals(
-    samples: np.ndarray,
-    sample_rate: int,
-    *,
-    threshold: float = 0.5,
-    min_speech_s: float = 0.25,
-    min_silence_s: float = 0.1,
-    pad_s: float = 0.03,
-) -> list[tuple[float, float]]:
-    """Where speech is in a recording, as (start, end) seconds; silero-vad's defaults."""
+def speech_intervals(samples: np.ndarray, sample_rate: int,
+                     **rule: float) -> list[tuple[float, float]]:
+    """Where speech is in a recording, as (start, end) seconds; silero-vad's defaults, or
+    the `rule` keywords of `intervals_from_probabilities` (threshold, min_speech_s,
+    min_silence_s, pad_s; one list of them, not a second copy here)."""
     x = to_vad_rate(samples, sample_rate)
     if len(x) == 0:
         return []
-    probs = shared_vad().probabilities(x)
-    return intervals_from_probabilities(
-        probs,
-        len(x),
-        threshold=threshold,
-        min_speech_s=min_speech_s,
-        min_silence_s=min_silence_s,
-        pad_s=pad_s,
-    )
+    return intervals_from_probabilities(shared_vad().probabilities(x), len(x), **rule)
 
 
 # ----------------------------------------------------------------------------- streaming

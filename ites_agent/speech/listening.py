@@ -17,7 +17,7 @@ Turn-taking around the agent's own voice (echo gating, barge-in) is the voice lo
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal
 
@@ -67,12 +67,10 @@ class TurnListener:
     """Feeds 16 kHz chunks to a streaming VAD and cuts out the first complete utterance."""
 
     @classmethod
-    def from_settings(cls, settings: Settings | None = None) -> TurnListener:
+    def from_settings(cls, settings: Settings, **options) -> TurnListener:
         """The listener the settings ask for (`asr.end_of_turn_s`, `asr.max_turn_s`)."""
-        from ites_agent.config import get_settings
-
-        asr = (settings or get_settings()).asr
-        return cls(end_of_turn_s=asr.end_of_turn_s, max_turn_s=asr.max_turn_s)
+        asr = settings.asr
+        return cls(end_of_turn_s=asr.end_of_turn_s, max_turn_s=asr.max_turn_s, **options)
 
     def __init__(
         self,
@@ -84,6 +82,7 @@ class TurnListener:
         threshold: float = 0.5,
         release: float | None = None,
         vad: StreamingVad | None = None,
+        on_speech: Callable[[bool, float], None] | None = None,
     ) -> None:
         if vad is None:
             vad = turn_vad(end_of_turn_s, start_s=start_s, threshold=threshold, release=release)
@@ -93,6 +92,9 @@ class TurnListener:
         self.vad = vad
         self.max_turn_s = max_turn_s
         self.preroll = int(preroll_s * VAD_RATE)
+        self.on_speech = on_speech
+        """Told each start (True) and stop (False) of voice activity, at its time since the
+        last `reset` (the stop detector of live teaching needs speech on/off)."""
         self.reset()
 
     def reset(self) -> None:
@@ -107,11 +109,15 @@ class TurnListener:
     def _keep(self, chunk: np.ndarray) -> None:
         self._buffer.append(chunk)
         self._buffered += len(chunk)
-        if self._start is None:  # before speech: keep only the pre-roll
-            while self._buffered - len(self._buffer[0]) >= self.preroll:
-                dropped = self._buffer.popleft()
-                self._buffered -= len(dropped)
-                self._base += len(dropped)
+        if self._start is None:
+            self._trim()
+
+    def _trim(self) -> None:
+        """Before speech: keep only the pre-roll."""
+        while self._buffer and self._buffered - len(self._buffer[0]) >= self.preroll:
+            dropped = self._buffer.popleft()
+            self._buffered -= len(dropped)
+            self._base += len(dropped)
 
     def _cut(self, start: float, end: float, detected: float, why) -> Utterance:
         audio = np.concatenate(list(self._buffer)) if self._buffer else np.zeros(0, np.float32)
@@ -120,19 +126,48 @@ class TurnListener:
         return Utterance(audio[lo:hi].astype(np.float32), VAD_RATE, start, end, detected, why)
 
     def feed(self, chunk: np.ndarray) -> Utterance | None:
-        """Process one 16 kHz chunk; the utterance when this chunk completed a turn."""
+        """Process one 16 kHz chunk; the utterance when this chunk completed a turn (then
+        `reset` before the next turn)."""
+        turns = self._push(chunk, continuous=False)
+        return turns[0] if turns else None
+
+    def stream(self, chunk: np.ndarray) -> list[Utterance]:
+        """Process one 16 kHz chunk of a stream listened to without end: the turns this
+        chunk completed; after each the listener listens on (its detector's state kept), so
+        a turn may begin before anyone asked for it (live teaching: demonstrators speak
+        before the prompt)."""
+        return self._push(chunk, continuous=True)
+
+    def _push(self, chunk: np.ndarray, *, continuous: bool) -> list[Utterance]:
         chunk = np.asarray(chunk, dtype=np.float32).reshape(-1)
         self._keep(chunk)
         self._consumed += len(chunk)
         now = self._consumed / VAD_RATE
+        turns: list[Utterance] = []
         for event in self.vad.push(chunk):
             if isinstance(event, SpeechStarted) and self._start is None:
                 self._start = event.t
-            elif isinstance(event, SpeechStopped) and self._start is not None:
-                return self._cut(self._start, event.t, now, "silence")
+                if self.on_speech is not None:
+                    self.on_speech(True, event.t)
+            elif isinstance(event, SpeechStopped):
+                if self.on_speech is not None:
+                    self.on_speech(False, event.t)
+                if self._start is None:
+                    continue  # the end of a turn already cut at its longest
+                turns.append(self._cut(self._start, event.t, now, "silence"))
+                if not continuous:
+                    return turns
+                self._next_turn()
         if self._start is not None and now - self._start >= self.max_turn_s:
-            return self._cut(self._start, now, now, "max_length")
-        return None
+            turns.append(self._cut(self._start, now, now, "max_length"))
+            if continuous:
+                self._next_turn()
+        return turns
+
+    def _next_turn(self) -> None:
+        """A turn was cut: listen on for the next one."""
+        self._start = None
+        self._trim()
 
     def pending(self) -> Utterance | None:
         """The turn as it will be cut if the silence that has begun lasts `end_of_turn_s`:

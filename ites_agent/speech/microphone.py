@@ -32,8 +32,10 @@ if TYPE_CHECKING:
 log = logging.getLogger(__name__)
 
 def _sd():
+    """sounddevice, imported on first use: deferred because it needs the PortAudio system
+    library, which a machine without audio lacks (the error then says what to install)."""
     try:
-        import sounddevice
+        import sounddevice  # deferred: needs PortAudio (see the docstring)
     except OSError:
         raise EngineUnavailable(
             "PortAudio library not found; install it (apt-get install libportaudio2)"
@@ -87,11 +89,8 @@ class Microphone:
         self.overflows = 0
 
     @classmethod
-    def from_settings(cls, settings: Settings | None = None, **kwargs) -> Microphone:
+    def from_settings(cls, settings: Settings, **kwargs) -> Microphone:
         """The microphone `asr.microphone` names."""
-        from ites_agent.config import get_settings
-
-        settings = settings or get_settings()
         return cls(settings.asr.microphone, **kwargs)
 
     def _callback(self, indata, frames, time_info, status) -> None:  # PortAudio's thread

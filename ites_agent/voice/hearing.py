@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-from ites_agent.config import Settings, get_settings
+from ites_agent.config import Settings
 from ites_agent.dialogue.actions import Expect, Listen
 from ites_agent.dialogue.events import UtteranceHeard
 from ites_agent.speech.audio import RATE
@@ -205,9 +205,9 @@ class Hearing:
     `hear` is thread-safe (one reply at a time).
     """
 
-    def __init__(self, settings: Settings | None = None, made: dict[str, Any] | None = None,
+    def __init__(self, settings: Settings, made: dict[str, Any] | None = None,
                  parse: Callable[[str], Any] | None = None) -> None:
-        self.settings = settings or get_settings()
+        self.settings = settings
         self._made: dict[str, Any] = dict(made or {})
         self._parse = parse
         self._lock = threading.Lock()

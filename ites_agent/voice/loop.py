@@ -13,7 +13,7 @@ replies) and the live driver all speak and listen, and each used to do its own t
   gating, on the stream clock of the source: a room recording's audio of that time is
   skipped, a microphone's is read and dropped).
 - Barge-in (`asr.barge_in`, on unless set off): meanwhile a second listener hears the room.
-  A turn of at least `BARGE_START_S` of speech is recognized in the current question's
+  A turn of at least `voice.turns.BARGE_START_S` of speech is recognized in the current question's
   context; it cuts the read-back short only when it is a command (ignore, merge, undo, help,
   a correction...). A backchannel ("mhm", "ok", "yeah"), a cough or noise (no words, or words
   the parser does not understand), or the agent's own words coming back through the room
@@ -28,6 +28,16 @@ replies) and the live driver all speak and listen, and each used to do its own t
   measurable, median 2.99 s against 3.04 s over 12 pairs, not yet re-measured quietly;
   `hear_ahead=False` turns it off, `benchmarks/voice.py --no-hear-ahead` compares.)
 
+Two ways in, one ear (`voice.turns.Ear`: resampling, voice activity, end of turn, echo gate,
+barge-in listener):
+- pull mode, `VoiceLoop(source, ...)`: `listen`, `hear` and `say` read the source (a
+  microphone, a recording) and feed the ear (the app, the script runner, the benchmark);
+- push mode, `VoiceLoop(None, ..., room=...)`: another thread pushes the audio
+  (`push(samples, rate, t_s)`: the live driver, whose microphone comes with its camera), the
+  ear tells `on_speech` and `on_turn` as it cuts turns, and `say` (from a third thread)
+  gates the ear while the voice plays and hears barge-ins from the pushed stream exactly as
+  in pull mode.
+
 Events (`voice.events`) go to `on_event` for screens, logs and the benchmark.
 """
 
@@ -38,18 +48,17 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
-from dataclasses import replace
 from typing import Any
 
 import numpy as np
 
-from ites_agent.config import Settings, get_settings
+from ites_agent.config import Settings
 from ites_agent.dialogue.actions import Listen, Say
 from ites_agent.dialogue.events import UtteranceHeard
 from ites_agent.errors import ItesError
 from ites_agent.speech.audio import RATE, resample
-from ites_agent.speech.listening import TurnListener, Utterance
-from ites_agent.speech.speakers.base import stream
+from ites_agent.speech.listening import Utterance
+from ites_agent.speech.speakers.base import first_clause, sentences, stream
 from ites_agent.voice.dispatch import Executor, RunResult, drive
 from ites_agent.voice.events import (
     Answered,
@@ -64,14 +73,16 @@ from ites_agent.voice.events import (
 from ites_agent.voice.hearing import Hearing
 from ites_agent.voice.output import Player, SilentPlayer
 from ites_agent.voice.sources import AudioSource, is_room
+from ites_agent.voice.turns import Ear
 
 log = logging.getLogger(__name__)
 
 #: What the agent says to itself to warm its engines (`VoiceLoop.warm`; never played).
 WARM_WORD = "yes"
-#: Speech must last this long during the agent's voice before it is heard as a barge-in
-#: (longer than a reply's 0.15 s: a cough or a click is shorter).
-BARGE_START_S = 0.3
+#: A first piece of at most this many words is kept once synthesized (`VoiceLoop._pieces`).
+FIRST_PIECE_WORDS = 4
+#: How many first pieces are kept (the oldest goes first).
+FIRST_PIECES_KEPT = 64
 #: Intents that cut a read-back short; yes/no and what the parser does not understand don't.
 BARGE_INTENTS = frozenset({"IGNORE", "KEEP", "MERGE", "CORRECT", "UNDO", "REDO", "HELP",
                            "SPLIT", "SAVE", "REPEAT", "FINISH"})
@@ -83,15 +94,6 @@ BACKCHANNELS = frozenset({"mhm", "mm", "hmm", "hm", "uh huh", "uh-huh", "ok", "o
 
 def _words(text: str) -> list[str]:
     return "".join(c if c.isalnum() or c in " '" else " " for c in text.lower()).split()
-
-
-def _on_stream(turn: Utterance | None, offset_s: float) -> Utterance | None:
-    """A turn with its times on the source's stream clock (the listener counts from its
-    reset)."""
-    if turn is None:
-        return None
-    return replace(turn, start_s=turn.start_s + offset_s, end_s=turn.end_s + offset_s,
-                   detected_s=turn.detected_s + offset_s)
 
 
 def is_echo(heard: str, said: str) -> bool:
@@ -106,24 +108,32 @@ def is_echo(heard: str, said: str) -> bool:
 class VoiceLoop:
     """Speak and listen over one audio source (see the module docstring).
 
-    `speaker`: a `speech.speakers` Speaker (None: the agent's words are only shown);
-    `player`: where its samples play (`voice.output.make_player()`; default silent).
+    `source`: what it reads (pull mode), or None when the audio is pushed (`push`; then
+    `room` says whether the agent's voice is heard in it: a live microphone beside a
+    loudspeaker; a replay's audio does not hold it). `speaker`: a `speech.speakers` Speaker
+    (None: the agent's words are only shown); `player`: where its samples play
+    (`voice.output.make_player()`; default silent). `on_speech`, `on_turn`: see `voice.turns`.
     """
 
     def __init__(
         self,
-        source: AudioSource,
+        source: AudioSource | None,
         hearing: Hearing | None = None,
         *,
+        settings: Settings,
         speaker: Any = None,
         player: Player | None = None,
-        settings: Settings | None = None,
         on_event: Callable[[VoiceEvent], None] | None = None,
         barge_in: bool | None = None,
         hear_ahead: bool = True,
+        room: bool | None = None,
+        on_speech: Callable[[bool, float], None] | None = None,
+        on_turn: Callable[[Utterance], None] | None = None,
     ) -> None:
-        self.settings = settings or get_settings()
+        self.settings = settings
         self.source = source
+        self.room = (is_room(source) if source is not None else True) if room is None else room
+        """Whether the audio goes on while the agent speaks (`voice.sources.is_room`)."""
         self.hearing = hearing or Hearing(self.settings)
         self.speaker = speaker
         self.player = player or SilentPlayer()
@@ -132,8 +142,7 @@ class VoiceLoop:
         self.barge_in = bool(getattr(asr, "barge_in", True)) if barge_in is None else barge_in
         self.hear_ahead = hear_ahead
         """Start hearing a turn during its end-of-turn wait (see the module docstring)."""
-        self.listener = TurnListener.from_settings(self.settings)
-        self.samples_seen = 0
+        self.ear = Ear(self.settings, on_speech=on_speech, on_turn=on_turn)
         self.ended = False
         self.context = Listen("command", "")
         """The question being answered: the context a barge-in is heard in."""
@@ -143,28 +152,48 @@ class VoiceLoop:
         the answer's first piece (`Answered` has the parts)."""
         self._pending: tuple[float, float, float] | None = None  # wait, heard from, until
         self._chunks: Iterator[np.ndarray] | None = None
-        self._barge: TurnListener | None = None
+        self._first_pieces: dict[str, list[tuple[np.ndarray, int]]] = {}
         self._pool: ThreadPoolExecutor | None = None
 
     # -- the stream ------------------------------------------------------------------------
 
     @property
     def time_s(self) -> float:
-        """Stream time: seconds of the source's audio read so far."""
-        return self.samples_seen / RATE
+        """Stream time: seconds of the audio read (or pushed) so far."""
+        return self.ear.time_s
+
+    @property
+    def samples_seen(self) -> int:
+        """Samples of the audio read (or pushed) so far."""
+        return self.ear.samples
+
+    @property
+    def pushed(self) -> bool:
+        """Whether the audio is pushed (push mode) rather than read from a source."""
+        return self.source is None
+
+    def push(self, samples: np.ndarray, sample_rate: int,
+             t_s: float | None = None) -> list[Utterance]:
+        """Push mode: one chunk of the room at any rate, at stream time `t_s` (None: right
+        after the last); the turns it completed (also told to `on_turn`)."""
+        return self.ear.push(samples, sample_rate, t_s)
+
+    def close(self) -> None:
+        """Push mode: the stream has ended (a voice still playing stops waiting for it)."""
+        self.ended = True
+        self.ear.close()
 
     def _next_chunk(self) -> np.ndarray | None:
-        if self.ended:
+        """Pull mode: the source's next chunk, fed to the ear by the caller."""
+        if self.ended or self.source is None:
             return None
         if self._chunks is None:
             self._chunks = iter(self.source.chunks())
         try:
-            chunk = next(self._chunks)
+            return next(self._chunks)
         except StopIteration:
             self.ended = True
             return None
-        self.samples_seen += len(chunk)
-        return chunk
 
     def _emit(self, event: VoiceEvent) -> None:
         if self.on_event is not None:
@@ -180,23 +209,25 @@ class VoiceLoop:
         says the answer is no longer wanted (the user typed it) before anyone spoke.
         `on_pending(turn)` is told each turn as it will be if the silence just begun lasts
         (`TurnListener.pending`), once per silence."""
+        if self.pushed:
+            raise TypeError("a loop whose audio is pushed tells its turns to on_turn")
         timeout = self.settings.asr.listen_timeout_s if timeout_s is None else timeout_s
-        self.listener.reset()
+        self.ear.restart()
         opened = self.time_s
         told: float | None = None
         while True:
             chunk = self._next_chunk()
             if chunk is None:
-                return _on_stream(self.listener.finish(), opened)
-            turn = self.listener.feed(chunk)
-            if turn is not None:
-                return _on_stream(turn, opened)
+                return self.ear.finish()
+            turns = self.ear.feed(chunk)
+            if turns:
+                return turns[0]
             if on_pending is not None:
-                ahead = self.listener.pending()
+                ahead = self.ear.pending()
                 if ahead is not None and ahead.end_s != told:
                     told = ahead.end_s
                     on_pending(ahead)
-            if self.listener.started_s is None and (
+            if self.ear.started_s is None and (
                     self.time_s - opened >= timeout or (stop is not None and stop())):
                 return None
 
@@ -253,33 +284,56 @@ class VoiceLoop:
             self._emit(Spoke(self.time_s, text, 0.0))
             return None
         samples, rate = first
+        room = self.room  # a recording of replies waits for the question
+        if room:
+            self.ear.begin_speaking(barge_in=self.barge_in)
         self.player.start(samples, rate)
         self._emit(Spoke(self.time_s, text, len(samples) / rate))
-        room = is_room(self.source)  # a recording of replies waits for the question
-        barge = self._barge_listener() if self.barge_in and room else None
-        if barge is not None:
-            barge.reset()
-        while True:
-            following = next(pieces, None)  # synthesized while `samples` plays
-            if following is not None:
-                self.player.then(*following)
+        played_until = self.time_s  # stream time the voice queued so far ends at
+        try:
+            while True:
+                following = next(pieces, None)  # synthesized while `samples` plays
+                if following is not None:
+                    self.player.then(*following)
+                if room:
+                    played_until = max(played_until, self.time_s) + len(samples) / rate
+                    barged = self._play(text, played_until)
+                    if barged is not None:
+                        self.player.stop()
+                        return barged
+                if following is None:
+                    break
+                samples, rate = following
+        finally:
             if room:
-                barged = self._play(text, len(samples) / rate, barge)
-                if barged is not None:
-                    self.player.stop()
-                    return barged
-            if following is None:
-                break
-            samples, rate = following
+                self.ear.end_speaking()
         if room:
-            self._skip(self.settings.asr.echo_tail_s)
+            self._tail()
         return None
 
     def _pieces(self, text: str) -> Iterator[tuple[np.ndarray, int]]:
-        """The answer's voice a sentence at a time (nothing without a speaker)."""
+        """The answer's voice a sentence at a time (nothing without a speaker). A short
+        first part ("Did you mean:", "Okay.") is synthesized once and kept: the same words
+        open many answers, and the answer's latency ends with its first piece."""
         if self.speaker is None:
             return iter(())
-        return (piece for piece in stream(self.speaker, text) if len(piece[0]))
+        parts = first_clause(text)
+        head = parts[0]
+        if len(head.split()) > FIRST_PIECE_WORDS:
+            return (piece for piece in stream(self.speaker, text) if len(piece[0]))
+
+        def pieces() -> Iterator[tuple[np.ndarray, int]]:
+            kept = self._first_pieces.get(head)
+            if kept is None:
+                kept = list(sentences(self.speaker, head))
+                if len(self._first_pieces) >= FIRST_PIECES_KEPT:
+                    self._first_pieces.pop(next(iter(self._first_pieces)))
+                self._first_pieces[head] = kept
+            yield from kept
+            for part in parts[1:]:
+                yield from sentences(self.speaker, part)
+
+        return pieces()
 
     def _answered(self, asked: float) -> None:
         """The answer to the last turn heard starts now: its latency and where it went."""
@@ -295,32 +349,27 @@ class VoiceLoop:
                             decide_s=max(0.0, asked - recognized),
                             synthesize_s=now - max(asked, recognized)))
 
-    def _play(self, text: str, duration: float,
-              barge: TurnListener | None) -> UtteranceHeard | None:
-        """Read the room while the voice plays: echo-gated, listening for a barge-in."""
-        end = self.time_s + duration
+    def _play(self, text: str, end: float) -> UtteranceHeard | None:
+        """Follow the room until stream time `end` while the voice plays (the ear gated, its
+        barge-in listener on): read from the source, or wait for the pushed stream; a
+        command heard over the voice is returned."""
         while self.time_s < end:
-            chunk = self._next_chunk()
-            if chunk is None:
-                return None
-            if barge is None:
-                continue
-            turn = barge.feed(chunk)
-            if turn is not None:
+            if self.pushed:
+                if self.ear.pusher == threading.get_ident():
+                    return None  # spoken from the pushing thread: no room can come meanwhile
+                self.ear.wait(end, 0.05)
+            else:
+                chunk = self._next_chunk()
+                if chunk is None:
+                    return None
+                self.ear.feed(chunk)
+            while (turn := self.ear.next_barge()) is not None:
                 event = self._barge_in(turn, text)
                 if event is not None:
                     return event
-                barge.reset()
+            if self.ear.ended:
+                return None
         return None
-
-    def _barge_listener(self) -> TurnListener:
-        """The listener of the room while the agent speaks (its own voice detector: a
-        detector's state is one stream's)."""
-        if self._barge is None:
-            asr = self.settings.asr
-            self._barge = TurnListener(end_of_turn_s=asr.end_of_turn_s, start_s=BARGE_START_S,
-                                       max_turn_s=asr.max_turn_s)
-        return self._barge
 
     def _barge_in(self, turn: Utterance, said: str) -> UtteranceHeard | None:
         """The turn heard during the agent's voice, when it is a command (else None)."""
@@ -344,11 +393,14 @@ class VoiceLoop:
         self._emit(NotABargeIn(self.time_s, text, why))
         return None
 
-    def _skip(self, seconds: float) -> None:
-        """Drop `seconds` of the room (the echo tail after the agent's voice)."""
-        end = self.time_s + max(0.0, seconds)
-        while self.time_s < end and self._next_chunk() is not None:
-            pass
+    def _tail(self) -> None:
+        """Pull mode: read the room through the echo tail after the agent's voice (gated,
+        so dropped); a pushed stream passes its tail by itself."""
+        while not self.pushed and self.ear.gated:
+            chunk = self._next_chunk()
+            if chunk is None:
+                return
+            self.ear.feed(chunk)
 
     # -- warming up ------------------------------------------------------------------------
 
@@ -403,12 +455,12 @@ class VoiceLoop:
         return drive(manager, answer, execute, on_say=on_say, after_each=after_each)
 
 
-def make_speaker_or_none(settings: Settings | None = None) -> Any:
+def make_speaker_or_none(settings: Settings) -> Any:
     """The configured speaker, or None when the engine is `none`."""
-    settings = settings or get_settings()
     if settings.tts.engine == "none":
         return None
-    # deferred: the speakers' registry imports every engine's module (~1 s)
+    # deferred: the speakers' registry imports every engine's module (0.4-1 s), which a
+    # loop without a voice never needs
     from ites_agent.speech.speakers import make_speaker
 
     return make_speaker(settings)

@@ -1,9 +1,10 @@
-"""Audio in: what the voice loop listens to (a microphone, a recording, pushed chunks).
+"""Audio in: what the voice loop reads (a microphone, a recording).
 
 Why one small interface: the app listens to a microphone, the headless runner to a script's
-WAV replies, the tests and benchmarks to synthesized recordings, the live driver to the audio
-its camera source delivers. The loop needs only `chunks()`: 16 kHz mono float32 blocks of a
-contiguous stream (stream time = samples seen / 16 kHz), ending when the audio ends.
+WAV replies, the tests and benchmarks to synthesized recordings. (The live driver's audio
+comes with its camera's frames: it pushes it into the loop, `VoiceLoop.push`.) The loop
+needs only `chunks()`: 16 kHz mono float32 blocks of a contiguous stream (stream time =
+samples seen / 16 kHz), ending when the audio ends.
 
 `room` says whether the audio goes on while the agent speaks. A microphone and a recording
 of a room do (the agent's voice takes stream time: echo gating and barge-in act on it); a
@@ -13,8 +14,6 @@ scripted microphone did.
 
 from __future__ import annotations
 
-import queue
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -22,7 +21,7 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
-from ites_agent.speech.audio import RATE, StreamResampler, resample
+from ites_agent.speech.audio import RATE, resample
 
 
 @runtime_checkable
@@ -86,59 +85,4 @@ class Recording:
         """A recording holds no queued audio: nothing to drop."""
 
 
-class PushedAudio:
-    """Audio another thread pushes (the live driver's capture loop), as a source.
-
-    `push(samples, rate)` takes chunks at any rate (one streaming resampler per rate);
-    `close()` ends the stream. `chunks()` blocks until audio comes.
-    """
-
-    room = True
-
-    def __init__(self, max_queue: int = 2048) -> None:
-        self._queue: queue.Queue[np.ndarray | None] = queue.Queue(maxsize=max_queue)
-        self._resamplers: dict[int, StreamResampler] = {}
-        self._lock = threading.Lock()
-
-    def push(self, samples: np.ndarray, sample_rate: int) -> None:
-        """One chunk from the capture thread (dropped, oldest first, when nobody listens)."""
-        rate = int(sample_rate)
-        with self._lock:
-            if rate not in self._resamplers:
-                self._resamplers[rate] = StreamResampler(rate)
-            x = self._resamplers[rate].process(samples)
-        while True:
-            try:
-                self._queue.put_nowait(x)
-                return
-            except queue.Full:
-                try:
-                    self._queue.get_nowait()
-                except queue.Empty:
-                    pass
-
-    def close(self) -> None:
-        """No more audio: `chunks()` ends once the queue is read."""
-        self._queue.put(None)
-
-    def chunks(self) -> Iterator[np.ndarray]:
-        """Chunks as they are pushed, until `close()`."""
-        while True:
-            chunk = self._queue.get()
-            if chunk is None:
-                return
-            yield chunk
-
-    def drain(self) -> None:
-        """Forget the chunks queued so far."""
-        while True:
-            try:
-                chunk = self._queue.get_nowait()
-            except queue.Empty:
-                return
-            if chunk is None:
-                self._queue.put(None)
-                return
-
-
-__all__ = ["AudioSource", "PushedAudio", "Recording", "is_room"]
+__all__ = ["AudioSource", "Recording", "is_room"]

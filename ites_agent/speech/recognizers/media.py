@@ -18,9 +18,9 @@ from ites_agent.speech.recognizers.registry import make_recognizer
 
 def transcribe_media(
     path: Path,
-    start_s: float | None = None,
-    end_s: float | None = None,
-    settings: Settings | None = None,
+    start_s: float | None,
+    end_s: float | None,
+    settings: Settings,
     *,
     hints: Sequence[str] = (),
 ) -> Transcript:

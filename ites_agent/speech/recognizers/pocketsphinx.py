@@ -71,7 +71,7 @@ COMMAND_GRAMMAR = command_grammar()
 def model_files() -> tuple[Path, Path]:
     """The acoustic model folder and pronouncing dictionary shipped with pocketsphinx."""
     try:
-        import pocketsphinx
+        import pocketsphinx  # deferred: an optional engine, loaded only when configured
     except ImportError:
         raise EngineUnavailable(
             "pocketsphinx is not installed (pip install pocketsphinx==5.1.1)"
@@ -94,7 +94,7 @@ class PocketSphinxRecognizer:
     name = "pocketsphinx"
 
     def __init__(self, grammar: str = COMMAND_GRAMMAR) -> None:
-        from pocketsphinx import Decoder
+        from pocketsphinx import Decoder  # deferred: see model_files
 
         hmm, dic = model_files()
         self._searches: dict[str, str] = {}

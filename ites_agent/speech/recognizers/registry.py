@@ -12,7 +12,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 
-from ites_agent.config import Settings, get_settings
+from ites_agent.config import Settings
 from ites_agent.speech.recognizers.azure import AzureRecognizer
 from ites_agent.speech.recognizers.base import FallbackRecognizer, Purpose, Recognizer
 from ites_agent.speech.recognizers.pocketsphinx import PocketSphinxRecognizer
@@ -50,7 +50,7 @@ RECOGNIZERS: dict[str, Factory] = {
 
 
 def make_recognizer(
-    settings: Settings | None = None, *, purpose: Purpose = "instruction"
+    settings: Settings, *, purpose: Purpose = "instruction"
 ) -> Recognizer:
     """The recognizer the settings ask for.
 
@@ -58,7 +58,6 @@ def make_recognizer(
     - otherwise `asr.engine`: whisper (offline, the default), azure (falls back to whisper), or
       pocketsphinx. An Azure key alone does not switch the engine: `asr.engine = "azure"` does.
     """
-    settings = settings or get_settings()
     asr = settings.asr
     engine = "pocketsphinx" if purpose == "command" and asr.command_engine == "pocketsphinx" \
         else asr.engine

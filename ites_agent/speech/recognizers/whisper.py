@@ -42,6 +42,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ites_agent.errors import EngineUnavailable, ModelFileError
+from ites_agent.speech import vad
+from ites_agent.speech.context import guard_by_utterance
 from ites_agent.speech.recognizers.base import (
     ASR_RATE,
     Transcript,
@@ -49,6 +51,8 @@ from ites_agent.speech.recognizers.base import (
     empty_transcript,
     to_asr_rate,
 )
+from ites_agent.speech.vocabulary import command_prompt, needs_fill, whisper_prompt, words_text
+from ites_agent.speech.weights import whisper_base_dir
 
 if TYPE_CHECKING:
     from ites_agent.config import Settings
@@ -89,6 +93,8 @@ def load_model(model_dir: Path, compute_type: str = "int8", threads: int = 2):
         if key not in _models:
             os.environ.setdefault("HF_HUB_OFFLINE", "1")
             try:
+                # deferred: faster-whisper loads CTranslate2 (1-2 s), and only after
+                # OMP_WAIT_POLICY is set (module top); a process that never hears skips it
                 from faster_whisper import WhisperModel
             except ImportError:
                 raise EngineUnavailable(
@@ -155,8 +161,6 @@ class WhisperRecognizer:
         hypotheses: int = 1,
     ) -> None:
         if model_dir is None:
-            from ites_agent.speech.weights import whisper_base_dir
-
             model_dir = whisper_base_dir(cache_dir)
         self.model_dir = Path(model_dir)
         self.model = load_model(self.model_dir, compute_type, threads)
@@ -174,11 +178,8 @@ class WhisperRecognizer:
         self.last: WhisperDetails | None = None
 
     @classmethod
-    def shared(cls, settings: Settings | None = None, **overrides) -> WhisperRecognizer:
+    def shared(cls, settings: Settings, **overrides) -> WhisperRecognizer:
         """A recognizer configured from the settings; the model itself is shared per process."""
-        from ites_agent.config import get_settings
-
-        settings = settings or get_settings()
         asr = settings.asr
         options = dict(
             model_dir=asr.whisper_model_dir,
@@ -216,7 +217,7 @@ class WhisperRecognizer:
         result, ids, tokenizer, encoded, frames = got
         if not ids:
             return Decoding([], -math.inf, float(result.no_speech_prob))
-        from faster_whisper.transcribe import merge_punctuations
+        from faster_whisper.transcribe import merge_punctuations  # deferred: see load_model
 
         alignment = self.model.find_alignment(tokenizer, [ids], encoded, frames)[0]
         merge_punctuations(alignment, _PREPEND, _APPEND)
@@ -321,15 +322,6 @@ class WhisperRecognizer:
     ) -> Transcript:
         """VAD, crop, prompted pass, guard (and an unprompted pass when it dropped words);
         for a reply (purpose "command"): VAD, crop, one quick pass (`decode_reply`)."""
-        from ites_agent.speech import vad
-        from ites_agent.speech.context import guard_by_utterance
-        from ites_agent.speech.vocabulary import (
-            command_prompt,
-            needs_fill,
-            whisper_prompt,
-            words_text,
-        )
-
         x = to_asr_rate(samples, sample_rate)
         duration = len(x) / ASR_RATE
         speech = vad.speech_intervals(x, ASR_RATE) if len(x) else []
@@ -428,7 +420,7 @@ def _tokenizer(model, language: str):
     """faster-whisper's tokenizer of `model` for transcribing `language` (built once)."""
     key = (id(model), language)
     if key not in _tokenizers:
-        from faster_whisper.tokenizer import Tokenizer
+        from faster_whisper.tokenizer import Tokenizer  # deferred: see load_model
 
         _tokenizers[key] = Tokenizer(model.hf_tokenizer, model.model.is_multilingual,
                                      task="transcribe", language=language)
@@ -440,7 +432,7 @@ def _suppressed(tokenizer) -> list[int]:
     set, and text tokens holding CJK, Hangul or full-width characters, or a piece of one."""
     key = id(tokenizer)
     if key not in _suppressed_ids:
-        from faster_whisper.transcribe import get_suppressed_tokens
+        from faster_whisper.transcribe import get_suppressed_tokens  # deferred: see load_model
 
         texts = tokenizer.tokenizer.decode_batch([[i] for i in range(tokenizer.eot)])
         non_latin = {

@@ -43,13 +43,19 @@ def stream(speaker: Speaker, text: str) -> Iterator[tuple[np.ndarray, int]]:
     loop starts playing the first sentence while the next is being synthesized, so the user
     hears the answer begin after one sentence's synthesis, not the whole answer's."""
     for part in first_clause(text):
-        pieces = getattr(speaker, "stream", None)
-        if pieces is not None:
-            yield from pieces(part)
-            continue
-        samples, rate = speaker.synthesize(part)
-        if len(samples):
-            yield samples, rate
+        yield from sentences(speaker, part)
+
+
+def sentences(speaker: Speaker, text: str) -> Iterator[tuple[np.ndarray, int]]:
+    """`text` as audio pieces, uncut: a sentence at a time for a speaker that has `stream`
+    (piper), else all at once (empty audio left out)."""
+    pieces = getattr(speaker, "stream", None)
+    if pieces is not None:
+        yield from (piece for piece in pieces(text) if len(piece[0]))
+        return
+    samples, rate = speaker.synthesize(text)
+    if len(samples):
+        yield samples, rate
 
 
 #: Where a long first sentence may be cut for its first piece (a comma, colon or semicolon

@@ -10,7 +10,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 
-from ites_agent.config import Settings, get_settings
+from ites_agent.config import Settings
 from ites_agent.errors import EngineUnavailable
 from ites_agent.speech.speakers.azure import AzureSpeaker
 from ites_agent.speech.speakers.base import FallbackSpeaker, Speaker
@@ -52,9 +52,8 @@ def offline_speaker(settings: Settings, first: str = "piper") -> Speaker:
     raise AssertionError("the none speaker always builds")  # pragma: no cover
 
 
-def make_speaker(settings: Settings | None = None) -> Speaker:
+def make_speaker(settings: Settings) -> Speaker:
     """The voice the settings ask for; Azure falls back to piper, piper to espeak-ng, to none."""
-    settings = settings or get_settings()
     engine = settings.tts.engine
     if engine == "none":
         return SPEAKERS["none"](settings)
