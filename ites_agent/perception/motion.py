@@ -64,6 +64,17 @@ REPEAT_HOLD_FRAMES = 2
 NOISE_FACTOR = 4.0
 
 
+def median(values: np.ndarray) -> np.floating:
+    """`np.median` of a 1-D array, the same value at a quarter of the cost: numpy's own checks
+    and reshaping took most of the motion signal's time (three medians a frame)."""
+    n = values.size
+    k = n // 2
+    if n % 2:
+        return np.partition(values, k)[k]
+    part = np.partition(values, (k - 1, k))
+    return (part[k - 1] + part[k]) / values.dtype.type(2)
+
+
 def work_size(width: int, height: int) -> tuple[int, int]:
     """(width, height) of the working picture for a frame of `width` x `height`."""
     if height <= WORK_HEIGHT:
@@ -155,9 +166,9 @@ class MotionMeter:
         # medians from every 4th cell: as robust, and a quarter of the cost
         prev_s, cur_s = previous.ravel()[::4], current.ravel()[::4]
         bright = prev_s > _MIN_GAIN_LUMA
-        gain = float(np.median(cur_s[bright] / prev_s[bright])) if bright.any() else 1.0
+        gain = float(median(cur_s[bright] / prev_s[bright])) if bright.any() else 1.0
         diff = current - gain * previous
-        diff -= np.median(diff.ravel()[::4])
+        diff -= median(diff.ravel()[::4])
         np.abs(diff, out=diff)
         raw = float(np.mean(diff))
         last = self._last_raw
@@ -176,7 +187,7 @@ class MotionMeter:
         lasting = self._recent[0]
         for other in self._recent[1:]:
             lasting = np.minimum(lasting, other)
-        noise = NOISE_FACTOR * float(np.median(lasting.ravel()[::4]))
+        noise = NOISE_FACTOR * float(median(lasting.ravel()[::4]))
         excess = np.maximum(lasting - noise, 0.0)
         level = max(float(np.mean(current)), 1.0)
         self._last_value = float(np.mean(excess)) * 100.0 / level
