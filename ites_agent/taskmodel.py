@@ -74,7 +74,13 @@ END = "END"
 
 
 class SkillParameter(BaseModel):
-    """One skill parameter; `value` null means the daemon could not obtain it (see `reason`)."""
+    """One skill parameter; `value` null means the daemon could not obtain it (see `reason`).
+
+    A daemon may add fields that say how it obtained the value (extra fields are kept). The
+    Labanotation daemon adds `frame` (the frame the pose was read from), `pose` (`detector` or
+    `region search`: how the body was found) and, when some of the value's body segments are
+    estimates, `estimated`: {segment: why} (e.g. the upper arm whose shoulder is out of view).
+    """
 
     model_config = ConfigDict(extra="allow")
 
@@ -426,6 +432,9 @@ def json_schema() -> dict[str, Any]:
             "filled_by_daemon": {"type": "boolean"},
             "reason": {"type": "string"},
             "source": {"enum": list(SOURCES) + ["demostration"]},
+            "frame": {"type": "integer", "minimum": 0},
+            "pose": {"enum": ["detector", "region search"]},
+            "estimated": {"type": "object", "additionalProperties": {"type": "string"}},
         },
         "allOf": typed,
     }

@@ -125,6 +125,25 @@ def test_laban_value_is_checked():
         tm.TaskModel(tasks=[task]).validate_model()
 
 
+def test_how_a_laban_value_was_obtained_is_checked():
+    """The Labanotation daemon's extra fields (frame, pose, estimated) are in the schema."""
+    task = tm.new_task("STG6")
+    param = task.parameters["start_laban"]
+    param.value = {"left_upper": "forward-low", "right_lower": "place-low"}
+    for key, value in {"frame": 12, "pose": "region search",
+                       "estimated": {"left_upper": "the shoulder is out of view"}}.items():
+        setattr(param, key, value)
+    written = tm.TaskModel(tasks=[task]).to_json()
+    assert written["task_models"][0]["start_laban"]["estimated"] == {
+        "left_upper": "the shoulder is out of view"}
+    jsonschema.validate(written, tm.json_schema())
+    for key, wrong in {"frame": -1, "pose": "guessed", "estimated": {"left_upper": 3}}.items():
+        bad = copy.deepcopy(written)
+        bad["task_models"][0]["start_laban"][key] = wrong
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(bad, tm.json_schema())
+
+
 def test_published_schema_file_matches_code():
     assert json.loads(tm.SCHEMA_FILE.read_text()) == tm.json_schema()
 
