@@ -64,7 +64,7 @@ class ContainerHeader:
 
 def read_header(path: str | Path) -> ContainerHeader:
     """The container's declared duration, rate, frame count and size (PyAV, nothing decoded)."""
-    import av
+    import av  # deferred: PyAV loads only when media is read
 
     path = Path(path)
     try:
@@ -98,7 +98,7 @@ def _stream_seconds(stream) -> float | None:
 
 def open_capture(path: Path):
     """An opened cv2.VideoCapture of `path`; MediaError when it is missing or no video."""
-    import cv2
+    import cv2  # deferred: OpenCV is slow to import; only frame work needs it
 
     if not path.exists():
         raise MediaError(path, "file not found")
@@ -130,7 +130,7 @@ def _probe_cached(path: Path, _size: int, _mtime_ns: int) -> VideoInfo:
 
 
 def _probe(path: Path) -> VideoInfo:
-    import cv2
+    import cv2  # deferred: OpenCV is slow to import; only frame work needs it
 
     cap = open_capture(path)
     try:
@@ -316,7 +316,7 @@ class FrameStore:
             self._release()
             self._open()
             return
-        import av
+        import av  # deferred: PyAV loads only when media is read
 
         if self._container is None:
             self._open()
@@ -335,7 +335,7 @@ class FrameStore:
 
     def _next(self):
         """The next decoded frame, or None at the end (a damaged tail ends the video there)."""
-        import av
+        import av  # deferred: PyAV loads only when media is read
 
         try:
             return next(self._decoder)
@@ -433,7 +433,7 @@ def frame_store(path: str | Path) -> FrameStore:
 
 def has_audio(path: str | Path) -> bool:
     """Whether the file holds an audio stream."""
-    import av
+    import av  # deferred: PyAV loads only when media is read
 
     path = Path(path)
     try:
@@ -480,7 +480,7 @@ _AUDIO_KEPT = 3
 
 
 def _decode_audio(path: Path, sample_rate: int) -> np.ndarray:
-    import av
+    import av  # deferred: PyAV loads only when media is read
 
     try:
         container = av.open(str(path))

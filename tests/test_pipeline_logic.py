@@ -172,3 +172,15 @@ def test_a_review_that_keeps_no_step_writes_no_task_model(tmp_path):
     assert "\n" not in str(err.value)
     assert not (tmp_path / "out.json").exists()
     assert not s.path("taskmodel.json").exists()
+
+
+def test_rehearing_windows_group_spans_within_one_whisper_window():
+    from ites_agent.pipeline.stage1 import REHEARING_WINDOW_S, rehearing_windows
+
+    spans = [(2.0, 4.0), (10.0, 12.0), (29.0, 33.0), (100.0, 103.0), (170.0, 175.5)]
+    windows = rehearing_windows(spans, duration_s=176.0)
+    assert [m for _, _, m in windows] == [[0, 1], [2], [3], [4]]
+    assert windows[0][:2] == (1.0, 13.0) and windows[-1][:2] == (169.0, 176.0)
+    for a, b, members in windows:  # every span inside its window, none longer than allowed
+        assert all(a <= spans[k][0] and spans[k][1] <= b for k in members)
+        assert b - a <= REHEARING_WINDOW_S + 2.0

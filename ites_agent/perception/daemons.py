@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from ites_agent.catalogue import GRASP, MOVE, TASKS
-from ites_agent.config import PerceptionSettings, get_settings
+from ites_agent.config import PerceptionSettings
 from ites_agent.errors import TaskModelError
 from ites_agent.media import bgr_to_rgb, read_frames
 from ites_agent.perception import geometry as G
@@ -223,7 +223,8 @@ class SegmentPerception:
                  pose_estimator=None, findings: Findings | None = None,
                  settings: PerceptionSettings | None = None) -> None:
         self.ctx = ctx
-        self.settings = settings or get_settings().perception  # the caller's, else the global
+        # the caller's (the pipeline passes the command's); else the built-in defaults
+        self.settings = settings or PerceptionSettings()
         self.detector = detector or default_hand_detector()
         self._pose_estimator = pose_estimator
         w, h = int(ctx.frame_size[0]), int(ctx.frame_size[1])

@@ -28,7 +28,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from ites_agent.config import get_settings
 from ites_agent.errors import ConfigError
 from ites_agent.intrinsics import Intrinsics
 from ites_agent.media import probe_video, read_frames
@@ -242,7 +241,7 @@ def combine_marker_poses(
 def find_world_frame(
     video: str | Path,
     frames: Sequence[int],
-    camera: CameraSettings | None = None,
+    camera: CameraSettings,
     intrinsics: Intrinsics | None = None,
     extra_frames: int = 8,
 ) -> WorldFrame | None:
@@ -252,8 +251,6 @@ def find_world_frame(
     marker can be hidden (by an arm, a subtitle) in the few frames a caller names.
     Intrinsics are the camera settings' scaled to the video's frame size unless given.
     """
-    if camera is None:
-        camera = get_settings().camera
     info = probe_video(video)
     intr = (intrinsics or Intrinsics.from_camera(camera)).scaled_to((info.width, info.height))
     wanted = {int(f) for f in frames if 0 <= int(f) < info.n_frames}

@@ -229,12 +229,72 @@ def hear_in_context(
     session.save()
     again = [i for i, s in enumerate(segs) if hints and worth_hearing_again(s.transcript, hints)]
     if again:
-        second, heard2 = whole(hints, f"hearing again with '{', '.join(hints)}'")
+        stage = f"hearing again with '{', '.join(hints)}'"
+        if duration <= WHOLE_REHEARING_S:
+            second, heard2 = whole(hints, stage)
+            engine = second.engine
+        else:
+            heard2, engine = _hear_windows(recognizer, samples, spans, speech, again, hints,
+                                           progress, stage)
         for i in again:
             if has_words(heard2[i].text):
-                _keep_heard(session, segs[i], heard2[i], second.engine, hints, "context")
+                _keep_heard(session, segs[i], heard2[i], engine, hints, "context")
         session.save()
     return True
+
+
+WHOLE_REHEARING_S = 60.0
+"""A recording up to this long (two of whisper's 30 s windows) is heard again whole, in
+context, as pass 1 heard it; a longer one in windows around the segments heard again."""
+REHEARING_WINDOW_S = 30.0
+"""A window heard again holds consecutive instruction spans while it stays this long (one of
+whisper's windows)."""
+WINDOW_PAD_S = 1.0
+"""Audio kept either side of a window's first and last span, inside the recording."""
+
+
+def rehearing_windows(spans: list[tuple[float, float]], duration_s: float,
+                      ) -> list[tuple[float, float, list[int]]]:
+    """(start s, end s, indices into `spans`) of the windows that hear `spans` (sorted) again:
+    consecutive spans share one while it stays within `REHEARING_WINDOW_S`; each is padded by
+    `WINDOW_PAD_S` within the recording."""
+    windows: list[tuple[float, float, list[int]]] = []
+    for k, (a, b) in enumerate(spans):
+        if windows and b - windows[-1][0] <= REHEARING_WINDOW_S:
+            start, _, members = windows[-1]
+            windows[-1] = (start, max(b, windows[-1][1]), members + [k])
+        else:
+            windows.append((a, b, [k]))
+    return [(max(0.0, a - WINDOW_PAD_S), min(duration_s, b + WINDOW_PAD_S), m)
+            for a, b, m in windows]
+
+
+def _hear_windows(recognizer: Any, samples: Any, spans: list[tuple[float, float]],
+                  speech: list[tuple[float, float]], again: list[int], hints: list[str],
+                  progress: Progress, stage: str) -> tuple[list[Heard], str]:
+    """Pass 2 of a long recording: the windows around the segments `again` (indices into
+    `spans`) heard with `hints`; returns every segment's words (empty outside `again`) and the
+    engine.
+
+    Why windows: hearing the whole recording again costs its whole length however few
+    segments need it, and on the demos joined (176 s) whisper's prompted long-form decode of
+    it took minutes; a window's words are placed by the same rule as the whole recording's
+    (`assign_words`, against every segment's span), so a neighbour's words stay its own.
+    """
+    heard: list[Heard] = [Heard() for _ in spans]
+    engine = ""
+    windows = rehearing_windows([spans[i] for i in again], len(samples) / AUDIO_RATE)
+    for n, (a, b, members) in enumerate(windows):
+        progress(stage, n, len(windows))
+        clip = samples[int(a * AUDIO_RATE):int(b * AUDIO_RATE)]
+        got = recognizer.transcribe(clip, AUDIO_RATE, hints=hints)
+        engine = got.engine
+        words = [Word(w.text, w.start_s + a, w.end_s + a, w.probability) for w in got.words]
+        placed, _ = assign_words(words, spans, speech)
+        for k in members:
+            heard[again[k]] = placed[again[k]]
+    progress(stage, len(windows), len(windows))
+    return heard, engine
 
 
 def hear_clips(
