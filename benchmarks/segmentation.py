@@ -1,7 +1,8 @@
 """Segmentation figures: stop-detection errors per demonstration and motion-signal throughput.
 
-Run: `.venv/bin/python benchmarks/segmentation.py` (about 3-6 minutes on 2 cores; `--asr` adds
-the noisereduce measurement with whisper-base, a few minutes more).
+Run: `.venv/bin/python benchmarks/segmentation.py` (about 10 minutes on 2 cores, 27 rows; `--asr`
+adds the noisereduce measurement with whisper-base, a few minutes more). Other speeds for a stress
+test: `--variants 0.4x,0.5x-dup,2x,3x` (any "<speed>x" or "<speed>x-dup" works).
 
 Errors (issue 3): a stop outside every annotated pause, an annotated instruction pause with no
 stop, or a second stop in the same pause (which would split a step in two, so the segment count
