@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ites_agent.config import get_settings
+from ites_agent.config import PerceptionSettings, get_settings
 from ites_agent.perception import daemons as D
 from ites_agent.perception import geometry as G
 from ites_agent.taskmodel import GRASP_TYPES, LABAN_DIRECTIONS, LABAN_SEGMENTS, TASKS
@@ -21,12 +21,9 @@ SIZE = (640, 360)
 
 
 @pytest.fixture
-def perception(monkeypatch):
-    """The perception settings, restored after the test."""
-    s = get_settings().perception
-    for name in ("trajectory_step", "fit_step", "positions_without_depth"):
-        monkeypatch.setattr(s, name, getattr(s, name))
-    return s
+def perception():
+    """The test's own perception settings (defaults), passed down to the daemons."""
+    return PerceptionSettings()
 
 
 def _intr() -> G.Intrinsics:
@@ -86,7 +83,7 @@ def test_hinge_recovered_from_a_synthetic_video_with_depth(tmp_path, hand_frame,
     points = centre + radius * (np.outer(np.sin(th), e1) - np.outer(np.cos(th), e2))
     video = tmp_path / "hinge.avi"
     depth = _write_path_video(video, *hand_frame, points)
-    out = D.extract_skill_parameters(_ctx(video, "PTG51", len(points), depth))
+    out = D.extract_skill_parameters(_ctx(video, "PTG51", len(points), depth), settings=perception)
     assert list(out) == list(TASKS["PTG51"].parameters)
     fit_axis = np.array(out["rotation_axis"].value)
     assert min(_angle(fit_axis, axis), _angle(-fit_axis, axis)) < 8
@@ -109,7 +106,8 @@ def test_slide_recovered_and_put_in_the_world_frame(tmp_path, hand_frame, percep
     rot = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
     world = G.WorldFrame(rotation=rot, translation=np.array([0.1, 0.2, -1.0]), marker_id=0,
                          marker_side_m=0.1)
-    out = D.extract_skill_parameters(_ctx(video, "PTG31", len(points), depth, world))
+    out = D.extract_skill_parameters(_ctx(video, "PTG31", len(points), depth, world),
+                                     settings=perception)
     assert out["slide_direction"].coordinate_system == "world"
     assert _angle(out["slide_direction"].value, rot @ d) < 5
     assert out["slide_distance"].value == pytest.approx(0.30, abs=0.03)
@@ -121,7 +119,8 @@ def test_grasp_with_depth_gives_the_object_and_its_upright_axis(tmp_path, hand_f
     points = np.array([0.0, 0.05, 1.1]) + np.outer(_ease(4, 16), [0.1, 0.05, 0.0])
     video = tmp_path / "grasp.avi"
     depth = _write_path_video(video, *hand_frame, points)
-    out = D.extract_skill_parameters(_ctx(video, "GRASP", len(points), depth, object_name="cup"))
+    out = D.extract_skill_parameters(_ctx(video, "GRASP", len(points), depth, object_name="cup"),
+                                     settings=perception)
     assert list(out) == list(TASKS["GRASP"].parameters)
     pos = out["target_object_position"]
     assert pos.value is not None and pos.coordinate_system == "camera"
@@ -138,10 +137,10 @@ def test_depth_with_holes_or_too_few_frames_gives_reasons(tmp_path, hand_frame, 
     video = tmp_path / "still.avi"
     depth = _write_path_video(video, *hand_frame, points)
     depth[:] = 0  # no return anywhere
-    out = D.extract_skill_parameters(_ctx(video, "PTG13", 8, depth))
+    out = D.extract_skill_parameters(_ctx(video, "PTG13", 8, depth), settings=perception)
     assert out["start_position"].value is None
     assert "no valid depth at the hand" in out["start_position"].reason
-    out = D.extract_skill_parameters(_ctx(video, "PTG13", 8, depth[:2]))
+    out = D.extract_skill_parameters(_ctx(video, "PTG13", 8, depth[:2]), settings=perception)
     assert "no depth for frame" in out["end_position"].reason
     assert out["attach_direction"].value is None and out["attach_direction"].reason
 
@@ -165,7 +164,8 @@ def blank_video(tmp_path_factory):
 def test_no_hand_no_person_gives_nulls_with_reasons(blank_video, task, perception):
     perception.trajectory_step = 3
     perception.fit_step = 3
-    out = D.extract_skill_parameters(_ctx(blank_video, task, 6, object_name="cup"))
+    out = D.extract_skill_parameters(_ctx(blank_video, task, 6, object_name="cup"),
+                                     settings=perception)
     assert list(out) == list(TASKS[task].parameters)
     assert out["target_object_name"].value == "cup"
     for name, value in out.items():
@@ -179,7 +179,7 @@ def test_no_hand_no_person_gives_nulls_with_reasons(blank_video, task, perceptio
 
 def test_body_coordinates_say_when_there_is_no_body(blank_video, perception):
     perception.positions_without_depth = "body"
-    out = D.extract_skill_parameters(_ctx(blank_video, "PTG12", 6))
+    out = D.extract_skill_parameters(_ctx(blank_video, "PTG12", 6), settings=perception)
     assert out["start_position"].coordinate_system == "body"
     assert out["hand_trajectory"].value is None and out["hand_trajectory"].reason
 
@@ -198,7 +198,7 @@ def test_real_grasp_in_place(demos_dir, perception):
         frame_size=SIZE, text="Grasp the spam.", object_name="spam", laterality="right",
         intrinsics=G.Intrinsics.from_camera(get_settings().camera),
     )
-    out = D.extract_skill_parameters(ctx)
+    out = D.extract_skill_parameters(ctx, settings=perception)
     assert out["hand_laterality"].value == "right"
     for key in ("start_position", "end_position", "approach_direction", "prepre_grasp_position"):
         assert out[key].coordinate_system == "camera"
@@ -233,7 +233,7 @@ def test_real_carry_on_the_shelf_is_in_the_marker_world(demos_dir, perception):
     ctx = D.SegmentContext(video=video, task="PTG12", start_frame=253, end_frame=347, fps=30.0,
                            frame_size=SIZE, object_name="juice", laterality="right",
                            intrinsics=G.Intrinsics.from_camera(get_settings().camera), world=world)
-    out = D.extract_skill_parameters(ctx)
+    out = D.extract_skill_parameters(ctx, settings=perception)
     traj = out["hand_trajectory"]
     assert traj.coordinate_system == "world" and len(traj.value) >= 4
     # the juice goes from the top shelf down toward the lower one: it ends lower than it starts
