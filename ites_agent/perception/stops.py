@@ -168,9 +168,10 @@ class Tempo:
 
     1.0 until `tempo_min_moves` movements have been seen (a single movement may be a reach
     across the table or a nudge); then the ratio, clamped to `tempo_min`..`tempo_max`. A
-    twitch (shorter than `min_move_s` at the fastest tempo) does not count, so it cannot make
-    the demonstrator look fast; the bound is fixed, not the current tempo's, so the estimate
-    cannot feed on itself. `frames(seconds)` converts a duration given at
+    twitch (shorter than `min_move_s` at the reference tempo) does not count, so it cannot make
+    a slow demonstrator look fast (on a 0.4x copy the first two "movements" were 5-frame
+    twitches); the bound is fixed, not the current tempo's, so the estimate cannot feed on
+    itself. Movements faster than that bound leave the tempo at the reference. `frames(seconds)` converts a duration given at
     the reference tempo into frames of this recording.
     """
 
@@ -182,7 +183,7 @@ class Tempo:
 
     def moved(self, frames: int) -> None:
         """A movement of `frames` ended in a still stretch."""
-        if frames < self.s.min_move_s * self.s.tempo_min * self.fps:
+        if frames < self.s.min_move_s * self.fps:
             return
         self.moves.append(int(frames))
         if len(self.moves) >= self.s.tempo_min_moves:
