@@ -69,8 +69,8 @@ from ites_agent.perception.laban import (
 from ites_agent.perception.laterality import (
     decide,
     determine_laterality,
-    laterality_frames,
     holder_at_grasp,
+    laterality_frames,
     travel_by_side,
     vote_side,
 )
@@ -993,9 +993,17 @@ def prefetch_findings(
                              intrinsics=intrinsics)
         sp = SegmentPerception(ctx, findings=found, settings=settings)
         frames += wanted_frames(sp, searched=False)  # the poses' frames: `_laban` asks itself
-        ends += [functools.partial(_laban, sp, "start"), functools.partial(_laban, sp, "end")]
+        ends.append(functools.partial(_poses_ahead, ctx, found, settings))
     return find_hands(Path(video), frames, found, workers=settings.workers, stop=stop,
                       first=ends)
+
+
+def _poses_ahead(ctx: SegmentContext, findings: Findings, settings: PerceptionSettings) -> None:
+    """The poses `_laban` asks for at both ends of the segment, into `findings`; the frames it
+    decoded are dropped on return (a long recording's segments would hold them all)."""
+    sp = SegmentPerception(ctx, findings=findings, settings=settings)
+    for at in ("start", "end"):
+        _laban(sp, at)
 
 
 def wanted_frames(sp: SegmentPerception, searched: bool = True) -> set[int]:
