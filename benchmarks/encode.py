@@ -203,6 +203,7 @@ def main() -> int:
     wanted = set(filter(None, args.only.split(",")))
     all_ok = True
     per_second: list[float] = []
+    cpu_per_second: list[float] = []
     peaks: list[float] = []
     print(f"before: {load_text()}")
     with tempfile.TemporaryDirectory() as tmp:
@@ -217,6 +218,7 @@ def main() -> int:
             all_ok &= ok
             duration = video["n_frames"] / video["fps"]
             per_second.append(run.wall_s / duration)
+            cpu_per_second.append(run.cpu_s / duration)
             peaks.append(run.peak_mb)
             print(f"== {video['name']}: sequence {'EXACT' if ok else 'WRONG'} "
                   f"({len(got)} tasks, {len(want)} annotated)")
@@ -254,6 +256,9 @@ def main() -> int:
                 print(f"  time per second of video: long {run.wall_s / duration:.2f} s, "
                       f"demos {min(per_second):.2f}-{max(per_second):.2f} s (linear when alike; "
                       "the demos pay the start-up over fewer seconds)")
+                print(f"  CPU per second of video (less sensitive to the machine's load): long "
+                      f"{run.cpu_s / duration:.2f} s, demos {min(cpu_per_second):.2f}-"
+                      f"{max(cpu_per_second):.2f} s")
             print(f"  task sequence {'equals' if got == expected else 'DIFFERS from'} the demos' "
                   f"annotations back to back ({len(got)} tasks, {len(expected)} annotated)")
             peaks.append(run.peak_mb)
