@@ -177,6 +177,17 @@ def test_a_segment_whose_near_end_is_out_of_view_is_given_as_an_estimate():
     assert list(estimated_segments(pose)) == ["right_lower"]
 
 
+def test_a_shoulder_above_the_frame_makes_its_upper_arm_an_estimate():
+    pose = _body(RIGHT, FORWARD, DOWN, DOWN)  # visibilities all 1
+    assert estimated_segments(pose, frame_size=(640, 480)) == {}
+    pose.image[P.L_SHOULDER] = [400.0, -12.0]  # just above the top edge
+    est = estimated_segments(pose, frame_size=(640, 480))
+    assert list(est) == ["left_upper"] and "shoulder" in est["left_upper"]
+    pose.image[P.R_SHOULDER] = [700.0, 10.0]  # right of a 640-wide frame
+    assert list(estimated_segments(pose, frame_size=(640, 480))) == ["left_upper", "right_upper"]
+    assert list(estimated_segments(pose)) == ["left_upper"]  # no size: only above or left
+
+
 def test_direction_angle_between_bins():
     assert direction_angle("forward-low", "forward-low") == 0.0
     assert abs(direction_angle("forward-low", "place-low") - 45.0) < 1e-9

@@ -517,7 +517,8 @@ def _laban(sp: SegmentPerception, at: str) -> ParamValue:
         missing = [k for k, v in value.items() if v is None]
         reason = f"not visible in frame {f}: {', '.join(missing)}" if missing else None
         extra: dict[str, Any] = {"frame": f, "pose": pose.found_by}
-        estimated = {k: why for k, why in estimated_segments(pose).items() if value[k]}
+        estimated = {k: why for k, why in estimated_segments(pose, frame_size=sp.size).items()
+                     if value[k]}
         if estimated:  # the task model says which directions are estimates, and why
             extra["estimated"] = estimated
         return ParamValue(value, reason=reason, coordinate_system="body", extra=extra)

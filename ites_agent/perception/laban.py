@@ -117,12 +117,22 @@ ESTIMATED_BECAUSE = {
 }
 
 
-def estimated_segments(pose: P.Pose, min_visibility: float = 0.5) -> dict[str, str]:
-    """The segments `laban_from_pose` gives whose near end is out of view, with why."""
+def estimated_segments(pose: P.Pose, min_visibility: float = 0.5,
+                       frame_size: tuple[int, int] | None = None) -> dict[str, str]:
+    """The segments `laban_from_pose` gives whose near end is out of view, with why.
+
+    Out of view: MediaPipe's visibility below `min_visibility`, or the landmark outside the
+    frame (`frame_size` = (width, height); without it, only above or left of the frame). The
+    model often gives a shoulder just above the frame's top edge a high visibility.
+    """
+    w, h = frame_size if frame_size is not None else (np.inf, np.inf)
     out: dict[str, str] = {}
     for seg in LABAN_SEGMENTS:
         a, b = SEGMENT_LANDMARKS[seg]
-        if pose.visibility[b] >= min_visibility and pose.visibility[a] < min_visibility:
+        x, y = pose.image[a]
+        outside = not (0.0 <= x < w and 0.0 <= y < h)
+        if pose.visibility[b] >= min_visibility and (pose.visibility[a] < min_visibility
+                                                     or outside):
             out[seg] = ESTIMATED_BECAUSE[seg.split("_")[1]]
     return out
 
