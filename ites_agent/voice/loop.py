@@ -353,7 +353,16 @@ class VoiceLoop:
         """Follow the room until stream time `end` while the voice plays (the ear gated, its
         barge-in listener on): read from the source, or wait for the pushed stream; a
         command heard over the voice is returned."""
-        while self.time_s < end:
+        while True:
+            # the time before the barge-ins are taken: audio pushed meanwhile is looked at on
+            # the next round, so a pushed stream is judged as a read one, whatever the timing
+            now = self.time_s
+            while (turn := self.ear.next_barge()) is not None:
+                event = self._barge_in(turn, text)
+                if event is not None:
+                    return event
+            if now >= end or self.ear.ended:
+                return None
             if self.pushed:
                 if self.ear.pusher == threading.get_ident():
                     return None  # spoken from the pushing thread: no room can come meanwhile
@@ -363,13 +372,6 @@ class VoiceLoop:
                 if chunk is None:
                     return None
                 self.ear.feed(chunk)
-            while (turn := self.ear.next_barge()) is not None:
-                event = self._barge_in(turn, text)
-                if event is not None:
-                    return event
-            if self.ear.ended:
-                return None
-        return None
 
     def _barge_in(self, turn: Utterance, said: str) -> UtteranceHeard | None:
         """The turn heard during the agent's voice, when it is a command (else None)."""
