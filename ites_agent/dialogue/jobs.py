@@ -3,6 +3,8 @@
 Why an adapter: the manager only says `Run("stage1")`, `Run("recognize")` or `Emit(path)`;
 the Textual app runs this in a worker thread and the scripted runner inline, and both get the
 same `JobDone` back. The settings are the caller's (the command's), never a process global.
+The pipeline is imported by the first job, so importing the dialogue (and opening the app)
+does not wait for it.
 """
 
 from __future__ import annotations
@@ -11,7 +13,6 @@ import gc
 import re
 from pathlib import Path
 
-from ites_agent import pipeline
 from ites_agent.config import Settings
 from ites_agent.dialogue.actions import Action, Emit, Run
 from ites_agent.dialogue.events import JobDone
@@ -45,6 +46,8 @@ def warm_up(settings: Settings) -> None:
     process, and a full collection walking them all paused the screen for 40-140 ms now and
     then, the slowest answers of `benchmarks/dialogue.py`.
     """
+    from ites_agent import pipeline  # deferred: as in run_job
+
     intent_parser(settings)("yes")
     recognize_sequence(["Grasp the cup."], recognizer=pipeline.task_recognizer(settings))
     gc.collect()
@@ -53,6 +56,10 @@ def warm_up(settings: Settings) -> None:
 
 def run_job(action: Action, session: Session, settings: Settings, progress=None) -> JobDone:
     """Do the work of a `Run` or `Emit` action; failures come back as `JobDone(error=...)`."""
+    # deferred: the pipeline's stages (~0.12 s of imports) load with the first job, in the
+    # app's worker thread, not before the app's first screen (benchmarks/startup.py)
+    from ites_agent import pipeline
+
     if isinstance(action, Run):
         name = action.job
     elif isinstance(action, Emit):

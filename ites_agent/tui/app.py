@@ -55,9 +55,7 @@ from ites_agent.dialogue.manager import DialogueManager, Turn, norm
 from ites_agent.dialogue.prompts import Prompts, default_file
 from ites_agent.drivers.script import DialogueLog
 from ites_agent.errors import ItesError, StorageError
-from ites_agent.pipeline import open_or_create_session
 from ites_agent.session import Session
-from ites_agent.speech.microphone import Microphone
 from ites_agent.taskmodel import read as read_task_model
 from ites_agent.tui.formatting import short_path
 from ites_agent.tui.screens.help_screen import HelpScreen
@@ -291,6 +289,10 @@ class ItesApp(App):
     @work(thread=True, exclusive=True, group="open")
     def open_video(self, video: Path) -> None:
         """Check the video and create its session (probing decodes it: a second or two)."""
+        # deferred: the pipeline (~0.12 s of imports) loads in this worker, not before the
+        # first screen
+        from ites_agent.pipeline import open_or_create_session
+
         try:
             session = open_or_create_session(video=video, session_dir=self.session_dir,
                                              settings=self.settings)
@@ -590,6 +592,10 @@ class ItesApp(App):
             source = self.voice_source
             try:
                 if source is None:
+                    # deferred: the microphone and the capture room under it (~0.06 s of
+                    # imports) only when voice replies are on, not before the first screen
+                    from ites_agent.speech.microphone import Microphone
+
                     self._microphone = Microphone.from_settings(self.settings).__enter__()
                     source = self._microphone
                 player = (make_player(self.settings.tts.output_device)
