@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from ites_agent.config import Settings, get_settings
+from ites_agent.config import Settings
 from ites_agent.errors import TaskModelError
 from ites_agent.language.sequence import operations, recognize_sequence
 from ites_agent.perception import daemons
@@ -28,12 +28,11 @@ from ites_agent.session import SegmentRecord, Session
 from ites_agent.taskmodel import TASKS, SegmentRef, Task, TaskModel, inherit_parameters, new_task
 
 
-def recognize_tasks(session: Session, settings: Settings | None = None) -> list[str]:
+def recognize_tasks(session: Session, settings: Settings) -> list[str]:
     """Recognize the kept segments' tasks in sequence; returns the sequence warnings.
 
     A task the user set (`task_from_user`) is kept as it is; objects carry across steps.
     """
-    settings = settings or get_settings()
     kept = session.kept_segments()
     texts = [s.transcript or "" for s in kept]
     fixed = {i: s.task for i, s in enumerate(kept) if s.task_from_user and s.task}
