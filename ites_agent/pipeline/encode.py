@@ -46,10 +46,11 @@ def encode_recording(
     and one summary line per step."""
     progress = progress or no_progress
     early = None
-    if resume is None and video is not None:
+    heard = Path(audio if audio is not None else video) if video is not None else None
+    if resume is None and heard is not None and heard.is_file():
         # whisper and MediaPipe load while the inputs are checked (one core's work); a bad
         # input's error is raised below all the same
-        early = start_early_work(Path(audio if audio is not None else video), settings)
+        early = start_early_work(heard, settings)
     session = open_or_create_session(video, audio, depth, intrinsics, session_dir=session_dir,
                                      resume=resume, settings=settings)
     say(f"ites: session {session.root}")
