@@ -153,13 +153,13 @@ class Region:
 REGION_STARTS = ((0.5, 0.65, 2.5), (0.5, 0.5, 2.0), (0.25, 0.6, 2.5), (0.75, 0.6, 2.5))
 """Starting regions of the search, (centre x / width, centre y / height, size / height),
 most likely first: a person standing behind the table in the middle of the frame, hips below
-the image's middle and the head above the frame (on the demos' 24 segment ends this one alone
-gave a plausible pose on 19), then smaller, then left and right of the middle. Each is then
-refined by the model."""
+the image's middle and the head above the frame (in an experiment on the demos' 24 segment-end
+frames it gave the most plausible poses of the starts tried), then smaller, then left and
+right of the middle. Each is then refined by the model."""
 
 REGION_STEPS = 2
 """Landmark runs per starting region: the first, then one refinement from its auxiliary points
-(on the demos a second refinement moved the region by less than 5 % of its size)."""
+(fewer when the region has settled: `Region.settled`). Each run costs about 20 ms of CPU."""
 
 LANDMARK_MODEL = "modules/pose_landmark/pose_landmark_full.tflite"
 """MediaPipe Pose's landmark model (complexity 1), inside the mediapipe wheel."""
