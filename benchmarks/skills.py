@@ -49,7 +49,7 @@ import numpy as np
 REPO_ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO_ROOT))
 
-from ites_agent.config import get_settings  # noqa: E402
+from ites_agent.config import Settings, load_settings  # noqa: E402
 from ites_agent.perception import daemons  # noqa: E402
 from ites_agent.perception import geometry as G  # noqa: E402
 from ites_agent.perception.geometry import Intrinsics  # noqa: E402
@@ -234,7 +234,7 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
               show_misses: bool = False) -> None:
     """Print the figures on the real demonstrations."""
     gt = json.loads((demos_dir / "ground_truth.json").read_text())
-    settings = get_settings()
+    settings = load_settings()
     t0 = time.perf_counter()
     default_hand_detector()
     default_pose_estimator()
@@ -276,8 +276,7 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
         print(f"laterality of the operation: {lat.value} {verdict} {lat.extra or ''} "
               f"{lat.reason or ''} ({tl:.2f} s)")
         for mode in position_modes:
-            settings.perception.positions_without_depth = mode
-            tally = _run_segments(path, segs, size, world, lat.value, mode,
+            tally = _run_segments(path, segs, size, world, lat.value, mode, settings,
                                   {f: a for (d, f), a in annotations.items() if d == name})
             if mode == position_modes[0]:  # Labanotation does not depend on the position mode
                 overall.merge(tally)
@@ -290,9 +289,10 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
             print(f"    {line}")
 
 
-def _run_segments(path, segs, size, world, laterality, mode,
+def _run_segments(path, segs, size, world, laterality, mode, settings: Settings,
                   annotated: dict[int, dict]) -> LabanTally:
-    intr = Intrinsics.from_camera(get_settings().camera)
+    intr = Intrinsics.from_camera(settings.camera)
+    perception = settings.perception.model_copy(update={"positions_without_depth": mode})
     need = found = 0
     laban = LabanTally()
     pos_ok = pos_total = traj_ok = traj_total = 0
@@ -306,7 +306,7 @@ def _run_segments(path, segs, size, world, laterality, mode,
             laterality=laterality, depth=None, intrinsics=intr, world=world,
         )
         t = time.perf_counter()
-        sp = daemons.SegmentPerception(ctx)
+        sp = daemons.SegmentPerception(ctx, settings=perception)
         params = daemons.extract_with(sp)
         dt = time.perf_counter() - t
         times[label].append(dt)

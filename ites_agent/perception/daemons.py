@@ -56,6 +56,7 @@ from ites_agent.perception.hands import (
     PALM,
     Hand,
     HandDetector,
+    PooledHands,
     bone_total,
     default_hand_detector,
     detect_zoomed,
@@ -225,7 +226,7 @@ class SegmentPerception:
         self.ctx = ctx
         # the caller's (the pipeline passes the command's); else the built-in defaults
         self.settings = settings or PerceptionSettings()
-        self.detector = detector or default_hand_detector()
+        self.detector = detector or default_hand_detector(self.settings)
         self._pose_estimator = pose_estimator
         w, h = int(ctx.frame_size[0]), int(ctx.frame_size[1])
         self.size = (w, h)
@@ -879,12 +880,12 @@ def extract_skill_parameters(ctx: SegmentContext, detector: HandDetector | None 
 
     `findings`: hands and poses already found in this video's frames (shared between the
     segments of one demonstration; see `Findings`). `settings`: the command's perception
-    settings (the pipeline passes them; None reads the process's).
+    settings (the pipeline passes them; None: the built-in ones).
     """
     return extract_with(SegmentPerception(ctx, detector, pose_estimator, findings, settings))
 
 
-def warm_up() -> threading.Thread:
+def warm_up(detector: PooledHands | None = None) -> threading.Thread:
     """Load MediaPipe and one hands and one pose graph on a background thread, now.
 
     Why: importing MediaPipe and building its graphs takes seconds of a fresh process; the
@@ -895,7 +896,7 @@ def warm_up() -> threading.Thread:
 
     def run() -> None:
         try:
-            with default_hand_detector().pool.lend():
+            with (detector or default_hand_detector()).pool.lend():
                 pass
             with default_pose_estimator().pool.lend():
                 pass
@@ -973,6 +974,7 @@ def prefetch_findings(
     findings: Findings | None = None,
     stop: Callable[[], bool] = lambda: False,
     settings: PerceptionSettings | None = None,
+    detector: HandDetector | None = None,
 ) -> Findings:
     """Hands and poses at the frames every task of these segments looks at, found ahead.
 
@@ -992,17 +994,18 @@ def prefetch_findings(
         ctx = SegmentContext(video=Path(video), task=MOVE, start_frame=int(start),
                              end_frame=int(end), fps=fps, frame_size=frame_size,
                              intrinsics=intrinsics)
-        sp = SegmentPerception(ctx, findings=found, settings=settings)
+        sp = SegmentPerception(ctx, detector, findings=found, settings=settings)
         frames += wanted_frames(sp, searched=False)  # the poses' frames: `_laban` asks itself
-        ends.append(functools.partial(_poses_ahead, ctx, found, settings))
-    return find_hands(Path(video), frames, found, workers=settings.workers, stop=stop,
-                      first=ends)
+        ends.append(functools.partial(_poses_ahead, ctx, found, settings, detector))
+    return find_hands(Path(video), frames, found, detector=detector, workers=settings.workers,
+                      stop=stop, first=ends)
 
 
-def _poses_ahead(ctx: SegmentContext, findings: Findings, settings: PerceptionSettings) -> None:
+def _poses_ahead(ctx: SegmentContext, findings: Findings, settings: PerceptionSettings,
+                 detector: HandDetector | None = None) -> None:
     """The poses `_laban` asks for at both ends of the segment, into `findings`; the frames it
     decoded are dropped on return (a long recording's segments would hold them all)."""
-    sp = SegmentPerception(ctx, findings=findings, settings=settings)
+    sp = SegmentPerception(ctx, detector, findings=findings, settings=settings)
     for at in ("start", "end"):
         _laban(sp, at)
 

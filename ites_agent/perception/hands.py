@@ -19,14 +19,16 @@ with the `mediapipe` wheel, so nothing is downloaded.
 
 from __future__ import annotations
 
+import functools
 import os
 import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
 
-from ites_agent.config import get_settings
+from ites_agent.config import PerceptionSettings
 from ites_agent.perception.graphs import GraphPool
 
 #: Landmark indices (MediaPipe's hand model).
@@ -141,18 +143,18 @@ class MediaPipeHands:
     def __init__(
         self,
         model_complexity: int | None = None,
-        mirrored: bool | None = None,
+        mirrored: bool = False,
         min_confidence: float | None = None,
         max_hands: int = 2,
     ) -> None:
-        settings = get_settings()
+        # None: the built-in perception settings (the caller passes the command's)
+        built_in = PerceptionSettings()
         self.model_complexity = (
-            settings.perception.hand_model_complexity if model_complexity is None
-            else model_complexity
+            built_in.hand_model_complexity if model_complexity is None else model_complexity
         )
-        self.mirrored = settings.camera.mirrored if mirrored is None else mirrored
+        self.mirrored = mirrored
         self.min_confidence = (
-            settings.perception.min_hand_confidence if min_confidence is None else min_confidence
+            built_in.min_hand_confidence if min_confidence is None else min_confidence
         )
         quiet_mediapipe()
         import mediapipe as mp  # deferred: MediaPipe is heavy to import; only the detectors need it
@@ -232,8 +234,9 @@ class PooledHands:
 
     name = "mediapipe"
 
-    def __init__(self, size: int | None = None) -> None:
-        self.pool: GraphPool[MediaPipeHands] = GraphPool(MediaPipeHands, size)
+    def __init__(self, size: int | None = None,
+                 make: Callable[[], MediaPipeHands] = MediaPipeHands) -> None:
+        self.pool: GraphPool[MediaPipeHands] = GraphPool(make, size)
 
     def detect(self, rgb: np.ndarray) -> list[Hand]:
         """Hands in an RGB frame (see `MediaPipeHands.detect`)."""
@@ -241,14 +244,26 @@ class PooledHands:
             return graph.detect(rgb)
 
 
-_default: PooledHands | None = None
+_defaults: dict[tuple[int, float, bool], PooledHands] = {}
 _default_lock = threading.Lock()
 
 
-def default_hand_detector() -> PooledHands:
-    """The process's MediaPipe Hands (graphs loaded on first use, one per concurrent caller)."""
-    global _default
+def default_hand_detector(perception: PerceptionSettings | None = None,
+                          mirrored: bool = False) -> PooledHands:
+    """The process's MediaPipe Hands for one configuration (graphs loaded on first use, one
+    per concurrent caller).
+
+    `perception`: the command's perception settings (model complexity, minimum confidence;
+    None: the built-in ones); `mirrored`: the camera's `mirrored` setting. Why a pool per
+    configuration and no global settings: the graphs take seconds to build, so they are kept
+    for the process, but which graphs is the caller's to say (a test's, a command's).
+    """
+    p = perception or PerceptionSettings()
+    key = (int(p.hand_model_complexity), float(p.min_hand_confidence), bool(mirrored))
     with _default_lock:
-        if _default is None:
-            _default = PooledHands()
-        return _default
+        found = _defaults.get(key)
+        if found is None:
+            found = _defaults[key] = PooledHands(make=functools.partial(
+                MediaPipeHands, model_complexity=key[0], min_confidence=key[1],
+                mirrored=key[2]))
+        return found

@@ -18,6 +18,7 @@ from ites_agent.errors import ItesError, MediaError
 from ites_agent.intrinsics import Intrinsics
 from ites_agent.language.tasks import TaskRecognizer, recognizer_for
 from ites_agent.media_checks import check_inputs, open_depth
+from ites_agent.perception.hands import PooledHands, default_hand_detector
 from ites_agent.session import Inputs, Session
 
 #: progress(stage, done, total): called as long steps advance.
@@ -109,6 +110,12 @@ def audio_source(session: Session) -> Path:
     """The file the session's instructions are heard from: its audio file, else the video."""
     inputs = session.state.inputs
     return Path(inputs.audio or inputs.video)
+
+
+def hand_detector(settings: Settings) -> PooledHands:
+    """The hand detector the command's settings configure (perception's model and confidence,
+    the camera's mirroring); every stage asks here, so all use the same graphs."""
+    return default_hand_detector(settings.perception, settings.camera.mirrored)
 
 
 def task_recognizer(settings: Settings) -> TaskRecognizer:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ites_agent.config import Settings
 from ites_agent.perception import daemons
-from ites_agent.pipeline.inputs import session_intrinsics
+from ites_agent.pipeline.inputs import hand_detector, session_intrinsics
 from ites_agent.session import Session
 
 log = logging.getLogger(__name__)
@@ -41,7 +41,7 @@ class Prefetch:
                 daemons.prefetch_findings(
                     Path(session.state.inputs.video), spans, float(session.state.fps),
                     tuple(session.state.frame_size), intr, self.findings, self._stop.is_set,
-                    settings=settings.perception,
+                    settings=settings.perception, detector=hand_detector(settings),
                 )
             except Exception as exc:  # noqa: BLE001 - stage 2 redoes the work and reports
                 self.error = exc

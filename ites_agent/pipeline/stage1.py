@@ -28,6 +28,7 @@ from ites_agent.pipeline.inputs import (
     AUDIO_RATE,
     Progress,
     audio_source,
+    hand_detector,
     no_progress,
     task_recognizer,
 )
@@ -385,7 +386,7 @@ def start_early_work(audio: Path, settings: Settings) -> EarlyHearing:
     """
     early = EarlyHearing(audio, settings)
     if settings.perception.prefetch:
-        daemons.warm_up()
+        daemons.warm_up(hand_detector(settings))
     return early
 
 

@@ -18,6 +18,7 @@ from ites_agent.language.sequence import operations, recognize_sequence
 from ites_agent.perception import daemons
 from ites_agent.pipeline.inputs import (
     Progress,
+    hand_detector,
     load_depth,
     no_progress,
     session_intrinsics,
@@ -71,6 +72,7 @@ def skill_parameters(
 
     findings = PREFETCHES.take(session)
     workers = max(1, settings.perception.workers)
+    detector = hand_detector(settings)
     # the hands every operation's laterality vote looks at, on every core first
     groups = operations([s.task for s in todo_steps])
     votes = [([todo_steps[i].end_frame for i in group if todo_steps[i].task == "GRASP"],
@@ -78,10 +80,10 @@ def skill_parameters(
              for group in groups]
     daemons.find_hands(video, [f for ends, span in votes
                                for f in daemons.laterality_frames(video, ends, span)],
-                       findings, workers=workers)
+                       findings, detector=detector, workers=workers)
     laterality: dict[int, Any] = {}
     for group, (grasp_ends, span) in zip(groups, votes, strict=True):
-        value = daemons.determine_laterality(video, grasp_ends, span,
+        value = daemons.determine_laterality(video, grasp_ends, span, detector=detector,
                                              known_hands=findings.hands)
         for i in group:
             laterality[todo_steps[i].index] = value
@@ -101,7 +103,7 @@ def skill_parameters(
 
     def work(seg: SegmentRecord) -> tuple[SegmentRecord, dict[str, Any]]:
         lat = laterality.get(seg.index)
-        params = daemons.extract_skill_parameters(context(seg), findings=findings,
+        params = daemons.extract_skill_parameters(context(seg), detector, findings=findings,
                                                   settings=settings.perception)
         if lat is not None:
             params["hand_laterality"] = lat
@@ -111,9 +113,9 @@ def skill_parameters(
     # the hands in every frame the tasks look at, frame by frame on every core (the segments'
     # work is uneven); what is left per segment is mostly arithmetic
     daemons.find_hands(video, [f for seg in todo for f in daemons.wanted_frames(
-        daemons.SegmentPerception(context(seg), findings=findings,
+        daemons.SegmentPerception(context(seg), detector, findings=findings,
                                   settings=settings.perception), searched=False)],
-                       findings, workers=workers)
+                       findings, detector=detector, workers=workers)
     done = 0
     progress("extracting skill parameters", 0, len(todo))
     workers = max(1, min(workers, len(todo) or 1))
