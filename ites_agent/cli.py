@@ -93,13 +93,10 @@ def main_options(
 ) -> None:
     """Read the settings once, before any command runs; the commands pass them down."""
     # deferred: pydantic-settings costs ~0.3 s, which `ites --help` does not need
-    from ites_agent.config import install_redaction, load_settings, set_settings
+    from ites_agent.config import install_redaction, load_settings
 
     settings = load_settings(config)
     ctx.obj = settings
-    # For the library code that still falls back to the process's settings when a caller
-    # passes none (issue 14 is removing those fallbacks): the same settings, not a second read.
-    set_settings(settings)
     level = logging.DEBUG if verbose > 1 else logging.INFO if verbose else settings.log_level
     logging.basicConfig(level=level, stream=sys.stderr, format="ites: %(levelname)s: %(message)s")
     install_redaction(settings)

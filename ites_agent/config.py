@@ -402,20 +402,13 @@ _current: Settings | None = None
 
 
 def get_settings() -> Settings:
-    """The settings of this process, loaded once (the CLI loads them with `--config` first).
-
-    For an edge of the program only (a command, a worker process, a benchmark): library code
-    takes its settings from the caller, so that what a caller passes is what is used."""
+    """The default settings (file and environment), loaded once: no library code calls this any
+    more (the command passes its settings down); kept only while tests/test_skills_daemons.py
+    reads the camera from it, then to be deleted."""
     global _current
     if _current is None:
         _current = load_settings()
     return _current
-
-
-def set_settings(settings: Settings) -> None:
-    """Make `settings` the process's settings (the CLI, after reading `--config`)."""
-    global _current
-    _current = settings
 
 
 def secrets_of(settings: Settings | None) -> list[str]:

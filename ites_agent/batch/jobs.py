@@ -27,7 +27,7 @@ from typing import Any, Literal
 from ites_agent import taskmodel
 from ites_agent.batch.inputs import Recording
 from ites_agent.batch.keys import code_fingerprint, settings_fingerprint
-from ites_agent.config import Settings, redact, set_settings
+from ites_agent.config import Settings, install_redaction, redact
 from ites_agent.digests import file_sha256
 from ites_agent.errors import ItesError
 from ites_agent.private_files import append_line, atomic_write_text, ensure_dir
@@ -203,9 +203,9 @@ def warm_up(settings: Settings) -> None:
     from ites_agent import pipeline  # deferred: see _encode
     from ites_agent.speech.recognizers import make_recognizer  # deferred: see _encode
 
-    # A worker process is an edge like the command line: the code that still falls back to
-    # the process's settings (issue 14 is removing it) sees the batch's, not a second read.
-    set_settings(settings)
+    # A worker process is an edge like the command line: its log lines and errors are
+    # scrubbed of the batch's secrets (a spawned worker did not load the settings itself).
+    install_redaction(settings)
     try:
         make_recognizer(settings, purpose="instruction")
         pipeline.task_recognizer(settings)
