@@ -398,19 +398,6 @@ def load_settings(config_file: Path | None = None) -> Settings:
     return settings
 
 
-_current: Settings | None = None
-
-
-def get_settings() -> Settings:
-    """The default settings (file and environment), loaded once: no library code calls this any
-    more (the command passes its settings down); kept only while tests/test_skills_daemons.py
-    reads the camera from it, then to be deleted."""
-    global _current
-    if _current is None:
-        _current = load_settings()
-    return _current
-
-
 def secrets_of(settings: Settings | None) -> list[str]:
     """The secret strings in the settings (and the Azure key variable), for redaction."""
     found = {os.environ.get("AZURE_SPEECH_KEY", "")}

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from ites_agent.config import PerceptionSettings, get_settings
+from ites_agent.config import CameraSettings, PerceptionSettings
 from ites_agent.perception import daemons as D
 from ites_agent.perception import geometry as G
 from ites_agent.taskmodel import GRASP_TYPES, LABAN_DIRECTIONS, LABAN_SEGMENTS, TASKS
@@ -27,7 +27,7 @@ def perception():
 
 
 def _intr() -> G.Intrinsics:
-    return G.Intrinsics.from_camera(get_settings().camera, SIZE)
+    return G.Intrinsics.from_camera(CameraSettings(), SIZE)
 
 
 def _angle(a, b) -> float:
@@ -196,7 +196,7 @@ def test_real_grasp_in_place(demos_dir, perception):
     ctx = D.SegmentContext(
         video=demos_dir / "place.webm", task="GRASP", start_frame=182, end_frame=320, fps=30.0,
         frame_size=SIZE, text="Grasp the spam.", object_name="spam", laterality="right",
-        intrinsics=G.Intrinsics.from_camera(get_settings().camera),
+        intrinsics=G.Intrinsics.from_camera(CameraSettings()),
     )
     out = D.extract_skill_parameters(ctx, settings=perception)
     assert out["hand_laterality"].value == "right"
@@ -226,13 +226,13 @@ def test_real_carry_on_the_shelf_is_in_the_marker_world(demos_dir, perception):
     video = demos_dir / "shelf.webm"
     # the subtitle hides the marker in these two frames: the extra frames spread over the
     # video find it
-    world = D.find_world_frame(video, [253, 347], get_settings().camera, extra_frames=4)
+    world = D.find_world_frame(video, [253, 347], CameraSettings(), extra_frames=4)
     assert world is not None, "the shelf demonstration shows the ArUco marker"
     # the marker lies on the table: its z axis points up, against the camera's y (down)
     assert (world.rotation.T @ [0, 0, 1])[1] < -0.8
     ctx = D.SegmentContext(video=video, task="PTG12", start_frame=253, end_frame=347, fps=30.0,
                            frame_size=SIZE, object_name="juice", laterality="right",
-                           intrinsics=G.Intrinsics.from_camera(get_settings().camera), world=world)
+                           intrinsics=G.Intrinsics.from_camera(CameraSettings()), world=world)
     out = D.extract_skill_parameters(ctx, settings=perception)
     traj = out["hand_trajectory"]
     assert traj.coordinate_system == "world" and len(traj.value) >= 4

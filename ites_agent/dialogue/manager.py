@@ -207,7 +207,6 @@ def norm(text: str) -> str:
     return " ".join(re.sub(r"[^a-z0-9' ]+", " ", text.lower()).split())
 
 
-_norm = norm  # the name drivers/live.py imports today
 
 
 def task_from_words(text: str) -> str | None:

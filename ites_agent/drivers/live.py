@@ -71,7 +71,7 @@ from ites_agent.dialogue.events import (
     UtteranceHeard,
 )
 from ites_agent.dialogue.manager import DialogueManager
-from ites_agent.dialogue.manager import _norm as norm
+from ites_agent.dialogue.manager import norm
 from ites_agent.perception.streaming import StreamingStopDetector
 from ites_agent.session import SegmentRecord
 from ites_agent.speech.audio import RATE
@@ -408,7 +408,7 @@ class LiveTeaching:
     @property
     def manager(self):
         if self._manager is None:
-            self._manager = DialogueManager(self.session, live=True)
+            self._manager = DialogueManager(self.session, live=True, settings=self.settings)
         return self._manager
 
     def run(self, max_s: float | None = None) -> LiveResult:

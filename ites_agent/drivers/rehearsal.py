@@ -106,7 +106,7 @@ def rehearse(
     if session.reached("transcribed"):
         # resumed after its demonstration: only the review is left, answered by the replies
         # that have no time (the timed ones were said during the demonstration)
-        manager = manager or DialogueManager(session, output=output)
+        manager = manager or DialogueManager(session, output=output, settings=settings)
         echo = TurnEcho(manager, DialogueLog(log_file, append=True), show)
         result = None
         answers.replies = [r for r in replies if reply_time(r) is None]
@@ -114,7 +114,8 @@ def rehearse(
     else:
         if session.state.segments or (Path(session.root) / RECORDING_DIR).exists():
             _set_aside(session)  # a replay that stopped mid-way: played again from the start
-        manager = manager or DialogueManager(session, output=output, live=True)
+        manager = manager or DialogueManager(session, output=output, live=True,
+                                             settings=settings)
         echo = TurnEcho(manager, DialogueLog(log_file, append=True), show)
         live = LiveTeaching(source, session, manager=manager, settings=settings, record=record,
                             on_event=on_event, on_action=echo, recognizer=recognizer)
