@@ -53,9 +53,9 @@ from ites_agent.config import Settings, load_settings  # noqa: E402
 from ites_agent.perception import daemons  # noqa: E402
 from ites_agent.perception import geometry as G  # noqa: E402
 from ites_agent.perception.geometry import Intrinsics  # noqa: E402
-from ites_agent.perception.hands import default_hand_detector  # noqa: E402
 from ites_agent.perception.laban import direction_angle, near_direction  # noqa: E402
 from ites_agent.perception.pose import default_pose_estimator  # noqa: E402
+from ites_agent.pipeline.inputs import hand_detector  # noqa: E402
 
 DEFAULT_DEMOS = REPO_ROOT.parent / "shared" / "data" / "demos"
 LABAN_ANNOTATIONS = REPO_ROOT / "benchmarks" / "annotations" / "laban.json"
@@ -236,7 +236,9 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
     gt = json.loads((demos_dir / "ground_truth.json").read_text())
     settings = load_settings()
     t0 = time.perf_counter()
-    default_hand_detector()
+    detector = hand_detector(settings)  # the one `ites encode` configures from the settings
+    with detector.pool.lend():
+        pass
     default_pose_estimator()
     print(f"\n== real demonstrations ({demos_dir}) ==")
     print(f"models loaded in {time.perf_counter() - t0:.2f} s")
@@ -267,7 +269,8 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
                   f"{np.round(z_cam, 2).tolist()} ({tw:.2f} s)")
         grasp_ends = [e for lab, _, e, _ in segs if lab == "GRASP"]
         t = time.perf_counter()
-        lat = daemons.determine_laterality(path, grasp_ends, (segs[0][1], segs[-1][2]))
+        lat = daemons.determine_laterality(path, grasp_ends, (segs[0][1], segs[-1][2]),
+                                           detector=detector)
         tl = time.perf_counter() - t
         verdict = ""
         if name in expected:
@@ -276,7 +279,7 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
         print(f"laterality of the operation: {lat.value} {verdict} {lat.extra or ''} "
               f"{lat.reason or ''} ({tl:.2f} s)")
         for mode in position_modes:
-            tally = _run_segments(path, segs, size, world, lat.value, mode, settings,
+            tally = _run_segments(path, segs, size, world, lat.value, mode, settings, detector,
                                   {f: a for (d, f), a in annotations.items() if d == name})
             if mode == position_modes[0]:  # Labanotation does not depend on the position mode
                 overall.merge(tally)
@@ -289,7 +292,7 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
             print(f"    {line}")
 
 
-def _run_segments(path, segs, size, world, laterality, mode, settings: Settings,
+def _run_segments(path, segs, size, world, laterality, mode, settings: Settings, detector,
                   annotated: dict[int, dict]) -> LabanTally:
     intr = Intrinsics.from_camera(settings.camera)
     perception = settings.perception.model_copy(update={"positions_without_depth": mode})
@@ -306,7 +309,7 @@ def _run_segments(path, segs, size, world, laterality, mode, settings: Settings,
             laterality=laterality, depth=None, intrinsics=intr, world=world,
         )
         t = time.perf_counter()
-        sp = daemons.SegmentPerception(ctx, settings=perception)
+        sp = daemons.SegmentPerception(ctx, detector, settings=perception)
         params = daemons.extract_with(sp)
         dt = time.perf_counter() - t
         times[label].append(dt)

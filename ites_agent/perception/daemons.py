@@ -987,6 +987,8 @@ def prefetch_findings(
     between frames.
     """
     settings = settings or PerceptionSettings()
+    # one detector for the hands found here and those the poses' checks ask for
+    detector = detector or default_hand_detector(settings)
     found = findings if findings is not None else Findings()
     frames: list[int] = []
     ends: list[Callable[[], object]] = []
