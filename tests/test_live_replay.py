@@ -4,6 +4,7 @@ real demonstrations, a headless live replay that ends with the task sequence of 
 
 from __future__ import annotations
 
+import json
 import os
 import subprocess
 import sys
@@ -160,6 +161,11 @@ def test_headless_live_replay_ends_with_the_sequence_of_encode(encoded, demos_di
     heard = [s.transcript for s in Session.open(session.root).state.segments]
     assert live == batch, f"live heard {heard}"
     assert result.live.reason == "source ended" and result.live.dropped_audio_s == 0.0
+    # every word heard again went to a segment (throw's soft "Grasp" began before the live
+    # detector confirmed the speech, and segment 2 read "the juice.")
+    events = [json.loads(x) for x in (session.root / "log.jsonl").read_text().splitlines()]
+    placed = [e["words"] for e in events if e["event"] == "words_in_no_segment"]
+    assert not placed, f"live heard {heard}"
 
 
 @pytest.mark.slow

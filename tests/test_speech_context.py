@@ -14,6 +14,7 @@ from ites_agent.speech.context import (
     object_probability,
     supported,
     unsure_words,
+    user_speech,
     words_json,
 )
 from ites_agent.speech.cutting import PAD_S, span_of
@@ -46,6 +47,21 @@ def test_a_word_with_no_speech_under_it_goes_nowhere():
     assert left == [ghost] and heard[1].text == "Grasp"
     assert supported(w("spam.", 5.2, 5.2), SPEECH)  # timed to an instant inside speech
     assert not supported(w("spam.", 6.0, 6.0), SPEECH)
+
+
+def test_live_speech_is_widened_to_the_recordings_voice_activity_around_it():
+    # throw.webm replayed live: the soft "Grasp" (3.16-3.88 s) began before the live detector
+    # confirmed speech at 3.87 s; the recording's own detector found it from 3.65 s
+    live = [(1.088, 2.112), (3.872, 4.64), (7.36, 8.288)]
+    found = [(1.058, 2.142), (3.65, 4.702), (5.5, 6.0), (7.33, 8.35)]
+    speech = user_speech(live, found)
+    assert speech == [(1.058, 2.142), (3.65, 4.702), (7.33, 8.35)]  # 5.5-6.0: not the user's
+    grasp = w("Grasp", 3.158, 3.878, 0.43)
+    assert not supported(grasp, live) and supported(grasp, speech)
+    # widened by at most WIDEN_LIVE_SPEECH_S a side; stretches that come to overlap are joined
+    assert user_speech([(5.0, 5.5)], [(1.0, 9.0)]) == [(4.0, 6.5)]
+    assert user_speech([(1.0, 2.0), (2.6, 3.0)], [(1.5, 2.8)]) == [(1.0, 3.0)]
+    assert user_speech([(1.0, 2.0)], []) == [(1.0, 2.0)]
 
 
 def test_a_spoken_word_outside_every_span_goes_to_the_nearest_one_close_by():

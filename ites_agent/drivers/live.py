@@ -74,7 +74,9 @@ from ites_agent.dialogue.manager import DialogueManager
 from ites_agent.dialogue.manager import norm
 from ites_agent.perception.streaming import StreamingStopDetector
 from ites_agent.session import SegmentRecord
+from ites_agent.sound.vad import VAD_RATE, speech_intervals
 from ites_agent.speech.audio import RATE
+from ites_agent.speech.context import user_speech
 from ites_agent.speech.listening import Utterance
 from ites_agent.voice.dispatch import Dispatcher, ignore
 from ites_agent.voice.events import HeardSpeech, Spoke, VoiceEvent
@@ -749,14 +751,17 @@ class LiveTeaching:
         not allow heard in variants. Why: each instruction was heard alone while teaching,
         before the scene was known ("Move the shoes" for "Move the juice", "Rest the juice"
         for "Grasp the juice"); the whole demonstration knows better. The segments stay the
-        live ones; the speech stretches are those the live voice detector found. Without the
-        recording's audio (no recorder and no input files) the live transcripts stand."""
+        live ones; the speech stretches are those the live voice detector found, widened to
+        the recording's own voice activity around them (`speech.context.user_speech`: a soft
+        first word is confirmed late live, and whisper's word would fall outside them). Without
+        the recording's audio (no recorder and no input files) the live transcripts stand."""
         # deferred: see `_close_demonstration`
         from ites_agent.pipeline import transcribe_session
 
         extra = self.session.state.extra
         extra.setdefault("segmentation", {})["speech"] = [
-            [round(a, 3), round(b, 3)] for a, b in self._speech_all]
+            [round(a, 3), round(b, 3)] for a, b in user_speech(self._speech_all,
+                                                               self._recorded_speech())]
         extra["transcription_pass"] = 0
         self.session.state.fps = self.fps
         try:
@@ -764,6 +769,19 @@ class LiveTeaching:
         except Exception as exc:  # the live transcripts stand; the review can correct them
             log.warning("live: no second hearing (%s)", exc)
         self.session.save()
+
+    def _recorded_speech(self) -> list[tuple[float, float]]:
+        """The voice activity of the finished recording (the offline detector, as `ites encode`
+        finds it); none without the recording's audio."""
+        inputs = self.session.state.inputs
+        source = inputs.audio or inputs.video
+        if not source:
+            return []
+        try:
+            return speech_intervals(media.read_audio(source, VAD_RATE), VAD_RATE)
+        except Exception as exc:  # the live stretches alone place the words
+            log.warning("live: no voice activity of the recording (%s)", exc)
+            return []
 
     def _end(self, reason: str) -> None:
         self._done_reason = reason

@@ -119,6 +119,39 @@ def assign_words(
     return heard, left
 
 
+#: How far a live speech stretch may be widened to the recording's own voice activity, either
+#: side (`user_speech`): a live start is confirmed late, never by more than this.
+WIDEN_LIVE_SPEECH_S = 1.0
+
+
+def user_speech(
+    live: Sequence[tuple[float, float]],
+    found: Sequence[tuple[float, float]],
+    widen_s: float = WIDEN_LIVE_SPEECH_S,
+) -> list[tuple[float, float]]:
+    """The user's speech on a finished live recording: each stretch the live voice detector
+    heard as the user's (`live`), widened to the recording's own voice activity (`found`, the
+    offline detector on the whole recording) that overlaps it, by at most `widen_s` a side.
+
+    Why: live, a start is confirmed only after `start_s` of unbroken speech, so a soft first
+    word is cut ("Grasp" 3.16-3.88 s against live speech from 3.87 s on throw.webm: whisper's
+    word then had no speech under it and went to no segment, the transcript "the juice.").
+    The offline detector tolerates short dips, as silero's hysteresis does. Only stretches that
+    overlap a live one are taken: the others are the agent's own voice, which the live gate
+    kept out, or noise the live detector refused. Sorted, overlapping results joined."""
+    out: list[tuple[float, float]] = []
+    for a, b in sorted(live):
+        lo, hi = a, b
+        for s, e in found:
+            if e > a and s < b:  # overlaps the live stretch
+                lo, hi = min(lo, max(s, a - widen_s)), max(hi, min(e, b + widen_s))
+        if out and lo <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], hi))
+        else:
+            out.append((lo, hi))
+    return out
+
+
 def utterances(
     speech: Sequence[tuple[float, float]], gap_s: float = UTTERANCE_GAP_S
 ) -> list[tuple[float, float]]:
