@@ -59,6 +59,10 @@ from ites_agent.pipeline.inputs import hand_detector  # noqa: E402
 
 DEFAULT_DEMOS = REPO_ROOT.parent / "shared" / "data" / "demos"
 LABAN_ANNOTATIONS = REPO_ROOT / "benchmarks" / "annotations" / "laban.json"
+LABAN_TUNED_ON = ("place", "throw")
+"""The demos the Labanotation method was tuned on (session 6: the forearm from the image, the
+side from the manipulating hand, the squeezed-pose check); shelf was held out, and its figure
+is printed apart so the tuning does not flatter the result."""
 
 
 # ----------------------------------------------------------------------------- geometry
@@ -245,6 +249,7 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
     expected = {"place": "right", "throw": "right"}
     annotations = load_laban_annotations()
     overall = LabanTally()
+    by_demo: dict[str, LabanTally] = {}
     for video in gt["videos"]:
         name = video["name"]
         if only and name != only:
@@ -283,6 +288,19 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
                                   {f: a for (d, f), a in annotations.items() if d == name})
             if mode == position_modes[0]:  # Labanotation does not depend on the position mode
                 overall.merge(tally)
+                by_demo[name] = tally
+    for title, names in ((f"tuned on ({', '.join(LABAN_TUNED_ON)})", LABAN_TUNED_ON),
+                         ("held out (not tuned on)",
+                          [n for n in by_demo if n not in LABAN_TUNED_ON])):
+        part = LabanTally()
+        for n in names:
+            if n in by_demo:
+                part.merge(by_demo[n])
+        if part.ends:
+            shown = ", ".join(n for n in names if n in by_demo)
+            print(f"\n== Labanotation, demos {title}: {shown} ==")
+            for line in part.lines():
+                print(f"  {line}")
     print("\n== Labanotation over the demos ==")
     for line in overall.lines():
         print(f"  {line}")

@@ -195,3 +195,48 @@ def test_direction_angle_between_bins():
     assert abs(direction_angle("place-high", "place-low") - 180.0) < 1e-9
     assert near_direction("forward-low", "place-low")
     assert not near_direction("right-middle", "forward-middle")
+
+
+@pytest.mark.parametrize("yaw", [0.0, 40.0])
+def test_a_forearm_from_the_image_points_in_front_of_the_body(yaw):
+    # the right forearm toward the camera and down; its 3D in the skeleton drooped straight down
+    fwd_low = (np.sqrt(0.5), 0.0, -np.sqrt(0.5))
+    pose = _body(DOWN, fwd_low, DOWN, DOWN, yaw_deg=yaw)
+    assert laban_from_pose(pose, forearms="image")["right_lower"] == "forward-low"
+    drooped = pose.world.copy()
+    drooped[P.R_WRIST] = drooped[P.R_ELBOW] + [0.0, 0.25, 0.0]
+    world_only = P.Pose(image=pose.image, visibility=pose.visibility, world=drooped)
+    assert laban_from_pose(world_only)["right_lower"] == "place-low"
+    assert laban_from_pose(world_only, forearms="image")["right_lower"] == "forward-low"
+
+
+def test_a_detected_hand_s_wrist_moves_the_forearm():
+    pose = _body(DOWN, FORWARD, DOWN, DOWN)  # right forearm straight at the camera
+    assert laban_from_pose(pose, forearms="image")["right_lower"] == "forward-middle"
+    # the hand found a forearm's length to the person's right (image left, facing the camera)
+    wrist = pose.image[P.R_ELBOW] + [-300.0 * 0.26, 0.0]
+    out = laban_from_pose(pose, forearms="image", wrists={"right": wrist})
+    assert out["right_lower"] == "right-middle" and out["left_lower"] == "place-low"
+
+
+def test_a_squeezed_pose_is_refused():
+    pose = _body(FORWARD, FORWARD, DOWN, DOWN)
+    hand = _hand_at(pose.image[P.R_WRIST], "right", 25)
+    assert P.pose_problem(pose, [hand]) is None
+    world = pose.world.copy()
+    world[P.L_SHOULDER] = world[P.R_SHOULDER] + [0.1, 0.0, 0.0]  # 0.10 m apart
+    squeezed = P.Pose(image=pose.image, visibility=pose.visibility, world=world)
+    assert "squeezed" in P.pose_problem(squeezed, [hand])
+
+
+def test_the_arm_ending_at_the_manipulating_hand_names_the_side():
+    true = _body(RIGHT, FORWARD, DOWN, DOWN)
+    mirrored = P.Pose(image=true.image[P._SWAP], visibility=true.visibility,
+                      world=true.world[P._SWAP])
+    wrong_label = _hand_at(true.image[P.R_WRIST], "left", size_px=25)  # Hands mislabels it
+    assert laban_from_pose(P.oriented(mirrored, [wrong_label])) != laban_from_pose(true)
+    named = P.oriented_to(mirrored, wrong_label, "right")
+    assert named is not None and laban_from_pose(named) == laban_from_pose(true)
+    assert P.oriented_to(true, wrong_label, "right") is true
+    far = _hand_at(true.image[P.R_WRIST] + 500.0, "right", size_px=25)
+    assert P.oriented_to(true, far, "right") is None

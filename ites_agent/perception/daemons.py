@@ -87,6 +87,7 @@ from ites_agent.perception.pose import (
     default_pose_estimator,
     estimate_poses,
     oriented,
+    oriented_to,
     pose_problem,
     wrist_confirmed,
 )
@@ -505,13 +506,14 @@ def _laban(sp: SegmentPerception, at: str) -> ParamValue:
                 f"no person found in frame {f} (MediaPipe Pose finds people by their face; "
                 "the head is out of view or hidden)")
             continue
-        hands = sp.hands(f)
+        hands = sp.hands(f) or sp.zoomed_hands(f)  # as the poses were checked against
         problem = pose_problem(pose, hands)
         if problem:
             first_problem = first_problem or f"frame {f}: {problem}"
             continue
-        pose = oriented(pose, hands)
-        value = laban_from_pose(pose, up=_up(sp))
+        pose = _laban_oriented(sp, pose, hands)
+        value = laban_from_pose(pose, up=_up(sp), forearms="image",
+                                wrists=_hand_wrists(pose, hands))
         if all(v is None for v in value.values()):
             first_problem = first_problem or f"frame {f}: the arms are not visible"
             continue
@@ -524,6 +526,31 @@ def _laban(sp: SegmentPerception, at: str) -> ParamValue:
             extra["estimated"] = estimated
         return ParamValue(value, reason=reason, coordinate_system="body", extra=extra)
     return ParamValue(None, reason=first_problem, coordinate_system="body")
+
+
+def _laban_oriented(sp: SegmentPerception, pose, hands: list[Hand]):
+    """The pose with its sides named: the arm that ends at the operation's manipulating hand is
+    that hand's side (`pose.oriented_to`), when the side is known and that hand is in view;
+    else the hands' own side labels decide (`pose.oriented`)."""
+    if sp.side is not None:
+        hand = sp._pick(hands, sp.side, None)
+        if hand is not None:
+            named = oriented_to(pose, hand, sp.side)
+            if named is not None:
+                return named
+    return oriented(pose, hands)
+
+
+def _hand_wrists(pose, hands: list[Hand]) -> dict[str, np.ndarray]:
+    """The detected hands' wrist pixels by the pose's side whose wrist is nearer them (within
+    two palms, as `pose_problem` asks): the hand model places a wrist more exactly than the pose
+    model does without the face."""
+    out: dict[str, np.ndarray] = {}
+    for hand in hands:
+        side, dist = pose.side_of_pixel(hand.image[0])
+        if dist <= 2.0 * hand.size_px:
+            out[side] = hand.image[0]
+    return out
 
 
 def _up(sp: SegmentPerception) -> np.ndarray:

@@ -97,14 +97,56 @@ def direction_vector(name: str) -> np.ndarray:
     return np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
 
 
+FOREARM_M = 0.26
+"""Elbow to wrist, metres, at the scale of MediaPipe's world skeleton (its torso, shoulders to
+hips, is about 0.475 m on the demos; a forearm is about 0.55 of that by body proportions)."""
+
+
+def forearm_from_image(pose: P.Pose, side: str, axes: np.ndarray,
+                       wrist_px: np.ndarray | None = None,
+                       length: float = FOREARM_M) -> np.ndarray | None:
+    """The lower arm of `side` in the landmarks' axes, from the image (None without a scale).
+
+    Why: with the head out of view MediaPipe's 3D forearm is poor (on the demos it drooped a
+    forearm held out toward the camera into "-low", and put a hand reaching to the table
+    straight under the elbow), while the image shows where elbow and wrist are. So the
+    forearm's image vector (to `wrist_px`, a detected hand's wrist, when given) is turned into
+    metres by the pose's own scale (`pose.image_scale`), and its depth is what a forearm of
+    `length` needs to look that short (foreshortening); of the two depths that fit, the one
+    pointing in front of the body (`axes`' forward) is taken: manipulating forearms point
+    forward. An estimate, as the task model says of every direction without depth.
+    """
+    scale, _ = P.image_scale(pose)
+    if scale <= 0:
+        return None
+    elbow = P.R_ELBOW if side == "right" else P.L_ELBOW
+    wrist = pose.image[P.R_WRIST if side == "right" else P.L_WRIST] if wrist_px is None \
+        else np.asarray(wrist_px, dtype=float)
+    flat = (wrist - pose.image[elbow]) / scale
+    depth = float(np.sqrt(max(length * length - float(flat @ flat), 0.0)))
+    ahead = np.array([flat[0], flat[1], depth])
+    behind = np.array([flat[0], flat[1], -depth])
+    return ahead if (axes @ ahead)[0] >= (axes @ behind)[0] else behind
+
+
 def laban_from_pose(pose: P.Pose, min_visibility: float = 0.5,
-                    up: np.ndarray | None = None) -> dict[str, str | None]:
-    """The four arm segments' directions (see the module docstring); null where not seen."""
+                    up: np.ndarray | None = None, forearms: str = "world",
+                    wrists: dict[str, np.ndarray] | None = None) -> dict[str, str | None]:
+    """The four arm segments' directions (see the module docstring); null where not seen.
+
+    `forearms`: "world" takes the lower arms from MediaPipe's 3D skeleton, "image" from the
+    image (`forearm_from_image`, with `wrists[side]`, a detected hand's wrist pixel, where
+    given).
+    """
     axes = body_axes(pose.world, up)
     out: dict[str, str | None] = {}
     for seg in LABAN_SEGMENTS:
         a, b = SEGMENT_LANDMARKS[seg]
         vec = pose.world[b] - pose.world[a]
+        side, part = seg.split("_")
+        if forearms == "image" and part == "lower" and axes is not None:
+            found = forearm_from_image(pose, side, axes, (wrists or {}).get(side))
+            vec = found if found is not None else vec
         seen = pose.visibility[b] >= min_visibility
         out[seg] = (direction_name(vec, axes)
                     if axes is not None and seen and np.linalg.norm(vec) > 0 else None)

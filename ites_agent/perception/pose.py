@@ -352,6 +352,13 @@ PALM_M = 0.10
 """A person's palm length (wrist to the middle finger's knuckle), metres: the hand detector's
 `size_px` measures the same length in pixels."""
 
+MIN_SHOULDERS_M = 0.20
+"""The least distance between the shoulders of a plausible pose's metric skeleton, metres.
+MediaPipe's world skeletons put them 0.23-0.33 m apart on the demos' good poses (a person seen
+from the side too: the world skeleton is 3D); a lost model squeezes the body into a narrow
+column with shoulders 0.05-0.15 m apart, whose arms then point anywhere (throw frames 350, 501,
+593 came out 90-135 degrees from the hand annotation)."""
+
 _BODY = [L_SHOULDER, R_SHOULDER, L_ELBOW, R_ELBOW, L_WRIST, R_WRIST, L_HIP, R_HIP]
 
 
@@ -392,6 +399,7 @@ def pose_problem(pose: Pose, hands: Sequence[Hand], max_misfit: float = 0.2) -> 
       from the side too, whose shoulders are close together in the image;
     - a wrist on a hand: one of its wrists within two palm lengths of a detected hand's wrist,
       so the arms are where the hands are.
+    - shoulders apart (`MIN_SHOULDERS_M`) in its metric skeleton: a lost model squeezes it.
     Without a detected hand there is nothing to measure the pose against, and it is refused.
     """
     if not hands:
@@ -407,6 +415,10 @@ def pose_problem(pose: Pose, hands: Sequence[Hand], max_misfit: float = 0.2) -> 
         return (f"the pose found does not hold together (its image and 3D skeletons differ by "
                 f"{misfit:.2f} torso lengths): the pose model lost the body, which happens "
                 "when the head is out of view")
+    shoulders = float(np.linalg.norm(pose.world[L_SHOULDER] - pose.world[R_SHOULDER]))
+    if shoulders < MIN_SHOULDERS_M:
+        return (f"the pose found is squeezed (its shoulders {shoulders:.2f} m apart): the pose "
+                "model lost the body, which happens when the head is out of view")
     if scale * PALM_M < 0.7 * palm:
         return (
             f"the pose found is too small for the hands (a palm would be "
@@ -437,3 +449,19 @@ def wrist_confirmed(pose: Pose, hand: Hand, max_palms: float = 1.0,
 def oriented(pose: Pose, hands: Sequence[Hand]) -> Pose:
     """`pose` with its sides agreeing with the hands' labels (unmirrored when they disagree)."""
     return pose.unmirrored() if pose.mirrored_against(hands) else pose
+
+
+def oriented_to(pose: Pose, hand: Hand, side: str, max_palms: float = 3.0) -> Pose | None:
+    """`pose` with its `side` wrist on `hand` (the operation's manipulating hand), or None when
+    neither wrist is within `max_palms` palm lengths of it.
+
+    Why not the hands' labels (`oriented`): MediaPipe Hands labels a hand seen from the back or
+    at an angle the wrong side at times (place frame 58: the right hand labelled left, so the
+    arm in the pocket was reported as the moving one). The operation's side is decided over the
+    whole operation from several cues (`laterality`), and the pose's arm that ends at that
+    hand is that side's arm.
+    """
+    nearer, dist = pose.side_of_pixel(hand.image[0])
+    if dist > max_palms * hand.size_px:
+        return None
+    return pose if nearer == side else pose.unmirrored()
