@@ -234,6 +234,34 @@ class LabanTally:
         ]
 
 
+class CountedPose:
+    """The process's pose estimator, counting its model runs and the process's CPU time during
+    them, for the pose cost per frame (the calls stage 2 makes; nothing else runs meanwhile)."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.region_runs = self.detections = 0
+        self.cpu_s = 0.0
+
+    def in_region(self, rgb, region):
+        """See `pose.MediaPipePose.in_region`."""
+        t = time.process_time()
+        try:
+            return self.inner.in_region(rgb, region)
+        finally:
+            self.cpu_s += time.process_time() - t
+            self.region_runs += 1
+
+    def detect(self, rgb):
+        """See `pose.MediaPipePose.detect`."""
+        t = time.process_time()
+        try:
+            return self.inner.detect(rgb)
+        finally:
+            self.cpu_s += time.process_time() - t
+            self.detections += 1
+
+
 def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
               show_misses: bool = False) -> None:
     """Print the figures on the real demonstrations."""
@@ -243,7 +271,7 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
     detector = hand_detector(settings)  # the one `ites encode` configures from the settings
     with detector.pool.lend():
         pass
-    default_pose_estimator()
+    poses = CountedPose(default_pose_estimator())
     print(f"\n== real demonstrations ({demos_dir}) ==")
     print(f"models loaded in {time.perf_counter() - t0:.2f} s")
     expected = {"place": "right", "throw": "right"}
@@ -285,7 +313,8 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
               f"{lat.reason or ''} ({tl:.2f} s)")
         for mode in position_modes:
             tally = _run_segments(path, segs, size, world, lat.value, mode, settings, detector,
-                                  {f: a for (d, f), a in annotations.items() if d == name})
+                                  {f: a for (d, f), a in annotations.items() if d == name},
+                                  poses)
             if mode == position_modes[0]:  # Labanotation does not depend on the position mode
                 overall.merge(tally)
                 by_demo[name] = tally
@@ -304,14 +333,23 @@ def run_demos(demos_dir: Path, only: str | None, position_modes: list[str],
     print("\n== Labanotation over the demos ==")
     for line in overall.lines():
         print(f"  {line}")
+    n = max(len(_POSE_FRAMES), 1)
+    print(f"  pose cost: {len(_POSE_FRAMES)} frames asked for, {poses.region_runs} landmark "
+          f"runs and {poses.detections} detections, {1000 * poses.cpu_s / n:.0f} ms CPU per "
+          f"frame (process CPU time during the pose model's calls)")
     if show_misses:
         print("  directions that differ from the annotation:")
         for line in overall.misses:
             print(f"    {line}")
 
 
+_POSE_FRAMES: list[tuple[str, int]] = []
+"""(video, frame) of each pose asked for, once per segment that asked (each segment has its own
+findings here, so a boundary frame two segments share counts twice, as it runs twice)."""
+
+
 def _run_segments(path, segs, size, world, laterality, mode, settings: Settings, detector,
-                  annotated: dict[int, dict]) -> LabanTally:
+                  annotated: dict[int, dict], poses=None) -> LabanTally:
     intr = Intrinsics.from_camera(settings.camera)
     perception = settings.perception.model_copy(update={"positions_without_depth": mode})
     need = found = 0
@@ -327,8 +365,9 @@ def _run_segments(path, segs, size, world, laterality, mode, settings: Settings,
             laterality=laterality, depth=None, intrinsics=intr, world=world,
         )
         t = time.perf_counter()
-        sp = daemons.SegmentPerception(ctx, detector, settings=perception)
+        sp = daemons.SegmentPerception(ctx, detector, pose_estimator=poses, settings=perception)
         params = daemons.extract_with(sp)
+        _POSE_FRAMES.extend((path.stem, f) for f in sp._poses)
         dt = time.perf_counter() - t
         times[label].append(dt)
         needed = set(sp.boundary_frames("start")[:1]) | set(sp.boundary_frames("end")[:1])

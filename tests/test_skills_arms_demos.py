@@ -72,8 +72,16 @@ def test_directions_agree_with_the_hand_annotation(found):
     ("throw", 53, "right_upper", "right-low"),  # the arm held out to the side
     ("throw", 253, "right_upper", "place-low"),  # reaching straight down to the can
     ("throw", 253, "left_upper", "place-low"),  # the other arm hanging
-    ("place", 857, "left_upper", "place-low"),  # the hand in the pocket, the arm hanging
+    ("throw", 53, "left_upper", "place-low"),  # the hand in the pocket, the arm hanging
 ])
 def test_verified_directions(found, demo, frame, segment, direction):
     value = found[(demo, frame)].value
     assert value is not None and value[segment] == direction, value
+
+
+def test_a_misplaced_elbow_gives_no_direction_and_says_why(found):
+    # place 857: the left hand in the pocket; the model put the left elbow up beside the
+    # shoulder (an upper arm 0.16 of the torso), so that arm's directions are unknown
+    v = found[("place", 857)]
+    assert v.value is not None and v.value["left_upper"] is None
+    assert "left_upper" in v.reason and "misplaced" in v.reason

@@ -240,3 +240,27 @@ def test_the_arm_ending_at_the_manipulating_hand_names_the_side():
     assert P.oriented_to(true, wrong_label, "right") is true
     far = _hand_at(true.image[P.R_WRIST] + 500.0, "right", size_px=25)
     assert P.oriented_to(true, far, "right") is None
+
+
+def test_an_elbow_beside_the_shoulder_is_misplaced():
+    pose = _body(DOWN, FORWARD, DOWN, DOWN)  # upper arms 0.30 m, torso 0.5 m: 0.6
+    assert P.misplaced_elbows(pose) == {}
+    world = pose.world.copy()
+    world[P.R_ELBOW] = world[P.R_SHOULDER] + [0.0, 0.1, 0.0]  # 0.2 of the torso
+    bent = P.Pose(image=pose.image, visibility=pose.visibility, world=world)
+    why = P.misplaced_elbows(bent)
+    assert set(why) == {"right"} and "misplaced" in why["right"]
+    assert 0.2 < P.MIN_UPPER_ARM < 0.6
+    # the arm on the hand has a misplaced elbow: the pose is refused
+    hand = _hand_at(pose.image[P.R_WRIST], "right", 25)
+    assert P.pose_problem(pose, [hand]) is None
+    assert "misplaced" in P.pose_problem(bent, [hand])
+
+
+def test_an_elbow_across_the_midline_is_misplaced():
+    pose = _body(DOWN, FORWARD, DOWN, DOWN)
+    world = pose.world.copy()
+    # the left elbow laid over the right arm (seen when the model loses the body)
+    world[P.L_ELBOW] = world[P.R_ELBOW] + [0.0, 0.0, -0.05]
+    why = P.misplaced_elbows(P.Pose(image=pose.image, visibility=pose.visibility, world=world))
+    assert set(why) == {"left"} and "midline" in why["left"]

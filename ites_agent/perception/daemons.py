@@ -86,6 +86,7 @@ from ites_agent.perception.params import ParamValue
 from ites_agent.perception.pose import (
     default_pose_estimator,
     estimate_poses,
+    misplaced_elbows,
     oriented,
     oriented_to,
     pose_problem,
@@ -514,11 +515,19 @@ def _laban(sp: SegmentPerception, at: str) -> ParamValue:
         pose = _laban_oriented(sp, pose, hands)
         value = laban_from_pose(pose, up=_up(sp), forearms="image",
                                 wrists=_hand_wrists(pose, hands))
+        misplaced = {seg: why for side, why in misplaced_elbows(pose).items()
+                     for seg in (f"{side}_upper", f"{side}_lower") if value[seg]}
+        for k in misplaced:  # an elbow that cannot be trusted: both its segments are unknown
+            value[k] = None
         if all(v is None for v in value.values()):
-            first_problem = first_problem or f"frame {f}: the arms are not visible"
+            first_problem = first_problem or (
+                f"frame {f}: " + (next(iter(misplaced.values())) if misplaced
+                                  else "the arms are not visible"))
             continue
-        missing = [k for k, v in value.items() if v is None]
-        reason = f"not visible in frame {f}: {', '.join(missing)}" if missing else None
+        missing = [k for k, v in value.items() if v is None and k not in misplaced]
+        notes = [f"not visible in frame {f}: {', '.join(missing)}"] if missing else []
+        notes += [f"{k}: {why}" for k, why in misplaced.items()]
+        reason = "; ".join(notes) or None
         extra: dict[str, Any] = {"frame": f, "pose": pose.found_by}
         estimated = {k: why for k, why in estimated_segments(pose, frame_size=sp.size).items()
                      if value[k]}

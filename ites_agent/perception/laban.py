@@ -23,6 +23,11 @@ in view (MediaPipe's visibility at least `min_visibility`), else null. Its near 
 of view: on tabletop recordings the shoulders are usually at or above the frame's top edge,
 and the pose model places them from the torso it sees. Such a segment's direction is an
 estimate, and `estimated_segments` names it (the task model carries the list: daemons).
+
+Without the face MediaPipe's 3D forearm is poor, so the stage-2 daemon takes the lower arms
+from the image instead (`forearms="image"`: `forearm_from_image`, to the detected hand's wrist),
+and gives no direction for an arm whose elbow the model misplaced (`pose.misplaced_elbows`).
+Checked against a hand annotation of the demos' segment ends (benchmarks/skills.py).
 """
 
 from __future__ import annotations

@@ -150,12 +150,15 @@ class Region:
                 and abs(self.size - other.size) < tolerance * self.size)
 
 
-REGION_STARTS = ((0.5, 0.65, 2.5), (0.5, 0.5, 2.0), (0.25, 0.6, 2.5), (0.75, 0.6, 2.5))
+REGION_STARTS = ((0.5, 0.65, 2.5), (0.5, 0.5, 2.0), (0.25, 0.6, 2.5))
 """Starting regions of the search, (centre x / width, centre y / height, size / height),
 most likely first: a person standing behind the table in the middle of the frame, hips below
 the image's middle and the head above the frame (in an experiment on the demos' 24 segment-end
-frames it gave the most plausible poses of the starts tried), then smaller, then left and
-right of the middle. Each is then refined by the model."""
+frames it gave the most plausible poses of the starts tried), then smaller, then left of the
+middle (shelf's demonstrator stands at the frame's left edge). Each is then refined by the
+model. A fourth start right of the middle was dropped in session 6: on the 72 frames at and
+next to the demos' segment ends it was never the first accepted one, and a frame where every
+start fails paid its two runs."""
 
 REGION_STEPS = 2
 """Landmark runs per starting region: the first, then one refinement from its auxiliary points
@@ -359,6 +362,45 @@ from the side too: the world skeleton is 3D); a lost model squeezes the body int
 column with shoulders 0.05-0.15 m apart, whose arms then point anywhere (throw frames 350, 501,
 593 came out 90-135 degrees from the hand annotation)."""
 
+MIN_UPPER_ARM = 0.33
+"""The shortest plausible upper arm of MediaPipe's 3D skeleton, as a fraction of its torso
+(shoulders' to hips' midpoint). A person's upper arm is about 0.6 of the torso; the model's is
+0.35-0.50 on the demos' segment ends. Shorter ones (0.16-0.30 there) were elbows the model put
+up beside the shoulder, the real one hidden behind the forearm (throw 350: 90 degrees off)."""
+
+MIN_ELBOW_OUT_M = 0.05
+"""How far at least an elbow lies to its own side of the body's midline (the shoulders'
+midpoint, along the shoulder line), metres. Elbows hang outside the torso or in front of their
+own half of it; the model, lost, lays both arms over one (throw 593: the left elbow 0.02 m from
+the midline on the right arm, 90 degrees off the hanging left arm)."""
+
+
+def misplaced_elbows(pose: Pose, min_upper_arm: float = MIN_UPPER_ARM,
+                     min_out: float = MIN_ELBOW_OUT_M) -> dict[str, str]:
+    """The sides ("left", "right") whose elbow cannot be trusted, with why: an upper arm too
+    short for the torso (`MIN_UPPER_ARM`) or an elbow on the other side of the body's midline
+    (`MIN_ELBOW_OUT_M`). Both of that arm's segments start or end at the elbow."""
+    w = pose.world
+    mid = (w[L_SHOULDER] + w[R_SHOULDER]) / 2
+    torso = float(np.linalg.norm(mid - (w[L_HIP] + w[R_HIP]) / 2))
+    line = w[R_SHOULDER] - w[L_SHOULDER]
+    span = float(np.linalg.norm(line))
+    out: dict[str, str] = {}
+    for side, shoulder, elbow in (("left", L_SHOULDER, L_ELBOW), ("right", R_SHOULDER, R_ELBOW)):
+        upper = float(np.linalg.norm(w[elbow] - w[shoulder]))
+        if torso > 0 and upper < min_upper_arm * torso:
+            out[side] = (f"the pose's {side} upper arm is {upper / torso:.2f} of its torso (at "
+                         f"least {min_upper_arm} when the elbow is placed right): the elbow is "
+                         "misplaced")
+            continue
+        outward = float((w[elbow] - mid) @ line) / span if span > 0 else 0.0
+        outward *= 1.0 if side == "right" else -1.0
+        if outward < min_out:
+            out[side] = (f"the pose's {side} elbow lies {outward:.2f} m to its side of the "
+                         f"body's midline (at least {min_out}): the elbow is misplaced")
+    return out
+
+
 _BODY = [L_SHOULDER, R_SHOULDER, L_ELBOW, R_ELBOW, L_WRIST, R_WRIST, L_HIP, R_HIP]
 
 
@@ -399,7 +441,9 @@ def pose_problem(pose: Pose, hands: Sequence[Hand], max_misfit: float = 0.2) -> 
       from the side too, whose shoulders are close together in the image;
     - a wrist on a hand: one of its wrists within two palm lengths of a detected hand's wrist,
       so the arms are where the hands are.
-    - shoulders apart (`MIN_SHOULDERS_M`) in its metric skeleton: a lost model squeezes it.
+    - shoulders apart (`MIN_SHOULDERS_M`) in its metric skeleton: a lost model squeezes it;
+    - the arm (or arms) whose wrist is on a hand has its elbow where an elbow can be
+      (`misplaced_elbows`).
     Without a detected hand there is nothing to measure the pose against, and it is refused.
     """
     if not hands:
@@ -425,10 +469,14 @@ def pose_problem(pose: Pose, hands: Sequence[Hand], max_misfit: float = 0.2) -> 
             f"{scale * PALM_M:.0f} px, the largest hand's is {palm:.0f} px): the pose "
             "model lost the body, which happens when the head is out of view"
         )
-    near = min(float(np.linalg.norm(pose.image[w] - h.image[0])) / h.size_px
-               for h in hands for w in (L_WRIST, R_WRIST))
-    if near > 2.0:
+    on_hand = {side: min(float(np.linalg.norm(pose.image[w] - h.image[0])) / h.size_px
+                         for h in hands) <= 2.0
+               for side, w in (("left", L_WRIST), ("right", R_WRIST))}
+    if not any(on_hand.values()):
         return "neither wrist of the pose found is on a detected hand"
+    misplaced = misplaced_elbows(pose)
+    if all(side in misplaced for side, on in on_hand.items() if on):
+        return next(why for side, why in misplaced.items() if on_hand[side])
     return None
 
 
