@@ -268,6 +268,22 @@ def test_correct_2_asks_and_writes_nothing(tmp_path):
     assert session.state.taskmodel_file is None and talk.manager.question.kind == "save"
 
 
+def test_the_save_question_asked_again_is_short_until_say_again(tmp_path):
+    """After an answer that changes no step the steps are not read out again (at 80x24 the
+    full read-back pushed the answer itself out of view); "say again" reads them in full."""
+    session = make_session(tmp_path / "s", [("Grasp the cup.", None), ("Release the cup.", None)])
+    talk = Talk(session)
+    full = talk.manager.question.text
+    assert "Grasp the cup" in full
+    for reply in ("correct 2", "split 1", "the weather is nice"):
+        out = [a for a in talk.say(reply) if isinstance(a, Say)]
+        assert out[0].key != "q_save" and out[-1].key == "q_save", reply  # the answer first
+        assert "Grasp the cup" not in out[-1].text and "again" in out[-1].text.lower()
+    assert [a.text for a in talk.say("say again") if isinstance(a, Say)] == [full]
+    talk.say("segment 1 says grasp the mug")  # the steps change: read out in full once more
+    assert "Grasp the mug" in talk.manager.question.text
+
+
 def test_say_again_repeats_the_question_and_changes_nothing(tmp_path):
     session = make_session(tmp_path / "s", [("Grasp the cup.", None), ("Release the cup.", None)])
     talk = Talk(session)
@@ -317,6 +333,7 @@ def taught_phrases() -> list[str]:
             phrases += _examples(sentence, commas=True)
     for text in say.values():
         phrases += ["yes" for _ in re.findall(r"\bSay yes\b", str(text))]
+        phrases += ["say again" for _ in re.findall(r"\bSay again\b", str(text))]
     phrases.append(say["q_split"].rsplit('"', 1)[-1].strip().rstrip("?").lower())
     return sorted({p.strip() for p in phrases if p.strip()})
 

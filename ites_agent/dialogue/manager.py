@@ -269,6 +269,11 @@ class DialogueManager:
         """Questions answered "leave it as it is"; kept in the session, so a reopened session
         does not ask them again."""
         self._which: int | None = None
+        self._steps_said: str | None = None
+        """The steps the save question last read out in full. Asked again with the same steps
+        (after "correct 2", a failed edit, help, a reply not understood) it is short: the full
+        read-back after every answer buried the answer itself at 80x24 and kept a voice user
+        waiting through all the steps again. "Say again" reads them in full."""
         self._word_which: int | None = None
         """The segment whose unsure word was answered "no": asked next which word it is."""
         self._what_change = False
@@ -518,8 +523,11 @@ class DialogueManager:
         if self._what_change:
             return Question("what_change", "q_what_change", p.say("q_what_change"))
         k = len([s for s in session.kept_segments() if s.task in TASKS])
-        return Question("save", "q_save", p.say("q_save", k=k,
-                                                steps=self._steps_text(only_steps=True)))
+        steps = self._steps_text(only_steps=True)
+        if steps == self._steps_said:  # heard in full already: the answer stays in view
+            return Question("save", "q_save", p.say("q_save_again", k=k))
+        self._steps_said = steps
+        return Question("save", "q_save", p.say("q_save", k=k, steps=steps))
 
     def _steps_text(self, only_steps: bool = False) -> str:
         items = []
@@ -763,7 +771,8 @@ class DialogueManager:
         intent = cmd.intent
         if intent == "HELP":
             return [self._say("help"), *self._reask()]
-        if intent == "REPEAT":  # "say again": the open question, once more
+        if intent == "REPEAT":  # "say again": the open question, once more, in full
+            self._steps_said = None
             return self._reask()
         if intent == "UNDO":
             return self._undo()

@@ -44,6 +44,7 @@ FIELDS: dict[str, frozenset[str]] = {
         "q_word_which": "n word",
         "q_warning": "warning",
         "q_save": "k steps",
+        "q_save_again": "k",
         "q_what_change": "",
         "done_ignore": "n",
         "done_keep": "n",
