@@ -57,15 +57,19 @@ def test_labanotation_is_present_at_nearly_every_segment_end(found):
 
 
 def test_directions_agree_with_the_hand_annotation(found):
-    compared = near = 0
+    # session 6 (forearms from the image, misplaced elbows refused): 28 compared, 26 within
+    # one neighbouring direction, 12 the same
+    compared = near = same = 0
     for (demo, frame), v in found.items():
         for seg, want in _annotated(demo)[frame].items():
             got = (v.value or {}).get(seg)
             if got is not None:
                 compared += 1
                 near += near_direction(got, want)
-    assert compared >= 25
-    assert near >= 0.5 * compared, f"{near} of {compared} within one neighbouring direction"
+                same += got == want
+    assert compared >= 24
+    assert near >= 0.85 * compared, f"{near} of {compared} within one neighbouring direction"
+    assert same >= 0.35 * compared, f"{same} of {compared} the same direction"
 
 
 @pytest.mark.parametrize(("demo", "frame", "segment", "direction"), [
