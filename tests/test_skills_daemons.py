@@ -238,3 +238,56 @@ def test_real_carry_on_the_shelf_is_in_the_marker_world(demos_dir, perception):
     assert traj.coordinate_system == "world" and len(traj.value) >= 4
     # the juice goes from the top shelf down toward the lower one: it ends lower than it starts
     assert traj.value[-1][2] < traj.value[0][2]
+
+
+def test_still_path_frames_skip_only_inside_a_still_picture():
+    motion = np.zeros(121)
+    motion[41:81] = 0.2  # the picture changes from frame 41 to frame 80
+    frames = list(range(0, 121, 5))
+    skipped = D.still_path_frames(frames, motion, fps=30.0, max_gap_s=1.0)
+    assert frames[0] not in skipped and frames[-1] not in skipped
+    # a frame next to the movement is looked at: its neighbours' interval is not still
+    assert not skipped & {40, 45, 80}
+    assert {10, 15, 20, 100, 105} <= skipped
+    looked = [f for f in frames if f not in skipped]
+    assert max(b - a for a, b in zip(looked, looked[1:])) <= 30  # at most a second between
+    assert D.still_path_frames(frames, None, fps=30.0) == set()
+    assert D.still_path_frames(frames, motion[:50], fps=30.0) <= set(range(0, 45))
+
+
+class _Counted:
+    """The real detector, counting the frames it is run on."""
+
+    def __init__(self, detector) -> None:
+        self.detector, self.name, self.calls = detector, detector.name, 0
+
+    def detect(self, rgb):
+        self.calls += 1
+        return self.detector.detect(rgb)
+
+
+def test_still_path_frames_are_interpolated_not_detected(tmp_path, hand_frame, perception):
+    from ites_agent.perception.hands import default_hand_detector
+    from ites_agent.perception.motion import motion_signal
+
+    start = np.array([-0.10, 0.02, 0.9])
+    points = start + np.outer(0.25 * _ease(30, 30), G.unit([1.0, 0.2, 0.3]))
+    video = tmp_path / "still.avi"
+    depth = _write_path_video(video, *hand_frame, points)
+    motion = motion_signal(video).signal
+    runs = {}
+    for name, signal in (("every", None), ("still skipped", motion)):
+        det = _Counted(default_hand_detector(perception))
+        ctx = _ctx(video, "PTG12", len(points), depth, laterality="right", motion=signal)
+        out = D.extract_skill_parameters(ctx, det, settings=perception)
+        runs[name] = (det.calls, out["hand_trajectory"])
+    (every, full), (fewer, skipped) = runs["every"], runs["still skipped"]
+    assert fewer < every
+    assert skipped.extra.get("interpolated_frames") and "interpolated_frames" not in full.extra
+    assert len(skipped.value) >= 0.8 * len(full.value)
+
+    def errors(traj) -> np.ndarray:  # metres from the path the video was made from
+        return np.linalg.norm(np.subtract(traj.value, points[traj.extra["frames"]]), axis=1)
+
+    assert np.median(errors(skipped)) <= np.median(errors(full)) + 0.005
+    assert errors(skipped).max() <= errors(full).max() + 0.01

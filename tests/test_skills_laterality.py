@@ -7,7 +7,7 @@ import pytest
 
 from ites_agent.perception import laterality as L
 from ites_agent.perception.grasp import HandAngles, synthesize_hand
-from ites_agent.perception.hands import Hand, resolve_sides
+from ites_agent.perception.hands import Hand, default_hand_detector, resolve_sides
 
 
 def _hand(side: str, at, score: float = 0.9, size: float = 30.0) -> Hand:
@@ -65,7 +65,8 @@ def test_travel_is_counted_per_side():
 
 
 def test_no_hand_gives_null_with_a_reason(blank_video):
-    value = L.determine_laterality(blank_video, [6], (0, 11), motion_samples=3)
+    value = L.determine_laterality(blank_video, [6], (0, 11), detector=default_hand_detector(),
+                                   motion_samples=3)
     assert value.value is None and "no hand found" in value.reason
 
 
@@ -89,6 +90,6 @@ def test_real_demonstrator_uses_the_right_hand(demos_dir, ground_truth, name):
     grasp = [k for k, s in enumerate(steps) if s["label"] == "GRASP"][0]
     value = L.determine_laterality(demos_dir / video["file"], [steps[grasp + 1]["stop_frame"]],
                                    (steps[0]["stop_frame"], video["motion_end_frame"]),
-                                   motion_samples=7)
+                                   detector=default_hand_detector(), motion_samples=7)
     assert value.value == "right", value
     assert value.extra["confidence"] > 0.5

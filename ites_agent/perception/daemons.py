@@ -122,6 +122,50 @@ class SegmentContext:
     intrinsics: Intrinsics | None = None
     """The colour camera's intrinsics at any resolution (scaled to `frame_size` here)."""
     world: WorldFrame | None = None
+    motion: np.ndarray | None = None
+    """The video's motion signal, one value per frame (`motion.motion_signal` with
+    compensation, percent of brightness; value i: the change from frame i-1 to frame i), or
+    None. With it the hand is not looked for in path frames where the picture is still
+    (`still_path_frames`)."""
+
+
+STILL_LEVEL = 0.015
+"""Motion (percent of brightness per frame) below which the picture, and so the hand, counts as
+still between two path frames. On the demos the still stretches read 0.003-0.010 and a
+moving hand 0.05-0.3 (their 10th-90th percentiles: 0.0035-0.16); 0.015 is the 60th
+percentile of shelf's frames, below every moving stretch."""
+MAX_STILL_GAP_S = 1.0
+"""Longest stretch of path frames interpolated over a still picture: a frame is looked at
+after this long, so a hand creeping below `STILL_LEVEL` is still followed."""
+
+
+def still_path_frames(frames: list[int], motion: np.ndarray | None, fps: float,
+                      level: float = STILL_LEVEL, max_gap_s: float = MAX_STILL_GAP_S,
+                      ) -> set[int]:
+    """The frames of `frames` (sorted path frames) whose hand need not be looked for: the
+    picture is still (`motion` below `level`) from the path frame before to the path frame
+    after, so the hand's position there is the line between the nearest frames looked at.
+
+    Why: a stop-and-go demonstration is still for about half its frames (the pauses where the
+    instruction is spoken), and the hand detector on path frames is the largest part of an
+    encoding's perception. The first and last frames are always looked at, and no more than
+    `max_gap_s` passes between two frames looked at. Depends on the signal alone, so the
+    prefetch and stage 2 skip the same frames."""
+    if motion is None or len(frames) < 3:
+        return set()
+    sig = np.asarray(motion, dtype=float)
+    gap = max(1, int(round(max_gap_s * fps)))
+    skipped: set[int] = set()
+    last_looked = frames[0]
+    for k in range(1, len(frames) - 1):
+        a, f, b = frames[k - 1], frames[k], frames[k + 1]
+        window = sig[a + 1:b + 1]
+        still = len(window) == b - a and float(window.max(initial=0.0)) < level
+        if still and b - last_looked <= gap:
+            skipped.add(f)
+        else:
+            last_looked = f
+    return skipped
 
 
 def task_parameter_names(task: str) -> list[str]:
@@ -162,6 +206,9 @@ class Trajectory:
     looked: list[int] = field(default_factory=list)
     rejected: list[int] = field(default_factory=list)
     first_problem: str | None = None
+    interpolated: list[int] = field(default_factory=list)
+    """Kept frames whose point lies on the line between its neighbours looked at, the picture
+    being still between them (`still_path_frames`)."""
 
 
 @dataclass
@@ -282,7 +329,8 @@ class SegmentPerception:
                 return {i: self.rgb(i) for i in idx if i in self.frames}
 
             def plausible(i: int, pose) -> bool:
-                problem = pose_problem(pose, self.hands(i))
+                # no hand in the whole frame: the quarters' (frame-only, shared) answer
+                problem = pose_problem(pose, self.hands(i) or self.zoomed_hands(i))
                 if problem:
                     self.pose_problems.setdefault(i, problem)
                 return problem is None
@@ -434,31 +482,77 @@ class SegmentPerception:
             frames.append(e)
         return frames
 
-    def trajectory(self) -> Trajectory:
-        """The manipulating hand's path over the segment: outliers rejected, then smoothed."""
+    def path_frames(self) -> list[int]:
+        """The trajectory frames the hand is looked for in: `trajectory_frames` without those
+        where the picture is still (`still_path_frames`; all of them without a motion signal
+        or in body coordinates, where each point needs its own pose)."""
         frames = self.trajectory_frames()
+        return [f for f in frames if f not in self._still(frames)]
+
+    def _still(self, frames: list[int]) -> set[int]:
+        if self.coordinate_system == "body":
+            return set()
+        return still_path_frames(frames, self.ctx.motion, self.ctx.fps)
+
+    def trajectory(self) -> Trajectory:
+        """The manipulating hand's path over the segment: outliers rejected, then smoothed.
+
+        A frame where the picture is still (`still_path_frames`) gets the point on the line
+        between the nearest frames looked at on either side, once their outliers are rejected
+        (a line's points would make the rest look noisy); when a neighbour looked at has no
+        hand, the frame is looked at after all. Then the whole path is smoothed."""
+        frames = self.trajectory_frames()
+        still = self._still(frames)
         if self.coordinate_system == "body":
             self.poses(frames)
-        kept_f: list[int] = []
-        pts: list[np.ndarray] = []
-        problem = None
+        found: dict[int, Position] = {}
         near = None
-        for f in frames:
-            p = self.position(f, near)
+        for k, f in enumerate(frames):
+            if f in still:
+                before = next(frames[j] for j in range(k - 1, -1, -1) if frames[j] not in still)
+                after = next(frames[j] for j in range(k + 1, len(frames))
+                             if frames[j] not in still)
+                if all(self._has_position(g, found) for g in (before, after)):
+                    continue
+                still.discard(f)  # a neighbour without the hand: this frame is looked at
+            p = found.get(f) or self.position(f, near)
+            found[f] = p
             if p.hand is not None:
                 near = p.hand.palm
-            if p.xyz is None:
-                problem = problem or p.reason
-                continue
-            kept_f.append(f)
-            pts.append(p.xyz)
+        problem = next((found[f].reason for f in frames if f in found
+                        and found[f].xyz is None), None)
+        looked = [f for f in frames if f in found and found[f].xyz is not None]
         cs = self.coordinate_system
-        if len(pts) < 2:
-            return Trajectory(kept_f, np.zeros((0, 3)), cs, frames, [], problem)
-        kf, sm, dropped = G.clean_trajectory(kept_f, np.array(pts),
-                                             window=self.settings.smoothing_window,
-                                             threshold=self.settings.outlier_threshold)
-        return Trajectory(kf, sm, cs, frames, dropped, problem)
+        if len(looked) < 2:
+            return Trajectory(looked, np.zeros((0, 3)), cs, frames, [], problem)
+        pts = np.array([found[f].xyz for f in looked])
+        keep = G.reject_outliers(pts, window=self.settings.smoothing_window,
+                                 threshold=self.settings.outlier_threshold)
+        dropped = [f for f, k in zip(looked, keep) if not k]
+        kept = {f: pts[j] for j, f in enumerate(looked) if keep[j]}
+        path: dict[int, np.ndarray] = dict(kept)
+        interpolated: list[int] = []
+        order = sorted(kept)
+        for f in sorted(still):
+            after = next((g for g in order if g > f), None)
+            before = next((g for g in reversed(order) if g < f), None)
+            if before is None or after is None:
+                continue
+            t = (f - before) / (after - before)
+            path[f] = (1.0 - t) * kept[before] + t * kept[after]
+            interpolated.append(f)
+        kf = sorted(path)
+        sm = G.smooth_path(np.array([path[f] for f in kf]), self.settings.smoothing_window)
+        return Trajectory(kf, sm, cs, frames, dropped, problem, interpolated)
+
+    def _has_position(self, f: int, found: dict[int, Position]) -> bool:
+        """Whether path frame f, looked at in order before, or now (a frame after the still
+        ones), has the hand's position; `found` is filled with what is looked at."""
+        if f not in found:
+            near = next((found[g].hand.palm for g in sorted(found, reverse=True)
+                         if g < f and found[g].hand is not None), None)
+            found[f] = self.position(f, near)
+        return found[f].xyz is not None
 
     # laterality within the segment -------------------------------------------------------------
 
@@ -594,6 +688,8 @@ def _trajectory_param(traj: Trajectory) -> ParamValue:
     extra: dict[str, Any] = {"frames": traj.frames}
     if traj.rejected:
         extra["rejected_frames"] = traj.rejected
+    if traj.interpolated:
+        extra["interpolated_frames"] = traj.interpolated
     missing = sorted(set(traj.looked) - set(traj.frames) - set(traj.rejected))
     if missing:
         extra["missing_frames"] = missing
@@ -921,7 +1017,7 @@ def extract_skill_parameters(ctx: SegmentContext, detector: HandDetector | None 
     return extract_with(SegmentPerception(ctx, detector, pose_estimator, findings, settings))
 
 
-def warm_up(detector: PooledHands | None = None) -> threading.Thread:
+def warm_up(detector: PooledHands) -> threading.Thread:
     """Load MediaPipe and one hands and one pose graph on a background thread, now.
 
     Why: importing MediaPipe and building its graphs takes seconds of a fresh process; the
@@ -932,7 +1028,7 @@ def warm_up(detector: PooledHands | None = None) -> threading.Thread:
 
     def run() -> None:
         try:
-            with (detector or default_hand_detector()).pool.lend():
+            with detector.pool.lend():
                 pass
             with default_pose_estimator().pool.lend():
                 pass
@@ -949,7 +1045,7 @@ def find_hands(
     frames: Iterable[int],
     findings: Findings,
     *,
-    detector: HandDetector | None = None,
+    detector: HandDetector,
     workers: int = 1,
     stop: Callable[[], bool] = lambda: False,
     first: Iterable[Callable[[], object]] = (),
@@ -961,8 +1057,9 @@ def find_hands(
     idle). A frame's hands depend on that frame alone, so the threads' order changes nothing.
     `first`: other work (the poses, on their one graph) the first thread does before it joins
     the frames. `stop()` is checked between frames; an error in a thread is raised here.
+    `detector`: the caller's (the command's settings configure it: `pipeline.inputs`).
     """
-    det = detector or default_hand_detector()
+    det = detector
     todo = iter(sorted({int(f) for f in frames if int(f) >= 0} - set(findings.hands)))
     lock = threading.Lock()
     errors: list[BaseException] = []
@@ -1010,7 +1107,9 @@ def prefetch_findings(
     findings: Findings | None = None,
     stop: Callable[[], bool] = lambda: False,
     settings: PerceptionSettings | None = None,
-    detector: HandDetector | None = None,
+    *,
+    detector: HandDetector,
+    motion: np.ndarray | None = None,
 ) -> Findings:
     """Hands and poses at the frames every task of these segments looks at, found ahead.
 
@@ -1020,18 +1119,18 @@ def prefetch_findings(
     whisper's; stage 2 then finds the answers in `findings`. Poses are asked for exactly as
     `_laban` asks, so the answers are the ones stage 2 would have computed; they run on one
     thread (one pose graph) while the others find the hands (`find_hands`). `stop()` is checked
-    between frames.
+    between frames. `detector`: the command's (`pipeline.inputs.hand_detector`), the one stage 2
+    uses, so the hands found here are its answers; `motion`: the video's motion signal (see
+    `SegmentContext.motion`), which stage 2 is given too.
     """
     settings = settings or PerceptionSettings()
-    # one detector for the hands found here and those the poses' checks ask for
-    detector = detector or default_hand_detector(settings)
     found = findings if findings is not None else Findings()
     frames: list[int] = []
     ends: list[Callable[[], object]] = []
     for start, end in spans:
         ctx = SegmentContext(video=Path(video), task=MOVE, start_frame=int(start),
                              end_frame=int(end), fps=fps, frame_size=frame_size,
-                             intrinsics=intrinsics)
+                             intrinsics=intrinsics, motion=motion)
         sp = SegmentPerception(ctx, detector, findings=found, settings=settings)
         frames += wanted_frames(sp, searched=False)  # the poses' frames: `_laban` asks itself
         ends.append(functools.partial(_poses_ahead, ctx, found, settings, detector))
@@ -1040,7 +1139,7 @@ def prefetch_findings(
 
 
 def _poses_ahead(ctx: SegmentContext, findings: Findings, settings: PerceptionSettings,
-                 detector: HandDetector | None = None) -> None:
+                 detector: HandDetector) -> None:
     """The poses `_laban` asks for at both ends of the segment, into `findings`; the frames it
     decoded are dropped on return (a long recording's segments would hold them all)."""
     sp = SegmentPerception(ctx, detector, findings=findings, settings=settings)
@@ -1053,15 +1152,19 @@ def wanted_frames(sp: SegmentPerception, searched: bool = True) -> set[int]:
 
     `searched=False` leaves out the frames searched only until what is wanted is found (the
     frames next to a segment's first and last, looked at when the hand or the pose is not
-    found there; a grasp's frames after the object was taken), for a caller finding the hands
-    ahead: most of them are never looked at."""
+    found there; a grasp's frames after the object was taken; the still path frames, looked
+    at only when a neighbour has no hand), for a caller finding the hands ahead: most of them
+    are never looked at."""
     extractions = [EXTRACTIONS.get(e) for e in TASKS[sp.ctx.task].extractions]
     if searched:
         wanted = set(sp.boundary_frames("start")) | set(sp.boundary_frames("end"))
     else:
         wanted = {sp.ctx.start_frame, sp.ctx.end_frame}
     if extractions or sp.side is None:
-        wanted |= set(sp.trajectory_frames())
+        # an unknown side is voted on every trajectory frame (`decide_side`); ahead of that
+        # vote (searched=False) the frames the path looks at are what is most likely needed
+        wanted |= set(sp.trajectory_frames() if searched and sp.side is None
+                      else sp.path_frames())
     for how in extractions:
         if searched and how is not None and how.frames is not None:
             wanted |= set(how.frames(sp))

@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from ites_agent.media import bgr_to_rgb, probe_video, read_frames
-from ites_agent.perception.hands import Hand, HandDetector, default_hand_detector
+from ites_agent.perception.hands import Hand, HandDetector
 from ites_agent.perception.objects import contact_region, locate_object
 from ites_agent.perception.params import ParamValue
 
@@ -182,7 +182,8 @@ def determine_laterality(
     grasp_end_frames: list[int],
     operation_frames: tuple[int, int],
     object_hint=None,
-    detector: HandDetector | None = None,
+    *,
+    detector: HandDetector,
     motion_samples: int = 15,
     still_offsets: Sequence[int] = (-8, -4, 4, 8),
     known_hands: dict[int, list] | None = None,
@@ -192,8 +193,9 @@ def determine_laterality(
     `grasp_end_frames`: the last frame of each GRASP segment in the operation; `operation_frames`:
     its first and last frame; `object_hint`: the object's pixel or box at the grasp, if known.
     `known_hands`: hands already found per frame of this video; it is used and added to.
+    `detector`: the caller's (the command's settings configure it: `pipeline.inputs`).
     """
-    det = detector or default_hand_detector()
+    det = detector
     info = probe_video(video)
     end = min(info.n_frames - 1, int(operation_frames[1]))
     hint = _hint_centre(object_hint)

@@ -112,6 +112,20 @@ def audio_source(session: Session) -> Path:
     return Path(inputs.audio or inputs.video)
 
 
+def session_motion(session: Session) -> np.ndarray | None:
+    """The recording's motion signal kept at segmentation, one value per frame, when it is the
+    compensated one (`method="ites"`, percent of brightness) and covers every frame; else None.
+
+    Stage 2 and the prefetch give it to the daemons, which skip the hand detector on path
+    frames where the picture is still (`daemons.still_path_frames`)."""
+    signal = session.state.extra.get("segmentation", {}).get("signal")
+    if session.state.segmentation_method != "ites" or not signal:
+        return None
+    if session.state.n_frames and len(signal) != session.state.n_frames:
+        return None
+    return np.asarray(signal, dtype=float)
+
+
 def hand_detector(settings: Settings) -> PooledHands:
     """The hand detector the command's settings configure (perception's model and confidence,
     the camera's mirroring); every stage asks here, so all use the same graphs."""

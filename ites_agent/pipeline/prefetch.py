@@ -15,7 +15,7 @@ from pathlib import Path
 
 from ites_agent.config import Settings
 from ites_agent.perception import daemons
-from ites_agent.pipeline.inputs import hand_detector, session_intrinsics
+from ites_agent.pipeline.inputs import hand_detector, session_intrinsics, session_motion
 from ites_agent.session import Session
 
 log = logging.getLogger(__name__)
@@ -35,6 +35,7 @@ class Prefetch:
         self._stop = threading.Event()
         spans = [(s.start_frame, s.end_frame) for s in session.state.segments]
         intr = session_intrinsics(session, settings)
+        motion = session_motion(session)
 
         def run() -> None:
             try:
@@ -42,6 +43,7 @@ class Prefetch:
                     Path(session.state.inputs.video), spans, float(session.state.fps),
                     tuple(session.state.frame_size), intr, self.findings, self._stop.is_set,
                     settings=settings.perception, detector=hand_detector(settings),
+                    motion=motion,
                 )
             except Exception as exc:  # noqa: BLE001 - stage 2 redoes the work and reports
                 self.error = exc

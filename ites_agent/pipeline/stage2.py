@@ -22,6 +22,7 @@ from ites_agent.pipeline.inputs import (
     load_depth,
     no_progress,
     session_intrinsics,
+    session_motion,
     task_recognizer,
 )
 from ites_agent.pipeline.prefetch import PREFETCHES
@@ -65,6 +66,7 @@ def skill_parameters(
     fps = float(session.state.fps)
     size = tuple(session.state.frame_size)
     intr = session_intrinsics(session, settings)
+    motion = session_motion(session)
     depth = (load_depth(Path(session.state.inputs.depth), session.state.n_frames)
              if session.state.inputs.depth else None)
     world = daemons.find_world_frame(video, [s.start_frame for s in todo_steps[:3]],
@@ -98,7 +100,7 @@ def skill_parameters(
             fps=fps, frame_size=size, text=seg.transcript or "", object_name=seg.object,
             object_attribute=seg.attribute,
             laterality=lat.value if lat is not None else None,
-            depth=depth, intrinsics=intr, world=world,
+            depth=depth, intrinsics=intr, world=world, motion=motion,
         )
 
     def work(seg: SegmentRecord) -> tuple[SegmentRecord, dict[str, Any]]:
