@@ -184,3 +184,30 @@ def test_rehearing_windows_group_spans_within_one_whisper_window():
     for a, b, members in windows:  # every span inside its window, none longer than allowed
         assert all(a <= spans[k][0] and spans[k][1] <= b for k in members)
         assert b - a <= REHEARING_WINDOW_S + 2.0
+
+
+class _Hearing:
+    """What run_stage1 is handed as the caller's early hearing (`stage1.EarlyHearing`'s
+    `path` and `cancel`), recording whether it was cancelled."""
+
+    def __init__(self, path) -> None:
+        self.path, self.cancelled = path.resolve(), False
+
+    def cancel(self) -> None:
+        self.cancelled = True
+
+    def result(self):
+        raise AssertionError("a hearing the session does not need was waited for")
+
+
+@pytest.mark.parametrize("other_file", [False, True])
+def test_stage1_cancels_an_early_hearing_it_does_not_need(tmp_path, other_file):
+    from ites_agent.session import Inputs
+
+    video = tmp_path / "demo.webm"
+    session = Session.create(tmp_path / "s", Inputs(video=str(video)))
+    session.state.extra["transcription_pass"] = 3
+    session.advance("transcribed")  # resumed after stage 1: nothing left to hear
+    early = _Hearing(tmp_path / "other.wav" if other_file else video)
+    pipeline.run_stage1(session, load_settings(), early=early)
+    assert early.cancelled

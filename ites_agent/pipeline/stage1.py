@@ -89,7 +89,7 @@ class EarlyHearing:
     detector) leaves whisper's second core free much of the time; so the whisper model loads
     and pass 1 runs meanwhile. The result is the one pass 1 would compute (same samples, same
     recognizer settings), whenever it is taken. A daemon thread, so a run that fails while
-    segmenting exits without waiting for whisper.
+    segmenting exits without waiting for whisper; `cancel()` when its result is not wanted.
     """
 
     def __init__(self, path: Path, settings: Settings) -> None:
@@ -98,11 +98,14 @@ class EarlyHearing:
         self._done = threading.Event()
         self._result: tuple[Any, Transcript] | None = None
         self._error: BaseException | None = None
+        self._cancelled = threading.Event()
         path = self.path
 
         def run() -> None:
             try:
                 recognizer = make_recognizer(settings, purpose="instruction")
+                if self._cancelled.is_set():
+                    return  # wanted no more: the model stays loaded for whoever hears next
                 samples = media.read_audio(path, AUDIO_RATE)
                 self._result = (recognizer, recognizer.transcribe(samples, AUDIO_RATE, hints=[]))
             except BaseException as exc:  # noqa: BLE001 - re-raised where the result is taken
@@ -112,8 +115,14 @@ class EarlyHearing:
 
         threading.Thread(target=run, name="ites-early-hearing", daemon=True).start()
 
+    def cancel(self) -> None:
+        """Its result is not wanted: the hearing is not started if the model is still loading
+        (a decode already running cannot be interrupted; it ends on its own, unused)."""
+        self._cancelled.set()
+
     def result(self) -> tuple[Any, Transcript]:
         """(the recognizer it made, its transcript of the whole recording); re-raises its error."""
+        assert not self._cancelled.is_set(), "a cancelled hearing has no result"
         self._done.wait()
         if self._error is not None:
             raise self._error
@@ -397,17 +406,22 @@ def run_stage1(
     """Segments, clips, transcripts and proposals; skips what the session already has.
 
     `early`: `start_early_work`'s, when the caller started it (on this session's
-    `audio_source`; another file's is not used)."""
+    `audio_source`; another file's is cancelled). It is used while pass 1 is still to be
+    heard (a session resumed after segmenting but before pass 1 was kept too) and cancelled
+    when the session has pass 1's words already."""
     progress = progress or no_progress
     if early is not None and early.path != audio_source(session).resolve():
+        early.cancel()
         early = None
     if not session.reached("segmented"):
         early = early or start_early_work(audio_source(session), settings)
         progress("segmenting", 0, 1)
         segment_session(session, settings)
         progress("segmenting", 1, 1)
-    else:
-        early = None  # resumed after segmenting: pass 1's words are in the session
+    if early is not None and (session.reached("transcribed")
+                              or session.state.extra.get("transcription_pass", 0) >= 1):
+        early.cancel()  # pass 1's words are in the session: its hearing is not needed
+        early = None
     if not session.reached("transcribed"):
         PREFETCHES.start(session, settings)
         transcribe_session(session, settings, progress, early)
