@@ -97,3 +97,6 @@ async def test_live_teaching_from_a_recording_played_as_the_camera(demos_dir, tm
         assert any("Pause your hand" in t for t in said)  # the live protocol was explained
         assert any(t.startswith("Got it") for t in said)  # each instruction said back
         assert app.manager.question is not None  # the review asks its first question
+        first = app.session.state.segments[0]  # the live segments' frames are in the preview
+        assert app.thumbnail(first.start_frame) is not None
+        assert app.thumbnail(first.end_frame) is not None

@@ -381,6 +381,8 @@ class ItesApp(App):
             return
         finally:
             self._teaching = None
+        if self.load_frames:  # the live segments' first and last frames, for the review
+            self._from_live(lambda _: self.load_thumbnails(), None)
         self._from_live(self.perform, list(result.pending))
 
     def _from_live(self, method: Callable[[Any], None], arg: Any) -> None:

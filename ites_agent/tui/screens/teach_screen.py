@@ -10,6 +10,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.widgets import DataTable, Input, Label, ProgressBar, Static
+from textual.widgets.data_table import ColumnKey
 
 from ites_agent.tui.screens.base import ViewScreen
 from ites_agent.tui.view import AppView
@@ -63,12 +64,19 @@ class TeachScreen(ViewScreen):
         """The question, the steps heard, the conversation and the progress of `view`."""
         self.draw_header(view, REPLY_HINT)
         self.query_one("#log", ConversationLog).sync(list(view.turns))
-        if view.steps != self._rows:  # rebuilt only when a step changed
-            self._rows = view.steps
-            steps = self.query_one("#steps", DataTable)
+        steps = self.query_one("#steps", DataTable)
+        # the instruction gets the pane's width less the other columns and each column's
+        # padding (two cells): at 80x24 a long one pushed the task column out of view
+        room = steps.size.width - 3 - 7 - 3 * 2 * steps.cell_padding - 1
+        if (view.steps, room) != self._rows:  # rebuilt only when a step or the width changed
+            self._rows = (view.steps, room)
+            if room >= 4:  # a fixed width: an auto width only grows (clear() keeps it)
+                column = steps.columns[ColumnKey("text")]
+                column.auto_width, column.width = False, room
             steps.clear()
             for step in view.steps:
-                steps.add_row(str(step.index), step.text, step.task, key=str(step.index))
+                steps.add_row(str(step.index), _fit(step.text, room), step.task,
+                              key=str(step.index))
         session = self.app.session
         signal = session.state.extra.get("segmentation", {}).get("signal") if session else None
         if signal and len(signal) != getattr(self, "_signal_len", 0):
@@ -85,3 +93,11 @@ class TeachScreen(ViewScreen):
         if event.input.id == "reply":
             self.app.reply(event.value)
             event.input.value = ""
+
+
+def _fit(text: str, room: int) -> str:
+    """`text` cut to `room` cells with an ellipsis (as it is when there is no room yet: the
+    table is laid out after its first rows)."""
+    if room < 4 or len(text) <= room:
+        return text
+    return text[: room - 1].rstrip() + "\u2026"
