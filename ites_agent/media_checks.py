@@ -120,7 +120,7 @@ def check_audio(path: Path, info: media.VideoInfo, report: InputReport) -> None:
         raise MediaError(path, (
             f"audio is silent all through (loudest {loudest:.0f} dBFS over {seconds:.1f} s): "
             "no instruction can be heard; check the microphone or give --audio WAV"))
-    if not speech_intervals(samples, AUDIO_RATE):
+    if not has_speech(samples, AUDIO_RATE):
         raise MediaError(path, (
             f"no speech in the audio ({seconds:.1f} s of sound up to {loudest:.0f} dBFS, but no "
             "voice): no instruction can be heard; check the microphone or give --audio WAV"))
@@ -128,6 +128,28 @@ def check_audio(path: Path, info: media.VideoInfo, report: InputReport) -> None:
         report.warn(path, (
             f"audio is {seconds:.1f} s, shorter than the video ({info.duration_s:.1f} s); "
             "segments past its end have no instruction"))
+
+
+SPEECH_LOOK_S = 10.0
+"""`has_speech` looks this far into the audio first; most instructions start well before."""
+
+
+def has_speech(samples: np.ndarray, rate: int) -> bool:
+    """Whether the voice-activity model finds any speech in `samples`.
+
+    Why not `speech_intervals` of the whole recording: the check only needs one interval, and
+    the segmentation runs the model over the whole recording anyway (a second full pass cost
+    about 1 s of CPU per 30 s before the video was even segmented). The model and its rule
+    decide causally (a stateful model run frame by frame from the start; an interval closes
+    after enough silence), so an interval closed within the first `SPEECH_LOOK_S` seconds is
+    one in the whole recording; without such an interval the whole recording is heard.
+    """
+    head = samples[:int(SPEECH_LOOK_S * rate)]
+    if len(head) < len(samples):
+        head_s = len(head) / rate
+        if any(end < head_s for _, end in speech_intervals(head, rate)):
+            return True
+    return bool(speech_intervals(samples, rate))
 
 
 def loudest_window_dbfs(samples: np.ndarray, rate: int) -> float:

@@ -167,3 +167,20 @@ def test_graph_pool_makes_no_more_than_its_size():
         order.append("first done")
     t.join(timeout=5)
     assert order == ["first done", "second"] and pool.made == 1
+
+
+def test_the_speech_check_agrees_with_the_whole_recording(demos_dir):
+    """`media_checks.has_speech` looks at the first seconds first; its answer is the whole
+    recording's: speech said only after them is found, hiss alone is not speech."""
+    from ites_agent.media_checks import SPEECH_LOOK_S, has_speech
+    from ites_agent.speech.vad import speech_intervals
+
+    rate = 16000
+    samples = media.read_audio(demos_dir / "throw.webm", rate)
+    late = samples.copy()
+    first = speech_intervals(samples, rate)[0][0]
+    late[:int((first + SPEECH_LOOK_S) * rate)] = 0.0  # nothing said in the first seconds
+    hiss = np.random.default_rng(0).normal(0, 0.01, len(samples)).astype(np.float32)
+    for audio in (samples, late, hiss):
+        assert has_speech(audio, rate) == bool(speech_intervals(audio, rate))
+    assert has_speech(late, rate) and not has_speech(hiss, rate)
