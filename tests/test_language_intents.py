@@ -269,17 +269,21 @@ def test_correct_2_asks_and_writes_nothing(tmp_path):
 
 
 def test_the_save_question_asked_again_is_short_until_say_again(tmp_path):
-    """After an answer that changes no step the steps are not read out again (at 80x24 the
-    full read-back pushed the answer itself out of view); "say again" reads them in full."""
+    """The steps are read out once: the save question after "Here are the steps..." and
+    after an answer that changes no step is short (at 80x24 the full read-back pushed the
+    answer itself out of view); "say again" reads them in full, and so does a change."""
     session = make_session(tmp_path / "s", [("Grasp the cup.", None), ("Release the cup.", None)])
     talk = Talk(session)
-    full = talk.manager.question.text
-    assert "Grasp the cup" in full
+    told = [t.text for t in talk.manager.turns if t.speaker == "agent"]
+    assert sum(t.startswith("Here are the steps") for t in told) == 1, told
+    assert sum("That makes 2 steps" in t for t in told) == 0, told  # not the list again
+    assert "again" in talk.manager.question.text.lower()
     for reply in ("correct 2", "split 1", "the weather is nice"):
         out = [a for a in talk.say(reply) if isinstance(a, Say)]
         assert out[0].key != "q_save" and out[-1].key == "q_save", reply  # the answer first
         assert "Grasp the cup" not in out[-1].text and "again" in out[-1].text.lower()
-    assert [a.text for a in talk.say("say again") if isinstance(a, Say)] == [full]
+    full = [a.text for a in talk.say("say again") if isinstance(a, Say)]
+    assert len(full) == 1 and "Grasp the cup" in full[0] and "Release the cup" in full[0]
     talk.say("segment 1 says grasp the mug")  # the steps change: read out in full once more
     assert "Grasp the mug" in talk.manager.question.text
 
@@ -287,11 +291,11 @@ def test_the_save_question_asked_again_is_short_until_say_again(tmp_path):
 def test_say_again_repeats_the_question_and_changes_nothing(tmp_path):
     session = make_session(tmp_path / "s", [("Grasp the cup.", None), ("Release the cup.", None)])
     talk = Talk(session)
-    asked = talk.manager.question.text
     decisions = len(session.state.decisions)
+    said = []
     for text in ("say again", "repeat that"):
-        out = talk.say(text)
-        assert [a.text for a in out if isinstance(a, Say)] == [asked]
+        said.append([a.text for a in talk.say(text) if isinstance(a, Say)])
+    assert said[0] == said[1] and len(said[0]) == 1 and "Grasp the cup" in said[0][0]
     assert len(session.state.decisions) == decisions
 
 

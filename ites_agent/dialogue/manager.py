@@ -437,7 +437,10 @@ class DialogueManager:
             out = [Save("tasks")]
             if not self._told_tasks:
                 self._told_tasks = True
-                out.append(self._say("tasks_heard", steps=self._steps_text()))
+                heard = self._steps_text()
+                out.append(self._say("tasks_heard", steps=heard))
+                if heard == self._steps_text(only_steps=True):  # the same list: not twice
+                    self._steps_said = heard
             return out + self._next()
         # stage 2: the task model is written
         self.phase = "done"
