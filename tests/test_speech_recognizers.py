@@ -86,6 +86,44 @@ def test_whisper_encodes_a_short_utterance_once_per_pass(whisper, monkeypatch) -
         assert len(calls) == whisper.last.passes
 
 
+@pytest.mark.parametrize("written, meant", [
+    ("Yes. Yes. Yes.", "Yes."),
+    ("Merge two and three. Merge two and three.", "Merge two and three."),
+    ("Ignore segment five. Ignore segment five. Ignore", "Ignore segment five."),
+    ("No, no, no.", "No"),
+    ("yes yes", "yes"),
+    ("Segment five says put down the spam. Segment 5 says put down the spam.",
+     "Segment five says put down the spam."),
+])
+def test_a_reply_written_over_again_is_read_once(written: str, meant: str) -> None:
+    assert W.collapse_repeats(written) == meant
+
+
+@pytest.mark.parametrize("text", [
+    "No. Ignore segment two.", "Segment four says put down the spam.",
+    "Merge two and three. Merge two",
+    "", "yes", "Segment two, segment three.",
+])
+def test_a_reply_said_once_is_left_as_it_is(text: str) -> None:
+    assert W.collapse_repeats(text) == text
+
+
+def test_a_reply_is_heard_in_its_window_once(whisper, monkeypatch) -> None:
+    """A reply is encoded once, in a `REPLY_WINDOW_S` window, and no hypothesis holds it
+    twice."""
+    reply = W.WhisperRecognizer(whisper.model_dir, purpose="command", hypotheses=5)
+    windows: list[int] = []
+    encode = reply.model.encode
+    monkeypatch.setattr(reply.model, "encode",
+                        lambda features: (windows.append(features.shape[-1]), encode(features))[1])
+    for text in ("Merge two and three.", "Step two is grasping."):
+        t = reply.transcribe(spoken(text).samples, RATE)
+        assert normalize(t.text) == normalize(text)
+        assert all(normalize(a) != normalize(text + " " + text)
+                   for a, _ in reply.last.alternatives)
+    assert windows == [int(W.REPLY_WINDOW_S * 100)] * 2
+
+
 def test_whisper_accepts_other_rates_and_int16(whisper) -> None:
     from scipy.signal import resample_poly
 

@@ -50,6 +50,7 @@ from ites_agent.config import Settings
 from ites_agent.dialogue.actions import Expect, Listen
 from ites_agent.dialogue.events import UtteranceHeard
 from ites_agent.speech.audio import RATE
+from ites_agent.speech.recognizers.base import NUMBER_WORDS
 
 #: n-best hypotheses kept from whisper's beam for a reply.
 HYPOTHESES = 5
@@ -89,10 +90,6 @@ def named_segments(intent: Any) -> list[int]:
             if n is not None]
 
 
-#: Number words the snapping may restore ("ive" -> "five"), in order.
-NUMBER_WORDS = ("one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten",
-                "eleven", "twelve", "thirteen", "fourteen", "fifteen", "sixteen", "seventeen",
-                "eighteen", "nineteen", "twenty")
 #: Confidence factor of a hypothesis made by snapping words to the context.
 SNAPPED = 0.8
 #: How alike (difflib ratio) a heard word must be to a scene word / a number word to snap.

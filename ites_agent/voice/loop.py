@@ -46,6 +46,8 @@ from __future__ import annotations
 import logging
 import threading
 import time
+import weakref
+from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import Any
@@ -55,6 +57,7 @@ import numpy as np
 from ites_agent.config import Settings
 from ites_agent.dialogue.actions import Listen, Say
 from ites_agent.dialogue.events import UtteranceHeard
+from ites_agent.dialogue.prompts import Prompts, default_file
 from ites_agent.errors import ItesError
 from ites_agent.speech.audio import RATE, resample
 from ites_agent.speech.listening import Utterance
@@ -79,10 +82,79 @@ log = logging.getLogger(__name__)
 
 #: What the agent says to itself to warm its engines (`VoiceLoop.warm`; never played).
 WARM_WORD = "yes"
-#: A first piece of at most this many words is kept once synthesized (`VoiceLoop._pieces`).
+#: A first piece of at most this many words is kept once synthesized (`FirstPieces`).
 FIRST_PIECE_WORDS = 4
-#: How many first pieces are kept (the oldest goes first).
+#: How many first pieces are kept per speaker (the least recently used goes first).
 FIRST_PIECES_KEPT = 64
+
+
+class FirstPieces:
+    """The voice of short first pieces of answers ("Did you mean:", "All right,"), kept per
+    speaker and text once synthesized, the least recently used dropped beyond `kept`.
+
+    Why: the answer's latency ends with its first piece, and the same few words open many
+    answers; kept, they play at once. Why per speaker and not per loop: a driver (the
+    benchmark, a script runner) may build a loop per reply with one speaker. Keyed by the
+    speaker object (weakly: a speaker gone takes its pieces along) and its current name (a
+    fallback speaker that switched voices gets new pieces). The same text gives the same
+    words whether kept or made now; the samples are read-only. Thread-safe."""
+
+    def __init__(self, kept: int = FIRST_PIECES_KEPT) -> None:
+        self.kept = kept
+        self._by_speaker: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+        self._lock = threading.Lock()
+
+    def _table(self, speaker: Any) -> OrderedDict:
+        table = self._by_speaker.get(speaker)
+        if table is None:
+            table = self._by_speaker[speaker] = OrderedDict()
+        return table
+
+    def get(self, speaker: Any, text: str) -> list[tuple[np.ndarray, int]] | None:
+        """The kept pieces of `text` in `speaker`'s voice, or None."""
+        key = (str(getattr(speaker, "name", "")), text)
+        with self._lock:
+            table = self._table(speaker)
+            pieces = table.get(key)
+            if pieces is not None:
+                table.move_to_end(key)
+            return pieces
+
+    def pieces(self, speaker: Any, text: str) -> list[tuple[np.ndarray, int]]:
+        """`text` in `speaker`'s voice, kept or synthesized now (and kept)."""
+        kept = self.get(speaker, text)
+        if kept is not None:
+            return kept
+        key = (str(getattr(speaker, "name", "")), text)  # before: a fallback renames itself
+        made = []
+        for samples, rate in sentences(speaker, text):
+            samples = np.array(samples, np.float32)
+            samples.setflags(write=False)
+            made.append((samples, rate))
+        with self._lock:
+            table = self._table(speaker)
+            table[key] = made
+            table.move_to_end(key)
+            while len(table) > self.kept:
+                table.popitem(last=False)
+        return made
+
+
+#: The first pieces of every loop's answers (`FirstPieces`).
+FIRST_PIECES = FirstPieces()
+
+
+def constant_heads(prompts: Prompts) -> list[str]:
+    """The first pieces the agent's prompts open with whatever their fields hold ("Did you
+    mean:" of "Did you mean: {what}?"): short enough to keep (`FIRST_PIECE_WORDS`), known
+    before any reply is heard, so `VoiceLoop.warm` synthesizes them ahead."""
+    heads: dict[str, None] = {}
+    for variants in prompts.say_table.values():
+        for template in variants:
+            head = first_clause(template)[0]
+            if "{" not in head and "}" not in head and len(head.split()) <= FIRST_PIECE_WORDS:
+                heads[head] = None
+    return list(heads)
 #: Intents that cut a read-back short; yes/no and what the parser does not understand don't.
 BARGE_INTENTS = frozenset({"IGNORE", "KEEP", "MERGE", "CORRECT", "UNDO", "REDO", "HELP",
                            "SPLIT", "SAVE", "REPEAT", "FINISH"})
@@ -152,7 +224,6 @@ class VoiceLoop:
         the answer's first piece (`Answered` has the parts)."""
         self._pending: tuple[float, float, float] | None = None  # wait, heard from, until
         self._chunks: Iterator[np.ndarray] | None = None
-        self._first_pieces: dict[str, list[tuple[np.ndarray, int]]] = {}
         self._pool: ThreadPoolExecutor | None = None
 
     # -- the stream ------------------------------------------------------------------------
@@ -313,8 +384,9 @@ class VoiceLoop:
 
     def _pieces(self, text: str) -> Iterator[tuple[np.ndarray, int]]:
         """The answer's voice a sentence at a time (nothing without a speaker). A short
-        first part ("Did you mean:", "Okay.") is synthesized once and kept: the same words
-        open many answers, and the answer's latency ends with its first piece."""
+        first part ("Did you mean:", "Okay.") is synthesized once and kept (`FIRST_PIECES`):
+        the same words open many answers, and the answer's latency ends with its first
+        piece."""
         if self.speaker is None:
             return iter(())
         parts = first_clause(text)
@@ -323,13 +395,7 @@ class VoiceLoop:
             return (piece for piece in stream(self.speaker, text) if len(piece[0]))
 
         def pieces() -> Iterator[tuple[np.ndarray, int]]:
-            kept = self._first_pieces.get(head)
-            if kept is None:
-                kept = list(sentences(self.speaker, head))
-                if len(self._first_pieces) >= FIRST_PIECES_KEPT:
-                    self._first_pieces.pop(next(iter(self._first_pieces)))
-                self._first_pieces[head] = kept
-            yield from kept
+            yield from FIRST_PIECES.pieces(self.speaker, head)
             for part in parts[1:]:
                 yield from sentences(self.speaker, part)
 
@@ -409,9 +475,11 @@ class VoiceLoop:
     def warm(self, *, background: bool = True) -> threading.Thread | None:
         """Load and run every engine once now: the speaker (saying "yes"), and with its
         voice as the audio the grammar engine, whisper and the reply parser
-        (`Hearing.warm`). Why: a cold first hearing took 12.5 s (models load, their first
-        run allocates), against about 1 s for the next ones. In a background thread by
-        default (returned: `join()` waits); a reply heard meanwhile waits for it."""
+        (`Hearing.warm`); then synthesize the prompts' constant first pieces
+        (`constant_heads`: "Did you mean:" plays at once). Why: a cold first hearing took
+        12.5 s (models load, their first run allocates), against about 1 s for the next ones.
+        In a background thread by default (returned: `join()` waits); a reply heard
+        meanwhile waits for it."""
         def run() -> None:
             samples = None
             if self.speaker is not None:
@@ -422,6 +490,9 @@ class VoiceLoop:
                 self.hearing.warm(samples, self.context.expect)
             except ItesError as exc:  # an engine that cannot run says so when it is used
                 log.warning("voice warm-up: %s", exc)
+            if self.speaker is not None:  # after the hearing: the first reply waits for it
+                for head in self._heads():
+                    FIRST_PIECES.pieces(self.speaker, head)
 
         if not background:
             run()
@@ -429,6 +500,15 @@ class VoiceLoop:
         thread = threading.Thread(target=run, name="voice-warm", daemon=True)
         thread.start()
         return thread
+
+    def _heads(self) -> list[str]:
+        """The constant first pieces of this session's prompts (`constant_heads`); none when
+        the prompts file cannot be read (the dialogue says so itself)."""
+        try:
+            return constant_heads(Prompts.load(default_file(self.settings.paths.prompts_dir)))
+        except ItesError as exc:
+            log.warning("voice warm-up: %s", exc)
+            return []
 
     # -- a whole dialogue ------------------------------------------------------------------
 
@@ -468,4 +548,5 @@ def make_speaker_or_none(settings: Settings) -> Any:
     return make_speaker(settings)
 
 
-__all__ = ["BACKCHANNELS", "BARGE_INTENTS", "VoiceLoop", "is_echo", "make_speaker_or_none"]
+__all__ = ["BACKCHANNELS", "BARGE_INTENTS", "FIRST_PIECES", "FirstPieces", "VoiceLoop",
+           "constant_heads", "is_echo", "make_speaker_or_none"]

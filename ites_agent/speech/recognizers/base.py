@@ -22,6 +22,12 @@ log = logging.getLogger(__name__)
 
 #: The rate every engine here decodes at (the audio room's); other rates are resampled first.
 ASR_RATE = RATE
+#: Number words as a recognizer writes them, in order ("five" for 5): what the voice loop's
+#: snapping may restore ("ive" -> "five"), and how whisper's repeats are compared ("Segment 5
+#: says ... Segment five says ...").
+NUMBER_WORDS = ("one", "two", "three", "four", "five", "six", "seven", "eight", "nine", "ten",
+                "eleven", "twelve", "thirteen", "fourteen", "fifteen", "sixteen", "seventeen",
+                "eighteen", "nineteen", "twenty")
 
 Purpose = Literal["instruction", "command"]
 

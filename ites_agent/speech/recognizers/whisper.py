@@ -25,7 +25,16 @@ faster-whisper's own alignment; a longer clip goes through faster-whisper's loop
 
 A reply to the agent's question (`purpose="command"`: "yes", "segment 5 says put down the
 spam") is decoded for speed, since the user waits for the answer: one pass without word
-timings, so no guard and no unprompted fill pass.
+timings, so no guard and no unprompted fill pass, in the same `WINDOW_S` window
+(`REPLY_WINDOW_S`). Each hypothesis written twice ("Merge two and three. Merge two and
+three.", which whisper does in short windows) is read once (`collapse_repeats`).
+Measured and not taken (session 6, issue 18): a 10 s reply window with the repeats collapsed
+read as many of `benchmarks/voice.py`'s 140 replies right at first (124 against 121 at 20 s,
+none wrong at confidence >= 0.7), at 484 ms CPU per reply against 862 ms (both cores, load
+8-11); but its n-best changed, and piper's "undo" in tests/test_dialogue_voice.py's script
+(heard as "And you."; at 20 s "Undo." is the beam's 4th) lost "Undo." from the 5-best, so the
+script ended differently than typed (a beam of 8 kept it there, not in the script's later
+context). 6-8 s windows: 420-450 ms, as many right, more changes.
 """
 
 from __future__ import annotations
@@ -33,6 +42,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import re
 import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -46,6 +56,7 @@ from ites_agent.speech import vad
 from ites_agent.speech.context import guard_by_utterance
 from ites_agent.speech.recognizers.base import (
     ASR_RATE,
+    NUMBER_WORDS,
     Transcript,
     Word,
     empty_transcript,
@@ -76,6 +87,8 @@ end of the speech (word ends come out early, and silero's end comes late, by abo
 
 #: The encoder window of a clip shorter than it, in seconds; whisper's own is 30.
 WINDOW_S = 20.0
+#: The encoder window of a reply (`decode_reply`), in seconds (see the module docstring).
+REPLY_WINDOW_S = WINDOW_S
 #: The audio one decoder call of whisper hears (faster-whisper's loop cuts a longer clip into
 #: these); its token budget must leave room for the prompt within the model's 448 tokens.
 MODEL_WINDOW_S = 30.0
@@ -229,22 +242,23 @@ class WhisperRecognizer:
                      hypotheses: int = 1) -> Decoding:
         """One pass over a short reply, without timings: its text as one "word", and with
         `hypotheses` > 1 the beam's n-best texts (for rescoring in the dialogue's context)."""
-        got = self._search(clip, prompt, speech_s, timestamps=False, hypotheses=hypotheses)
+        got = self._search(clip, prompt, speech_s, timestamps=False, hypotheses=hypotheses,
+                           window_s=REPLY_WINDOW_S)
         if got is None:  # no short reply: whisper's way
             return self._decode_long(clip, prompt, speech_s)
         result, ids, tokenizer, _encoded, _frames = got
-        text = tokenizer.decode(ids)
+        text = collapse_repeats(tokenizer.decode(ids))
         words = [Word(text, 0.0, len(clip) / ASR_RATE, 1.0)] if text.strip() else []
         alternatives = []
         for seq, score in zip(result.sequences_ids, result.scores, strict=False):
             seq = [t for t in seq if t < tokenizer.eot]
-            alternatives.append((tokenizer.decode(seq).strip(),
+            alternatives.append((collapse_repeats(tokenizer.decode(seq).strip()),
                                  float(score) * len(seq) / (len(seq) + 1)))
         return Decoding(words, _avg_logprob(result, ids), float(result.no_speech_prob),
                         tuple(alternatives))
 
     def _search(self, clip: np.ndarray, prompt: str | None, speech_s: float, timestamps: bool,
-                hypotheses: int = 1):
+                hypotheses: int = 1, window_s: float = WINDOW_S):
         """Encode a clip in a `WINDOW_S` window and beam-search it, or None when it is longer.
 
         Returns (CTranslate2 result, text token ids, tokenizer, encoder output, the clip's own
@@ -255,7 +269,7 @@ class WhisperRecognizer:
         model = self.model
         features = model.feature_extractor(clip)
         frames = features.shape[1]
-        window = max(frames, int(WINDOW_S * _FRAMES_PER_S))
+        window = max(frames, int(window_s * _FRAMES_PER_S))
         if window > model.feature_extractor.nb_max_frames:
             return None
         features = np.pad(features, ((0, 0), (0, window + window % 2 - frames)))
@@ -382,6 +396,40 @@ class WhisperRecognizer:
             engine=self.name,
             words=shifted,
         )
+
+
+_SENTENCE = re.compile(r"[^.!?]+[.!?]*")
+
+
+def _norm_words(text: str) -> list[str]:
+    """Lower-case words without punctuation, numbers written as words ("5" -> "five")."""
+    words = "".join(c if c.isalnum() or c in " '" else " " for c in text.lower()).split()
+    return [NUMBER_WORDS[int(w) - 1] if w.isdigit() and 1 <= int(w) <= len(NUMBER_WORDS)
+            else w for w in words]
+
+
+def collapse_repeats(text: str) -> str:
+    """`text` once when whisper wrote it over again ("Yes. Yes. Yes." -> "Yes."; "merge two
+    and three merge two and three merge" -> "merge two and three"): the whole text made of
+    one run of words said two or more times, the last time perhaps cut short by the token
+    budget. Anything else is returned as it is."""
+    words = _norm_words(text)
+    n = len(words)
+    for size in range(1, n // 2 + 1):
+        unit = words[:size]
+        if all(words[i] == unit[i % size] for i in range(n)):
+            # the first `size` words of the original text, with their punctuation
+            sentences = [m.group(0) for m in _SENTENCE.finditer(text) if m.group(0).strip()]
+            head, count = [], 0
+            for sentence in sentences:
+                head.append(sentence)
+                count += len(_norm_words(sentence))
+                if count >= size:
+                    break
+            if count == size:
+                return "".join(head).strip()
+            return " ".join(text.split()[:size]).strip().rstrip(",;:")
+    return text
 
 
 def _confidence(avg_logprob: float, no_speech_prob: float) -> float:
