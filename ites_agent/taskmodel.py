@@ -73,6 +73,10 @@ NON_TASK_LABELS = ("NONE", "UNKNOWN")
 END = "END"
 
 
+#: Frame lists a trajectory's value carries (`SkillParameter`), each of frame numbers.
+FRAME_LISTS = ("frames", "interpolated_frames", "rejected_frames", "missing_frames")
+
+
 class SkillParameter(BaseModel):
     """One skill parameter; `value` null means the daemon could not obtain it (see `reason`).
 
@@ -80,6 +84,9 @@ class SkillParameter(BaseModel):
     Labanotation daemon adds `frame` (the frame the pose was read from), `pose` (`detector` or
     `region search`: how the body was found) and, when some of the value's body segments are
     estimates, `estimated`: {segment: why} (e.g. the upper arm whose shoulder is out of view).
+    A trajectory lists its frames (`FRAME_LISTS`): those the hand was found in, those filled
+    in on the line between two neighbours where the picture was still, those whose detection
+    was rejected as an outlier, and those without a hand.
     """
 
     model_config = ConfigDict(extra="allow")
@@ -419,6 +426,7 @@ def json_schema() -> dict[str, Any]:
         }
         for kind in PARAM_TYPES
     ]
+    frames = {"type": "array", "items": {"type": "integer", "minimum": 0}}
     skill_parameter = {
         "type": "object",
         "required": ["value", "type"],
@@ -435,6 +443,7 @@ def json_schema() -> dict[str, Any]:
             "frame": {"type": "integer", "minimum": 0},
             "pose": {"enum": ["detector", "region search"]},
             "estimated": {"type": "object", "additionalProperties": {"type": "string"}},
+            **{name: frames for name in FRAME_LISTS},
         },
         "allOf": typed,
     }

@@ -144,6 +144,23 @@ def test_how_a_laban_value_was_obtained_is_checked():
             jsonschema.validate(bad, tm.json_schema())
 
 
+def test_a_trajectorys_frame_lists_are_checked():
+    """Where a path's points come from (found, filled in where the picture was still,
+    rejected, missing) is in the schema: lists of frame numbers."""
+    task = tm.new_task("PTG12")
+    param = task.parameters["hand_trajectory"]
+    param.value = [[0.0, 0.0, 0.5], [0.1, 0.0, 0.5], [0.2, 0.0, 0.5]]
+    for name in tm.FRAME_LISTS:
+        setattr(param, name, [3, 8])
+    written = tm.TaskModel(tasks=[task]).to_json()
+    jsonschema.validate(written, tm.json_schema())
+    for wrong in ([-1], ["8"], 8):
+        bad = copy.deepcopy(written)
+        bad["task_models"][0]["hand_trajectory"]["interpolated_frames"] = wrong
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(bad, tm.json_schema())
+
+
 def test_published_schema_file_matches_code():
     assert json.loads(tm.SCHEMA_FILE.read_text()) == tm.json_schema()
 
