@@ -41,6 +41,16 @@ def test_proposal_merges_a_sentence_spoken_across_two_pauses(tmp_path):
     assert [seg.proposal for seg in s.state.segments] == ["merge_next", None, None]
 
 
+def test_instructions_written_as_one_run_on_sentence_are_not_merged(tmp_path):
+    """Whisper hears a long recording whole and may write its instructions as one sentence
+    with commas; each part is a step of its own, not a sentence cut by a pause."""
+    s = _session(tmp_path, ["Grasp the juice,", "pick up the juice,", "bring it over the tray,",
+                            "the juice.", "Release it."])
+    pipeline.propose(s, load_settings())
+    # "bring it over the tray," | "the juice." is still one sentence over two pauses
+    assert [seg.proposal for seg in s.state.segments] == [None, None, "merge_next", None, None]
+
+
 def test_operations_group_grasp_manipulation_release(tmp_path):
     labels = ["PTG12", "GRASP", "PTG11", "PTG12", "PTG13", "RELEASE", "PTG12",
               "GRASP", "RELEASE", "PTG12"]

@@ -36,7 +36,8 @@ def propose(session: Session, settings: Settings) -> None:
             else:
                 seg.proposal = "merge_next"
                 seg.proposal_reason = "no instruction in its pause: part of the next step"
-        elif i + 1 < len(segs) and continues(seg.transcript, segs[i + 1].transcript):
+        elif (i + 1 < len(segs) and continues(seg.transcript, segs[i + 1].transcript)
+              and not both_steps(seg.transcript, segs[i + 1].transcript, settings)):
             seg.proposal = "merge_next"
             seg.proposal_reason = "its sentence goes on in the next pause"
     for seg in segs:
@@ -50,6 +51,19 @@ def propose(session: Session, settings: Settings) -> None:
                 f"(frame {seg.split.frame}), or redo" if seg.split else
                 "two instructions in one segment, and no second stop inside it: redo it")
     session.save()
+
+
+def both_steps(text: str, following: str, settings: Settings) -> bool:
+    """Whether two transcripts are each an instruction of their own (a task of the catalogue).
+
+    Why: whisper, hearing a long recording whole, writes consecutive instructions as one
+    run-on sentence ("Rasp the juice," | "pick up the juice,"), which reads as a sentence
+    spoken across two pauses; merging them lost 14 of 42 steps on the demonstrations played
+    back to back. A sentence really cut by a pause leaves a part that is no step ("the
+    juice.")."""
+    results = task_recognizer(settings).recognize_many(
+        [text.strip().rstrip(",;:-"), following.strip()])
+    return all(r.task in TASKS for r in results)
 
 
 def plan_split(
