@@ -47,7 +47,6 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO_ROOT))
 
 from encode import build_long  # noqa: E402  (benchmarks/encode.py: one way to build it)
-
 from ites_agent.config import SegmentationSettings  # noqa: E402
 from ites_agent.perception.segmentation import segment_video  # noqa: E402
 

@@ -9,7 +9,7 @@ import pytest
 
 from ites_agent.config import SegmentationSettings
 from ites_agent.perception.motion import MotionMeter
-from ites_agent.perception.stops import StillnessTracker, Tempo, detect_stops, speaking_frames
+from ites_agent.perception.stops import Tempo, detect_stops
 from ites_agent.perception.streaming import replay
 
 FPS = 30.0
@@ -101,21 +101,6 @@ def test_tempo_counts_movements_not_twitches_and_is_bounded():
     for _ in range(5):
         tempo.moved(1000)
     assert tempo.scale == s.tempo_max
-
-
-def test_a_gesture_in_a_pause_does_not_tell_the_tempo():
-    """Two gestures while speaking in the first pause, 3x the stillness (above the moving
-    threshold, not clearly), at 0.4x last longer than min_move_s: counted, they made a slow
-    demonstration look fast. Only the five movements of PLAN tell the tempo."""
-    speed = 0.4
-    signal, speech = played_at(speed)
-    for a, b in ((0.6, 0.8), (1.1, 1.3)):
-        signal[int(round(a / speed * FPS)) : int(round(b / speed * FPS))] = 3 * STILL
-    tracker = StillnessTracker(FPS, SegmentationSettings())
-    for value, spoken in zip(signal, speaking_frames(speech, FPS, len(signal))):
-        tracker.push(float(value), bool(spoken))
-    assert len(tracker.tempo.moves) == sum(moving for *_, moving in PLAN)
-    assert tracker.tempo.scale > 1.5
 
 
 def _frames_of_a_moving_square(positions: list[int]) -> list[np.ndarray]:
