@@ -78,8 +78,7 @@ def test_synthetic_clip_gives_exactly_its_stops(small_result):
     assert len(small_result.stops) == len(expected)
     for stop, middle, (a, b) in zip(small_result.stops, expected, PLAN[0::2]):
         assert a <= stop < b, (stop, a, b)
-        # 0.2 s: in a pause that is flat noise the stillest part's middle moves with the noise
-        assert abs(stop - middle) <= 6, (small_result.stops, expected)
+        assert abs(stop - middle) <= 5, (small_result.stops, expected)
 
 
 def test_segments_follow_the_design_rules(small_result):

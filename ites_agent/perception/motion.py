@@ -107,18 +107,6 @@ def work_window(height: int, window_px_at_720p: int, rows: int = WORK_HEIGHT) ->
     return max(1, int(native * scale + 0.5))
 
 
-def integer_halvings(height: int) -> int:
-    """How often a frame `height` rows high is halved before the float average to
-    `WORK_HEIGHT` rows: while the halves keep at least 4x its rows (cells of 4x4 and more
-    half-frame pixels, whose rounding is finer than video noise). Once at 360p, twice at
-    720p and 1080p."""
-    halvings = 0
-    while height // 2 >= 4 * WORK_HEIGHT:
-        height //= 2
-        halvings += 1
-    return halvings
-
-
 class MotionMeter:
     """Turns frames, one at a time, into motion values; the same code serves files and cameras.
 
@@ -138,8 +126,8 @@ class MotionMeter:
         rows = WORK_HEIGHT if compensate else PAPER_WORK_HEIGHT
         self.frame_size = (width, height)
         self.work = work_size(width, height, rows)
-        self.halvings = integer_halvings(height) if compensate else 0
-        """Times the robust signal's frame is halved in whole grey levels (see `smooth`)."""
+        self.fine = work_size(width, height, PAPER_WORK_HEIGHT)
+        """The paper's grid: a frame is area-averaged to it first, in whole grey levels."""
         self.window = work_window(height, window_px_at_720p, rows)
         self.compensate = compensate
         self._previous: np.ndarray | None = None
@@ -175,23 +163,14 @@ class MotionMeter:
                 f"frame of {frame.shape[1]}x{frame.shape[0]} in a stream of "
                 f"{self.frame_size[0]}x{self.frame_size[1]}"
             )
-        if not self.compensate:
-            if self.work != self.frame_size:
-                frame = cv2.resize(frame, self.work, interpolation=cv2.INTER_AREA)
-            small = frame.astype(np.float32)
-        else:
-            # halved in whole grey levels while that is finer than the noise (OpenCV's 2x area
-            # average is its fastest), the rest in float: averaged to 36 rows at once, cells
-            # would round to whole grey levels, coarser than their noise, and the noise level
-            # (a median) would read 0
-            for _ in range(self.halvings):
-                frame = cv2.resize(
-                    frame, (frame.shape[1] // 2, frame.shape[0] // 2),
-                    interpolation=cv2.INTER_AREA,
-                )
-            small = frame.astype(np.float32)
-            if (small.shape[1], small.shape[0]) != self.work:
-                small = cv2.resize(small, self.work, interpolation=cv2.INTER_AREA)
+        if self.fine != self.frame_size:
+            frame = cv2.resize(frame, self.fine, interpolation=cv2.INTER_AREA)
+        small = frame.astype(np.float32)
+        if self.work != self.fine:
+            # the robust grid, halved in float: averaged to 36 rows at once, cells would round
+            # to whole grey levels, coarser than their noise, and the noise level (a median)
+            # would read 0
+            small = cv2.resize(small, self.work, interpolation=cv2.INTER_AREA)
         if limited_range:
             small -= _LIMITED_BLACK
             small *= _LIMITED_SCALE

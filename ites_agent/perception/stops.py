@@ -171,11 +171,7 @@ class Tempo:
     twitch (shorter than `min_move_s` at the reference tempo) does not count, so it cannot make
     a slow demonstrator look fast (on a 0.4x copy the first two "movements" were 5-frame
     twitches); the bound is fixed, not the current tempo's, so the estimate cannot feed on
-    itself. Movements faster than that bound leave the tempo at the reference. Nor does a
-    movement that never rises `clear_move_margin` above the moving threshold (the tracker
-    tells it): a gesture while speaking in a pause, which a slowed copy stretches past
-    `min_move_s` (on place at 0.4x two such made the tempo "fast", and 1.5 s silent stretches
-    inside its pauses counted as stops). `frames(seconds)` converts a duration given at
+    itself. Movements faster than that bound leave the tempo at the reference. `frames(seconds)` converts a duration given at
     the reference tempo into frames of this recording.
     """
 
@@ -218,9 +214,6 @@ class StillnessTracker:
         self._smooth_n = max(1, int(round(s.smooth_s * fps)))
         self.tempo = Tempo(fps, s)
         self._moving_since: int | None = None
-        self._clear_move = False
-        """Whether the current movement rose `clear_move_margin` above the moving threshold
-        (only such a movement tells the tempo; see `Tempo`)."""
         self._history: deque[float] = deque(maxlen=max(10, int(s.history_s * fps)))
         self._ranked: list[float] = []
         """The history's values in order, kept by insertion: a percentile is then a lookup,
@@ -310,18 +303,15 @@ class StillnessTracker:
                 self.still, self._count = False, 0
                 self._moved = True
                 self._moving_since = end + 1
-                self._clear_move = clear
                 events.append(TrackerEvent("moving", end + 1, now, pause))
         else:
-            if y > move_thr + self.s.clear_move_margin:
-                self._clear_move = True
             self._count = self._count + 1 if y < still_thr else 0
             still_n = self.tempo.frames(self.s.still_confirm_s)
             if self._count >= still_n:
                 start = max(0, frame - still_n + 1)
                 if not self._moved and start <= self.tempo.frames(self.s.min_move_s):
                     start = 0  # still from (nearly) the first frame: the opening stretch
-                if self._moving_since is not None and self._clear_move:
+                if self._moving_since is not None:
                     self.tempo.moved(start - self._moving_since)
                 self.still, self._count = True, 0
                 self._pause_start = start
