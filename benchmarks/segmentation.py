@@ -16,12 +16,7 @@ on each real demonstration and on copies generated here, in a temporary folder:
   720p         resized to 1280x720.
 Side by side: CPU seconds of `segment_video` for each method over every row (decoding, motion
 signal, speech, stops; the process's own CPU time, so less sensitive to a shared machine than
-wall time), and of the stop detector alone on the same signals. Fair by construction: both
-decode the same file with the same code, each method runs once untimed first (models loaded,
-imports done), and the order alternates row by row (ites first, then paper first: ABAB).
-Long recording (`--no-long` skips it): the demos played back to back twice (176 s, built as
-`benchmarks/encode.py` builds it, audio given as a WAV like `--audio`), its errors counted
-against the demos' annotations shifted by the frames before each copy.
+wall time), and of the stop detector alone on the same signals.
 Throughput: frames per second on one core (the process is pinned to one CPU and OpenCV to one
 thread) at 1280x720 for decoding alone, for the motion signal alone on decoded frames, and
 for both. Timing figures on a shared machine are noisy.
@@ -46,7 +41,6 @@ import numpy as np
 REPO_ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO_ROOT))
 
-from encode import build_long  # noqa: E402  (benchmarks/encode.py: one way to build it)
 from ites_agent.config import SegmentationSettings  # noqa: E402
 from ites_agent.perception.segmentation import segment_video  # noqa: E402
 
@@ -226,17 +220,6 @@ def scaled_truth(video: dict, kind: str) -> dict:
     return {"name": video["name"], "steps": steps, "n_frames": int(video["n_frames"] / speed)}
 
 
-def joined_truth(videos: list[dict], rounds: int) -> dict:
-    """The annotations of the videos played back to back `rounds` times: each copy's frame
-    numbers shifted by the frames of the copies before it."""
-    keys = ("pause_start", "pause_end", "stop_frame", "speech_start", "speech_end")
-    steps, offset = [], 0
-    for video in videos * rounds:
-        steps += [{k: s[k] + offset for k in keys} for s in video["steps"]]
-        offset += int(video["n_frames"])
-    return {"name": "long", "steps": steps, "n_frames": offset}
-
-
 # ----------------------------------------------------------------------------- errors
 
 
@@ -392,37 +375,39 @@ def throughput(video_720p: Path, n_frames: int = 300) -> dict[str, float]:
     """Frames per second on one core: decoding alone, motion alone, both."""
     import cv2
 
-    from ites_agent.perception.motion import MotionMeter, luma_frames
+    from ites_agent.perception.motion import MotionMeter
 
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     cv2.setNumThreads(1)
 
+    cap = cv2.VideoCapture(str(video_720p))
     frames = []
     t0 = time.perf_counter()
-    for _, luma, limited in luma_frames(video_720p):  # the decoding segment_video does
-        frames.append((luma, limited))
-        if len(frames) == n_frames:
+    while len(frames) < n_frames:
+        ok, frame = cap.read()
+        if not ok:
             break
+        frames.append(frame)
     decode_s = time.perf_counter() - t0
+    cap.release()
     n = len(frames)
-    shape = frames[0][0].shape
 
-    meter = MotionMeter(shape, compensate=True)
+    meter = MotionMeter(frames[0].shape, compensate=True)
     t0 = time.perf_counter()
-    for luma, limited in frames:
-        meter.push(luma, limited)
+    for frame in frames:
+        meter.push(frame)
     motion_s = time.perf_counter() - t0
 
-    paper = MotionMeter(shape, compensate=False)
+    paper = MotionMeter(frames[0].shape, compensate=False)
     t0 = time.perf_counter()
-    for luma, limited in frames:
-        paper.push(luma, limited)
+    for frame in frames:
+        paper.push(frame)
     paper_s = time.perf_counter() - t0
 
     return {
         "frames": n,
-        "size": f"{shape[1]}x{shape[0]}",
+        "size": f"{frames[0].shape[1]}x{frames[0].shape[0]}",
         "decode_fps": n / decode_s,
         "motion_fps": n / motion_s,
         "motion_paper_fps": n / paper_s,
@@ -430,26 +415,6 @@ def throughput(video_720p: Path, n_frames: int = 300) -> dict[str, float]:
         "decode_ms": 1000 * decode_s / n,
         "motion_ms": 1000 * motion_s / n,
     }
-
-
-def long_row(demos: Path, videos: list[dict], workdir: Path, rounds: int = 2) -> None:
-    """Errors of both methods on the demos back to back (reused from `workdir` when there)."""
-    folder = workdir / f"long_x{rounds}"
-    video, audio = folder / "long.webm", folder / "long.wav"
-    if not (video.is_file() and audio.is_file()):
-        folder.mkdir(parents=True, exist_ok=True)
-        video, audio, _ = build_long(demos, [v["file"] for v in videos], rounds, folder)
-    truth = joined_truth(videos, rounds)
-    cells = []
-    for method in ("ites", "paper"):
-        result = segment_video(video, audio=audio, settings=SegmentationSettings(method=method))
-        errors = count_errors(result.stops, truth)
-        cells.append(f"{method} {errors} ({len(result.segments)} segments)")
-    seconds = truth["n_frames"] / float(videos[0].get("fps") or 30.0)
-    print(
-        f"long recording ({'+'.join(v['name'] for v in videos)} x{rounds}, {seconds:.0f} s, "
-        f"{len(truth['steps'])} steps, audio as a WAV): errors " + ", ".join(cells)
-    )
 
 
 # ----------------------------------------------------------------------------- main
@@ -464,7 +429,6 @@ def main() -> int:
     parser.add_argument("--only", default=None)
     parser.add_argument("--variants", default=",".join(VARIANTS))
     parser.add_argument("--no-throughput", action="store_true")
-    parser.add_argument("--no-long", action="store_true", help="skip the long recording")
     parser.add_argument("--asr", action="store_true", help="also measure noisereduce with whisper")
     args = parser.parse_args()
 
@@ -501,9 +465,6 @@ def main() -> int:
     plain_stop: list[float] = []
     plain_move: list[float] = []
     last_720p: Path | None = None
-    for method in ("ites", "paper"):  # untimed: models and imports load here, not in a row
-        segment_video(args.demos / videos[0]["file"], settings=SegmentationSettings(method=method))
-    rows = 0
     try:
         for video in videos:
             src = args.demos / video["file"]
@@ -521,9 +482,7 @@ def main() -> int:
                     last_720p = path
                 truth = scaled_truth(video, kind)
                 row = {}
-                order = ("ites", "paper") if rows % 2 == 0 else ("paper", "ites")  # ABAB
-                rows += 1
-                for method in order:
+                for method in ("ites", "paper"):
                     settings = SegmentationSettings(method=method)
                     t0 = time.process_time()
                     result = segment_video(path, settings=settings)
@@ -551,8 +510,6 @@ def main() -> int:
                     f" | {str(paper_err):22} {len(paper_res.segments):>4}",
                     flush=True,
                 )
-        if not args.no_long:
-            long_row(args.demos, videos, workdir)
         print(
             f"total errors: ites {totals['ites']}, paper {totals['paper']} "
             f"({len(rows_with_errors)} of the ites rows with errors"
