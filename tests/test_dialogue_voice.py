@@ -156,10 +156,10 @@ def test_silence_is_not_heard_as_a_reply(speaker, recognizers, settings, tmp_pat
 def test_a_correction_no_grammar_holds_is_heard_in_one_short_pass(speaker, recognizers,
                                                                    monkeypatch):
     """The grammar cannot hold "segment five says ...": the free-reply recognizer hears it,
-    in one pass over a 20 s encoder window instead of whisper's 30 s (the user waits)."""
+    in one pass over a 10 s encoder window instead of whisper's 30 s (the user waits)."""
     from ites_agent.dialogue.actions import Listen
     from ites_agent.language.intents import parse_intent
-    from ites_agent.speech.recognizers.whisper import WINDOW_S
+    from ites_agent.speech.recognizers.whisper import REPLY_WINDOW_S
 
     free = recognizers.free_reply()
     windows: list[int] = []
@@ -169,7 +169,7 @@ def test_a_correction_no_grammar_holds_is_heard_in_one_short_pass(speaker, recog
     event = recognizers.hear(spoken(speaker, "segment five says put down the spam"),
                              Listen("command", "Shall I leave segment 1 out?", "q", ("spam",)))
     assert event.engine.startswith("whisper") and free.purpose == "command"
-    assert free.last.passes == 1 and windows == [int(WINDOW_S * 100)]
+    assert free.last.passes == 1 and windows == [int(REPLY_WINDOW_S * 100)]
     intent = parse_intent(event.text)
     assert (intent.intent, intent.segment) == ("CORRECT", 5)
     assert intent.new_text.lower().strip(" .") == "put down the spam"

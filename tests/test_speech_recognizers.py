@@ -109,8 +109,8 @@ def test_a_reply_said_once_is_left_as_it_is(text: str) -> None:
 
 
 def test_a_reply_is_heard_in_its_window_once(whisper, monkeypatch) -> None:
-    """A reply is encoded once, in a `REPLY_WINDOW_S` window, and no hypothesis holds it
-    twice."""
+    """A reply is encoded once, in a `REPLY_WINDOW_S` window (a word or two in `WINDOW_S`),
+    and no hypothesis holds it twice."""
     reply = W.WhisperRecognizer(whisper.model_dir, purpose="command", hypotheses=5)
     windows: list[int] = []
     encode = reply.model.encode
@@ -122,6 +122,10 @@ def test_a_reply_is_heard_in_its_window_once(whisper, monkeypatch) -> None:
         assert all(normalize(a) != normalize(text + " " + text)
                    for a, _ in reply.last.alternatives)
     assert windows == [int(W.REPLY_WINDOW_S * 100)] * 2
+    reply.transcribe(spoken("Undo.").samples, RATE)  # a word: the wider window keeps its n-best
+    assert windows[-1] == int(W.WINDOW_S * 100)
+    assert W.reply_window_s(None) == W.reply_window_s(0.3) == W.WINDOW_S
+    assert W.reply_window_s(W.SHORT_REPLY_S) == W.REPLY_WINDOW_S < W.WINDOW_S
 
 
 def test_whisper_accepts_other_rates_and_int16(whisper) -> None:

@@ -25,16 +25,15 @@ faster-whisper's own alignment; a longer clip goes through faster-whisper's loop
 
 A reply to the agent's question (`purpose="command"`: "yes", "segment 5 says put down the
 spam") is decoded for speed, since the user waits for the answer: one pass without word
-timings, so no guard and no unprompted fill pass, in the same `WINDOW_S` window
-(`REPLY_WINDOW_S`). Each hypothesis written twice ("Merge two and three. Merge two and
-three.", which whisper does in short windows) is read once (`collapse_repeats`).
-Measured and not taken (session 6, issue 18): a 10 s reply window with the repeats collapsed
-read as many of `benchmarks/voice.py`'s 140 replies right at first (124 against 121 at 20 s,
-none wrong at confidence >= 0.7), at 484 ms CPU per reply against 862 ms (both cores, load
-8-11); but its n-best changed, and piper's "undo" in tests/test_dialogue_voice.py's script
-(heard as "And you."; at 20 s "Undo." is the beam's 4th) lost "Undo." from the 5-best, so the
-script ended differently than typed (a beam of 8 kept it there, not in the script's later
-context). 6-8 s windows: 420-450 ms, as many right, more changes.
+timings, so no guard and no unprompted fill pass, in a `REPLY_WINDOW_S` (10 s) window
+(`reply_window_s`). Each hypothesis written twice ("Merge two and three. Merge two and
+three.", which whisper does in short windows) is read once (`collapse_repeats`). Measured
+(session 6, issue 18): the 10 s window read as many of `benchmarks/voice.py`'s 140 replies right
+at first (124 against 121 at 20 s, none wrong at confidence >= 0.7) at 484 ms CPU per reply
+against 862 ms (both cores, load 8-11); but it changes the n-best of a word or two: piper's
+"undo" in tests/test_dialogue_voice.py's script (heard as "And you."; at 20 s "Undo." is the
+beam's 4th) lost "Undo." from the 5-best. So a reply with less than `SHORT_REPLY_S` of speech
+keeps the 20 s window. 6-8 s windows: 420-450 ms, as many right, more n-best changes.
 """
 
 from __future__ import annotations
@@ -87,8 +86,10 @@ end of the speech (word ends come out early, and silero's end comes late, by abo
 
 #: The encoder window of a clip shorter than it, in seconds; whisper's own is 30.
 WINDOW_S = 20.0
-#: The encoder window of a reply (`decode_reply`), in seconds (see the module docstring).
-REPLY_WINDOW_S = WINDOW_S
+#: The encoder window of a reply (`decode_reply`, `reply_window_s`), in seconds (see the
+#: module docstring), and of a reply shorter than `SHORT_REPLY_S` of speech.
+REPLY_WINDOW_S = 10.0
+SHORT_REPLY_S = 0.8
 #: The audio one decoder call of whisper hears (faster-whisper's loop cuts a longer clip into
 #: these); its token budget must leave room for the prompt within the model's 448 tokens.
 MODEL_WINDOW_S = 30.0
@@ -243,7 +244,7 @@ class WhisperRecognizer:
         """One pass over a short reply, without timings: its text as one "word", and with
         `hypotheses` > 1 the beam's n-best texts (for rescoring in the dialogue's context)."""
         got = self._search(clip, prompt, speech_s, timestamps=False, hypotheses=hypotheses,
-                           window_s=REPLY_WINDOW_S)
+                           window_s=reply_window_s(speech_s))
         if got is None:  # no short reply: whisper's way
             return self._decode_long(clip, prompt, speech_s)
         result, ids, tokenizer, _encoded, _frames = got
@@ -406,6 +407,15 @@ def _norm_words(text: str) -> list[str]:
     words = "".join(c if c.isalnum() or c in " '" else " " for c in text.lower()).split()
     return [NUMBER_WORDS[int(w) - 1] if w.isdigit() and 1 <= int(w) <= len(NUMBER_WORDS)
             else w for w in words]
+
+
+def reply_window_s(speech_s: float | None) -> float:
+    """The encoder window a reply of `speech_s` seconds of speech is heard in: `REPLY_WINDOW_S`,
+    or `WINDOW_S` for a word or two (under `SHORT_REPLY_S`, or unknown), whose n-best the short
+    window changes (piper's "undo" lost "Undo." from its 5-best at 10 s)."""
+    if speech_s is None or speech_s < SHORT_REPLY_S:
+        return WINDOW_S
+    return REPLY_WINDOW_S
 
 
 def collapse_repeats(text: str) -> str:
