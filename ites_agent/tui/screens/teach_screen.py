@@ -21,6 +21,8 @@ from ites_agent.tui.widgets.now_line import NowLine
 
 REPLY_HINT = "type your answer, enter sends"
 """The answer line's placeholder (after what the app does about the question)."""
+#: Widths of the steps table's number and task columns; the instruction gets the rest.
+NUMBER_CELLS, TASK_CELLS = 3, 7
 
 class TeachScreen(ViewScreen):
     """Stop-and-go teaching, and stage 1 working on a recorded demonstration."""
@@ -47,9 +49,9 @@ class TeachScreen(ViewScreen):
     def on_mount(self) -> None:
         """Fill in the widgets once they are mounted."""
         steps = self.query_one("#steps", DataTable)
-        steps.add_column("#", width=3, key="n")
+        steps.add_column("#", width=NUMBER_CELLS, key="n")
         steps.add_column("instruction", key="text")
-        steps.add_column("task", width=7, key="task")
+        steps.add_column("task", width=TASK_CELLS, key="task")
         self._rows: tuple = ()
         self.query_one("#reply", Input).cursor_blink = self.app.cursor_blink
         super().on_mount()
@@ -67,7 +69,7 @@ class TeachScreen(ViewScreen):
         steps = self.query_one("#steps", DataTable)
         # the instruction gets the pane's width less the other columns and each column's
         # padding (two cells): at 80x24 a long one pushed the task column out of view
-        room = steps.size.width - 3 - 7 - 3 * 2 * steps.cell_padding - 1
+        room = steps.size.width - NUMBER_CELLS - TASK_CELLS - 3 * 2 * steps.cell_padding - 1
         if (view.steps, room) != self._rows:  # rebuilt only when a step or the width changed
             self._rows = (view.steps, room)
             if room >= 4:  # a fixed width: an auto width only grows (clear() keeps it)
