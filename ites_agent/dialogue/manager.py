@@ -207,8 +207,6 @@ def norm(text: str) -> str:
     return " ".join(re.sub(r"[^a-z0-9' ]+", " ", text.lower()).split())
 
 
-
-
 def task_from_words(text: str) -> str | None:
     """A task label from a reply that names one: "grasping", "it is picking", "PTG12"."""
     words = norm(text)

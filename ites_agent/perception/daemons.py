@@ -487,7 +487,8 @@ class SegmentPerception:
         where the picture is still (`still_path_frames`; all of them without a motion signal
         or in body coordinates, where each point needs its own pose)."""
         frames = self.trajectory_frames()
-        return [f for f in frames if f not in self._still(frames)]
+        still = self._still(frames)
+        return [f for f in frames if f not in still]
 
     def _still(self, frames: list[int]) -> set[int]:
         if self.coordinate_system == "body":

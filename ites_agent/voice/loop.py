@@ -155,6 +155,8 @@ def constant_heads(prompts: Prompts) -> list[str]:
             if "{" not in head and "}" not in head and len(head.split()) <= FIRST_PIECE_WORDS:
                 heads[head] = None
     return list(heads)
+
+
 #: Intents that cut a read-back short; yes/no and what the parser does not understand don't.
 BARGE_INTENTS = frozenset({"IGNORE", "KEEP", "MERGE", "CORRECT", "UNDO", "REDO", "HELP",
                            "SPLIT", "SAVE", "REPEAT", "FINISH"})

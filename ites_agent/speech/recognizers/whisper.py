@@ -61,7 +61,13 @@ from ites_agent.speech.recognizers.base import (
     empty_transcript,
     to_asr_rate,
 )
-from ites_agent.speech.vocabulary import command_prompt, needs_fill, whisper_prompt, words_text
+from ites_agent.speech.vocabulary import (
+    command_prompt,
+    needs_fill,
+    normalize,
+    whisper_prompt,
+    words_text,
+)
 from ites_agent.speech.weights import whisper_base_dir
 
 if TYPE_CHECKING:
@@ -403,10 +409,10 @@ _SENTENCE = re.compile(r"[^.!?]+[.!?]*")
 
 
 def _norm_words(text: str) -> list[str]:
-    """Lower-case words without punctuation, numbers written as words ("5" -> "five")."""
-    words = "".join(c if c.isalnum() or c in " '" else " " for c in text.lower()).split()
+    """The text's words as `vocabulary.normalize` gives them, numbers written as words ("5" ->
+    "five")."""
     return [NUMBER_WORDS[int(w) - 1] if w.isdigit() and 1 <= int(w) <= len(NUMBER_WORDS)
-            else w for w in words]
+            else w for w in normalize(text)]
 
 
 def reply_window_s(speech_s: float | None) -> float:
