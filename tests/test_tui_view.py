@@ -222,6 +222,22 @@ def test_a_copied_session_names_its_own_task_model(tmp_path):
     assert taskmodel_path(copy) == elsewhere
 
 
+def test_the_title_names_a_video_from_elsewhere_but_not_the_sessions_own_recording(tmp_path):
+    from types import SimpleNamespace
+
+    from ites_agent.capture.recorder import RECORDING_DIR, VIDEO_FILE
+    from ites_agent.tui.view import title_line
+
+    outside = make_session(tmp_path / "a", video=tmp_path / "demo.webm")
+    assert title_line(SimpleNamespace(session=outside)) == (
+        f"ITES · demo.webm · session a · {len(outside.state.segments)} segments, "
+        f"{len(outside.kept_segments())} kept")
+    live = make_session(tmp_path / "live")  # before the recording starts it has no video
+    assert title_line(SimpleNamespace(session=live)).startswith("ITES · session live · ")
+    live.state.inputs.video = str(live.root / RECORDING_DIR / VIDEO_FILE)
+    assert title_line(SimpleNamespace(session=live)).startswith("ITES · session live · ")
+
+
 def test_parameter_values_read_as_words():
     from ites_agent.tui.screens.task_screen import value_text
 

@@ -60,6 +60,7 @@ from ites_agent.errors import SessionError
 from ites_agent.language.intents import Phrases, intent_parser, load_phrases
 from ites_agent.session import SegmentRecord, Session
 from ites_agent.speech.context import unsure_words
+from ites_agent.speech.vocabulary import normalize
 from ites_agent.taskmodel import NON_TASK_LABELS, TASKS
 
 #: Keys that are commands, on every screen: key -> (intent, merge direction).
@@ -203,8 +204,8 @@ def without_short_tail(text: str) -> str:
 
 
 def norm(text: str) -> str:
-    """Lower case, punctuation gone, one space between words: how replies are compared."""
-    return " ".join(re.sub(r"[^a-z0-9' ]+", " ", text.lower()).split())
+    """A reply as compared: `vocabulary.normalize`'s words, one space between them."""
+    return " ".join(normalize(text))
 
 
 def task_from_words(text: str) -> str | None:

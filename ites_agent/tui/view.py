@@ -170,13 +170,20 @@ def now_text(app: ViewSource) -> tuple[str, bool]:
 
 
 def title_line(app: ViewSource) -> str:
-    """Session, video and segment count for the top line."""
+    """Session, video and segment count for the top line.
+
+    A video the session records itself (live teaching, a replay) is named by the session alone:
+    its file is always `recording/color.mkv`, which says nothing the session name does not, and
+    it has none before the recording starts."""
     if app.session is None:
         return "ITES" + (f" · {app.video.name}" if app.video else "")
-    video = Path(app.session.state.inputs.video or "").name or "-"
+    root = app.session.root
+    video = Path(app.session.state.inputs.video or "")
+    own = not video.name or video.resolve().parent.parent == root.resolve()
+    shown = "" if own else f" · {video.name}"
     n = len(app.session.state.segments)
     kept = len(app.session.kept_segments())
-    return f"ITES · {video} · session {app.session.root.name} · {n} segments, {kept} kept"
+    return f"ITES{shown} · session {root.name} · {n} segments, {kept} kept"
 
 
 def build_view(app: ViewSource) -> AppView:
