@@ -5,9 +5,13 @@ adds the noisereduce measurement with whisper-base, a few minutes more). Other s
 test: `--variants 0.4x,0.5x-dup,2x,3x` (any "<speed>x" or "<speed>x-dup" works).
 
 Errors (issue 3): a stop outside every annotated pause, an annotated instruction pause with no
-stop, or a second stop in the same pause (which would split a step in two, so the segment count
-would differ from the number of steps). Counted for the `ites` default and the `paper` baseline
-on each real demonstration and on copies generated here, in a temporary folder:
+stop, or a second stop in the same pause (which would split a step in two); and, as segment
+errors, a segment count other than the number of steps, or an empty first segment (pause (0, 0):
+the opening stretch read as a movement, which every user of the recording would be asked to
+leave out) where the annotated video opens still. Stops alone do not show the last two: every
+stop can lie in a pause while the opening makes one segment too many. Counted for the `ites`
+default and the `paper` baseline on each real demonstration and on copies generated here, in a
+temporary folder:
   0.6x .. 1.5x played slower / faster (frames blended at the new times, audio tempo-changed with
                its pitch kept), annotations scaled by the speed; "-dup": the nearest frame
                repeated instead of blended (how a player or a starved camera slows video);
@@ -16,7 +20,13 @@ on each real demonstration and on copies generated here, in a temporary folder:
   720p         resized to 1280x720.
 Side by side: CPU seconds of `segment_video` for each method over every row (decoding, motion
 signal, speech, stops; the process's own CPU time, so less sensitive to a shared machine than
-wall time), and of the stop detector alone on the same signals.
+wall time), and of the stop detector alone on the same signals. Fair by construction: both
+decode the same file with the same code, each method runs once untimed first (models loaded,
+imports done), and the order alternates row by row (ites first, then paper first: ABAB).
+Long recording (`--no-long` skips it): the demos played back to back twice (176 s, built as
+`benchmarks/encode.py` builds it, audio given as a WAV like `--audio`), its errors counted
+against the demos' annotations shifted by the frames before each copy.
+The exit status is 1 when any ites row has an error of either kind.
 Throughput: frames per second on one core (the process is pinned to one CPU and OpenCV to one
 thread) at 1280x720 for decoding alone, for the motion signal alone on decoded frames, and
 for both. Timing figures on a shared machine are noisy.
@@ -40,6 +50,8 @@ import numpy as np
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO_ROOT))
+
+from encode import build_long  # noqa: E402  (benchmarks/encode.py: one way to build it)
 
 from ites_agent.config import SegmentationSettings  # noqa: E402
 from ites_agent.perception.segmentation import segment_video  # noqa: E402
@@ -220,6 +232,17 @@ def scaled_truth(video: dict, kind: str) -> dict:
     return {"name": video["name"], "steps": steps, "n_frames": int(video["n_frames"] / speed)}
 
 
+def joined_truth(videos: list[dict], rounds: int) -> dict:
+    """The annotations of the videos played back to back `rounds` times: each copy's frame
+    numbers shifted by the frames of the copies before it."""
+    keys = ("pause_start", "pause_end", "stop_frame", "speech_start", "speech_end")
+    steps, offset = [], 0
+    for video in videos * rounds:
+        steps += [{k: s[k] + offset for k in keys} for s in video["steps"]]
+        offset += int(video["n_frames"])
+    return {"name": "long", "steps": steps, "n_frames": offset}
+
+
 # ----------------------------------------------------------------------------- errors
 
 
@@ -261,6 +284,20 @@ def count_errors(stops: list[int], truth: dict, tolerance: int = 0) -> Errors:
     missed = sum(1 for h in hits if h == 0)
     duplicate = sum(h - 1 for h in hits if h > 1)
     return Errors(outside, missed, duplicate)
+
+
+def segment_errors(result, truth: dict) -> list[str]:
+    """What is wrong with the segments themselves (empty when nothing): a count other than the
+    steps', and an empty opening segment (pause (0, 0)) where the first annotated pause starts
+    at frame 0, i.e. the video opens still and that stretch is the first step's pause."""
+    problems = []
+    steps = truth["steps"]
+    if len(result.segments) != len(steps):
+        problems.append(f"{len(result.segments)} segments for {len(steps)} steps")
+    opens_still = bool(steps) and steps[0]["pause_start"] == 0
+    if opens_still and result.segments and result.segments[0].pause == (0, 0):
+        problems.append("empty opening segment")
+    return problems
 
 
 def speech_inside_pauses(result, truth: dict) -> int:
@@ -417,11 +454,42 @@ def throughput(video_720p: Path, n_frames: int = 300) -> dict[str, float]:
     }
 
 
+def long_row(demos: Path, videos: list[dict], workdir: Path, rounds: int = 2) -> bool:
+    """Errors of both methods on the demos back to back (reused from `workdir` when there);
+    True when ites has any."""
+    folder = workdir / f"long_x{rounds}"
+    video, audio = folder / "long.webm", folder / "long.wav"
+    if not (video.is_file() and audio.is_file()):
+        folder.mkdir(parents=True, exist_ok=True)
+        video, audio, _ = build_long(demos, [v["file"] for v in videos], rounds, folder)
+    truth = joined_truth(videos, rounds)
+    cells = []
+    failed = False
+    for method in ("ites", "paper"):
+        result = segment_video(video, audio=audio, settings=SegmentationSettings(method=method))
+        errors = count_errors(result.stops, truth)
+        problems = segment_errors(result, truth)
+        if method == "ites":
+            failed = bool(errors.total or problems)
+        cells.append(
+            f"{method} {errors} ({len(result.segments)} segments"
+            + (f"; {'; '.join(problems)}" if problems else "") + ")"
+        )
+    seconds = truth["n_frames"] / float(videos[0].get("fps") or 30.0)
+    print(
+        f"long recording ({'+'.join(v['name'] for v in videos)} x{rounds}, {seconds:.0f} s, "
+        f"{len(truth['steps'])} steps, audio as a WAV): errors " + ", ".join(cells)
+        + ("  ERROR ites" if failed else ""),
+        flush=True,
+    )
+    return failed
+
+
 # ----------------------------------------------------------------------------- main
 
 
 def main() -> int:
-    """Print the figures; 0 when it ran (the figures say how well)."""
+    """Print the figures; 0 when every ites row is right, 1 when one has an error."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     demos = Path(os.environ.get("ITES_DEMOS_DIR", DEFAULT_DEMOS))
     parser.add_argument("--demos", type=Path, default=demos)
@@ -429,6 +497,7 @@ def main() -> int:
     parser.add_argument("--only", default=None)
     parser.add_argument("--variants", default=",".join(VARIANTS))
     parser.add_argument("--no-throughput", action="store_true")
+    parser.add_argument("--no-long", action="store_true", help="skip the long recording")
     parser.add_argument("--asr", action="store_true", help="also measure noisereduce with whisper")
     args = parser.parse_args()
 
@@ -456,6 +525,7 @@ def main() -> int:
         f"{'stop lat':>8} {'move lat':>8} | {'paper errors':22} {'segs':>4}"
     )
     totals = {"ites": 0, "paper": 0}
+    segment_totals = {"ites": 0, "paper": 0}
     cpu = {"ites": 0.0, "paper": 0.0}
     detect = {"ites": 0.0, "paper": 0.0}
     frames_total = 0
@@ -465,6 +535,9 @@ def main() -> int:
     plain_stop: list[float] = []
     plain_move: list[float] = []
     last_720p: Path | None = None
+    for method in ("ites", "paper"):  # untimed: models and imports load here, not in a row
+        segment_video(args.demos / videos[0]["file"], settings=SegmentationSettings(method=method))
+    rows = 0
     try:
         for video in videos:
             src = args.demos / video["file"]
@@ -482,20 +555,24 @@ def main() -> int:
                     last_720p = path
                 truth = scaled_truth(video, kind)
                 row = {}
-                for method in ("ites", "paper"):
+                order = ("ites", "paper") if rows % 2 == 0 else ("paper", "ites")  # ABAB
+                rows += 1
+                for method in order:
                     settings = SegmentationSettings(method=method)
                     t0 = time.process_time()
                     result = segment_video(path, settings=settings)
                     cpu[method] += time.process_time() - t0
                     detect[method] += detection_seconds(result, settings)
                     errors = count_errors(result.stops, truth)
+                    problems = segment_errors(result, truth)
                     totals[method] += errors.total
-                    row[method] = (errors, result)
+                    segment_totals[method] += len(problems)
+                    row[method] = (errors, result, problems)
                 frames_total += row["ites"][1].n_frames
-                if row["ites"][0].total:
+                ites_err, ites_res, ites_problems = row["ites"]
+                paper_err, paper_res, _ = row["paper"]
+                if ites_err.total or ites_problems:
                     rows_with_errors.append(f"{video['name']} {kind}")
-                ites_err, ites_res = row["ites"]
-                paper_err, paper_res = row["paper"]
                 speech_bad = speech_inside_pauses(ites_res, truth)
                 stop_lat, move_lat = latencies(ites_res, truth)
                 all_stop.extend(stop_lat)
@@ -507,12 +584,17 @@ def main() -> int:
                     f"{video['name']:7} {kind:9} {len(truth['steps']):>5} | {str(ites_err):14} "
                     f"{len(ites_res.segments):>4} {speech_bad:>6} "
                     f"{_seconds(max(stop_lat)):>8} {_seconds(max(move_lat)):>8}"
-                    f" | {str(paper_err):22} {len(paper_res.segments):>4}",
+                    f" | {str(paper_err):22} {len(paper_res.segments):>4}"
+                    + (f"  ERROR ites: {'; '.join(ites_problems)}" if ites_problems else ""),
                     flush=True,
                 )
+        if not args.no_long:
+            if long_row(args.demos, videos, workdir):
+                rows_with_errors.append("long recording")
         print(
-            f"total errors: ites {totals['ites']}, paper {totals['paper']} "
-            f"({len(rows_with_errors)} of the ites rows with errors"
+            f"total errors: ites {totals['ites']}, paper {totals['paper']} (stops); segment "
+            f"errors (count, empty opening): ites {segment_totals['ites']}, paper "
+            f"{segment_totals['paper']} ({len(rows_with_errors)} of the ites rows with errors"
             + (f": {', '.join(rows_with_errors)})" if rows_with_errors else ")")
         )
         print(
@@ -559,7 +641,7 @@ def main() -> int:
     finally:
         if tmp is not None:
             tmp.cleanup()
-    return 0
+    return 1 if rows_with_errors else 0
 
 
 if __name__ == "__main__":
