@@ -215,6 +215,41 @@ def test_numbered_correction_changes_transcript_and_task(session):
     assert h.question.kind == "save" and "bring the spam" in h.question.text.lower()
 
 
+def test_a_word_corrected_once_is_offered_for_the_other_segments_that_say_it(session):
+    h = Harness(session, confirm_below=0.0)
+    for _ in range(3):
+        h.say("yes")  # ignore 1, merge 3+4, ignore 7
+    out = h.say("segment 2 says grasp the spoon")
+    assert session.segment(2).transcript == "Grasp the spoon."
+    assert session.segment(3).transcript == "Pick up the spam."  # asked first, not done
+    assert h.question.kind == "same_word"
+    assert h.question.text == ('"spam" is also in segments 3, 5 and 6. '
+                               'Shall I change it to "spoon" there too?')
+    out = h.say("yes")
+    assert 'Changed "spam" to "spoon" in segments 3, 5 and 6.' in h.said(out)
+    assert [session.segment(i).transcript for i in (3, 5, 6)] == [
+        "Pick up the spoon.", "Place the spoon.", "Release the spoon."]
+    assert h.question.kind == "save"
+    h.say("undo")  # one undo takes back the three
+    assert session.segment(3).transcript == "Pick up the spam."
+    assert session.segment(2).transcript == "Grasp the spoon."
+    assert h.question.kind == "save"
+
+
+def test_no_to_the_same_word_leaves_the_others_and_a_new_step_is_not_offered(session):
+    h = Harness(session, confirm_below=0.0)
+    for _ in range(3):
+        h.say("yes")
+    h.say("segment 2 says grasp the spoon")
+    out = h.say("no")
+    assert "All right." in h.said(out) and h.question.kind == "save"
+    assert session.segment(5).transcript == "Place the spam."
+    h.say("segment 5 says lift the spam")  # a task verb changed: a new step, not a slip
+    assert h.question.kind != "same_word"
+    h.say("segment 6 says release the spam now")  # a word added: not one word changed
+    assert h.question.kind != "same_word"
+
+
 def test_correction_of_the_segment_in_question(session):
     h = Harness(session)
     h.say("yes")

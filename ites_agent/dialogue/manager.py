@@ -55,7 +55,16 @@ from ites_agent.dialogue.events import (
     UtteranceHeard,
 )
 from ites_agent.dialogue.prompts import Prompts, default_file
-from ites_agent.dialogue.unsure import MAX_ANSWER_WORDS, answer_word, bare, replace_word, to_ask
+from ites_agent.dialogue.unsure import (
+    MAX_ANSWER_WORDS,
+    answer_word,
+    bare,
+    changed_word,
+    replace_word,
+    segments_saying,
+    to_ask,
+    word_as_it_stands,
+)
 from ites_agent.errors import SessionError
 from ites_agent.language.intents import Phrases, intent_parser, load_phrases
 from ites_agent.session import SegmentRecord, Session
@@ -275,6 +284,10 @@ class DialogueManager:
         waiting through all the steps again. "Say again" reads them in full."""
         self._word_which: int | None = None
         """The segment whose unsure word was answered "no": asked next which word it is."""
+        self._same_word: tuple[str, str, int] | None = None
+        """(word, new word, segment) of the last correction that changed one word which other
+        kept segments say as well ("spam" -> "spoon"): asked next whether to change it there
+        too. A word misheard once (an object's name) is usually misheard throughout."""
         self._what_change = False
         self._history: list[_Mark] = []
         self._declined: set[str] = set()
@@ -468,6 +481,9 @@ class DialogueManager:
     def _open_question(self) -> Question | None:
         p = self.prompts
         session = self.session
+        same = self._same_word_question()
+        if same is not None:
+            return same
         for s in session.state.segments:
             if s.state != "kept" or not s.proposal:
                 continue
@@ -726,6 +742,8 @@ class DialogueManager:
                 "what_change": ("write the task model as it is", "change something first"),
                 "word": (f"you said {said}", f"you did not say {said}"),
                 "word_which": (f"keep {said}", f"you did not say {said}"),
+                "same_word": (f"change \"{self._same_word[0]}\" there too" if self._same_word
+                              else "change it there too", "leave the other segments as they are"),
             }.get(q.kind, (f"the task of {seg} is right", f"the task of {seg} is wrong"))
             return ("yes, " if yes else "no, ") + effect[0 if yes else 1]
         return _mid(cmd.text) or intent.lower()
@@ -828,6 +846,8 @@ class DialogueManager:
             return self._next()
         if q.kind in ("word", "word_which"):
             return self._answer_word(q, yes)
+        if q.kind == "same_word":
+            return self._answer_same_word(yes)
         if q.kind == "task_which":
             if not yes:
                 return [self._say("need_task", n=n), *self._reask()]
@@ -862,6 +882,44 @@ class DialogueManager:
         self._acks.add(q.token)
         self._save_acks()
         return [self._say("done_ack"), *self._next()]
+
+    def _same_word_question(self) -> Question | None:
+        """The question right after a correction of one word (`_same_word`) while other kept
+        segments say it too: '"spam" is also in segments 3, 4, 5 and 6. Shall I change it to
+        "spoon" there too?'."""
+        if self._same_word is None:
+            return None
+        word, new, n = self._same_word
+        where = segments_saying(self.session, word, n)
+        if not where:
+            self._same_word = None
+            return None
+        return Question("same_word", "q_same_word", self.prompts.say(
+            "q_same_word", word=word, new=new, segments=_segments_text(where)), where[0])
+
+    def _answer_same_word(self, yes: bool) -> list[Action]:
+        """Yes: the word changed in every other kept segment that says it, as one change (one
+        undo takes it all back); no: they stay as they are."""
+        assert self._same_word is not None
+        word, new, n = self._same_word
+        self._same_word = None
+        if not yes:
+            return [self._say("done_ack"), *self._next()]
+        where = segments_saying(self.session, word, n)
+        segments = _segments_text(where)
+        before = len(self.session.state.decisions)
+        self._mark(f'changing "{word}" to "{new}" in {segments}')
+        try:
+            for i in where:
+                text = self.session.segment(i).transcript or ""
+                editing.correct(self.session, i,
+                                replace_word(text, word_as_it_stands(text, word) or word, new))
+        except SessionError as exc:
+            self._rollback(before)
+            return [self._say("edit_failed", reason=str(exc)), *self._reask()]
+        self._stale = True
+        return [self._say("done_same_word", word=word, new=new, segments=segments),
+                Save("correct"), *self._next()]
 
     def _word_question(self) -> Question | None:
         """The first open word question (`dialogue.unsure`): "Segment 1: did you say "Rasp"
@@ -949,6 +1007,7 @@ class DialogueManager:
             return [self._say("need_segment", example=example), *self._reask()]
         before = len(self.session.state.decisions)
         out: list[Action] = []
+        self._same_word = None
         try:
             if cmd.intent == "IGNORE":
                 self._mark(f"leaving out segment {n}")
@@ -982,7 +1041,11 @@ class DialogueManager:
                 self._mark(f"the change to segment {n}")
                 if cmd.new_text:
                     text = sentence(cmd.new_text)
+                    old = self.session.segment(n).transcript or ""
                     editing.correct(self.session, n, text)
+                    changed = changed_word(old, text)
+                    if changed is not None:
+                        self._same_word = (*changed, n)
                     if self._word_which == n:
                         self._word_which = None
                     out.append(self._say("done_correct", n=n, text=text))
@@ -1017,6 +1080,7 @@ class DialogueManager:
             self._save_acks()
             self._which, self._what_change = mark.which, mark.what_change
             self._word_which = mark.word_which
+            self._same_word = None
             self._declined.clear()  # a warning answered "no" is asked again after its undo
             what = mark.what
         else:
@@ -1090,6 +1154,13 @@ class DialogueManager:
         segs = self.session.state.segments
         out.append(Show("review", segs[0].index if segs else None))
         return out + self._next()
+
+
+def _segments_text(indices: tuple[int, ...]) -> str:
+    """"segment 3", "segments 3 and 4", "segments 3, 4 and 6"."""
+    if len(indices) == 1:
+        return f"segment {indices[0]}"
+    return "segments " + ", ".join(map(str, indices[:-1])) + f" and {indices[-1]}"
 
 
 def _end(text: str) -> str:

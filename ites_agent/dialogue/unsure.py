@@ -33,6 +33,7 @@ from ites_agent.language.intents import Phrases, clean_words, load_phrases
 from ites_agent.language.objects import PRONOUNS
 from ites_agent.session import Session
 from ites_agent.speech.context import HINT_MIN_PROBABILITY, heard_words, unsure_words
+from ites_agent.speech.vocabulary import normalize
 from ites_agent.taskmodel import TASKS
 
 #: A task verb of the catalogue is asked about only below this probability. The right verbs
@@ -221,6 +222,36 @@ def replace_word(transcript: str, word: str, new: str) -> str:
     return transcript
 
 
+def changed_word(old: str, new: str) -> tuple[str, str] | None:
+    """The one word a correction changed, as (word before, word after) in lower case: "Grasp
+    the spam." -> "Grasp the spoon." gives ("spam", "spoon"). None when the correction changed
+    more than one word, added or dropped words, or a word that says nothing of the scene
+    (`NOT_ASKED`) or is a task verb of the catalogue ("bring" -> "place" is a new step, not
+    a word misheard throughout the recording)."""
+    before, after = normalize(old), normalize(new)
+    if len(before) != len(after):
+        return None
+    pairs = [(a, b) for a, b in zip(before, after) if a != b]
+    if len(pairs) != 1:
+        return None
+    word, said = pairs[0]
+    if word in NOT_ASKED or word in task_verbs() or len(word) < 3:
+        return None
+    return word, said
+
+
+def segments_saying(session: Session, word: str, besides: int) -> tuple[int, ...]:
+    """The kept segments other than `besides` whose transcript has `word` (lower case) as a
+    word of its own."""
+    return tuple(s.index for s in session.kept_segments()
+                 if s.index != besides and word in normalize(s.transcript or ""))
+
+
+def word_as_it_stands(transcript: str, word: str) -> str | None:
+    """`word` (lower case) as the transcript writes it ("Spam.", "spam,"), for `replace_word`."""
+    return next((part for part in transcript.split() if bare(part).lower() == word), None)
+
+
 __all__ = ["MAX_ANSWER_WORDS", "MAX_WORD_QUESTIONS", "NOT_ASKED", "VERB_ASK_BELOW",
-           "UnsureWord", "answer_word", "bare", "candidates", "not_asked", "replace_word",
-           "task_verbs", "to_ask"]
+           "UnsureWord", "answer_word", "bare", "candidates", "changed_word", "not_asked",
+           "replace_word", "segments_saying", "task_verbs", "to_ask", "word_as_it_stands"]
