@@ -219,6 +219,50 @@ def test_a_detected_hand_s_wrist_moves_the_forearm():
     assert out["right_lower"] == "right-middle" and out["left_lower"] == "place-low"
 
 
+def _shoulders_in(pose: P.Pose, metres: float) -> P.Pose:
+    """`pose` with both shoulders moved `metres` toward the midline, in 3D and in the image (as
+    MediaPipe draws them without the face); elbows and wrists stay."""
+    world, image = pose.world.copy(), pose.image.copy()
+    mid = (world[P.L_SHOULDER] + world[P.R_SHOULDER]) / 2
+    scale = (image[P.R_SHOULDER, 0] - image[P.L_SHOULDER, 0]) / (
+        world[P.R_SHOULDER, 0] - world[P.L_SHOULDER, 0])
+    for i in (P.L_SHOULDER, P.R_SHOULDER):
+        step = metres * (mid - world[i]) / np.linalg.norm(mid - world[i])
+        world[i] += step
+        image[i] += scale * step[:2]
+    return P.Pose(image=image, visibility=pose.visibility, world=world)
+
+
+def test_an_upper_arm_from_the_image_takes_the_shoulders_a_typical_span_apart():
+    # the right upper arm hangs 10 degrees out; the model drew the shoulders 8 cm too far in
+    out10 = (0.0, np.sin(np.radians(10)), -np.cos(np.radians(10)))
+    pose = _shoulders_in(_body(out10, FORWARD, DOWN, FORWARD), 0.08)
+    assert laban_from_pose(pose)["right_upper"] == "right-low"
+    got = laban_from_pose(pose, upper_arms="image")
+    assert got["right_upper"] == "place-low" and got["left_upper"] == "place-low"
+    # the forearms are not touched by it
+    assert got["right_lower"] == laban_from_pose(pose)["right_lower"] == "forward-middle"
+
+
+def test_an_upper_arm_from_the_image_points_in_front_of_the_body():
+    # the model put the right elbow 35 degrees behind the shoulder of a person facing the
+    # camera; its depth is kept, its sign is the one in front of the body
+    back = (-np.sin(np.radians(35)), 0.0, -np.cos(np.radians(35)))
+    pose = _body(back, FORWARD, DOWN, FORWARD)
+    assert laban_from_pose(pose)["right_upper"] == "backward-low"
+    assert laban_from_pose(pose, upper_arms="image")["right_upper"] == "forward-low"
+
+
+@pytest.mark.parametrize("yaw", [0.0, 50.0])
+def test_an_upper_arm_in_front_stays_in_front(yaw):
+    up_front = (np.sin(np.radians(60)), 0.0, np.cos(np.radians(60)))  # raised forward
+    pose = _body(up_front, FORWARD, DOWN, FORWARD, yaw_deg=yaw)
+    assert laban_from_pose(pose, upper_arms="image")["right_upper"] == "forward-high"
+    side_low = (0.0, np.sin(np.radians(45)), -np.cos(np.radians(45)))  # out to the side
+    pose = _body(side_low, FORWARD, DOWN, FORWARD, yaw_deg=yaw)
+    assert laban_from_pose(pose, upper_arms="image")["right_upper"] == "right-low"
+
+
 def test_a_squeezed_pose_is_refused():
     pose = _body(FORWARD, FORWARD, DOWN, DOWN)
     hand = _hand_at(pose.image[P.R_WRIST], "right", 25)

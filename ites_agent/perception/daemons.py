@@ -608,7 +608,7 @@ def _laban(sp: SegmentPerception, at: str) -> ParamValue:
             first_problem = first_problem or f"frame {f}: {problem}"
             continue
         pose = _laban_oriented(sp, pose, hands)
-        value = laban_from_pose(pose, up=_up(sp), forearms="image",
+        value = laban_from_pose(pose, up=_up(sp), forearms="image", upper_arms="image",
                                 wrists=_hand_wrists(pose, hands))
         misplaced = {seg: why for side, why in misplaced_elbows(pose).items()
                      for seg in (f"{side}_upper", f"{side}_lower") if value[seg]}

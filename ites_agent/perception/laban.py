@@ -26,7 +26,9 @@ estimate, and `estimated_segments` names it (the task model carries the list: da
 
 Without the face MediaPipe's 3D forearm is poor, so the stage-2 daemon takes the lower arms
 from the image instead (`forearms="image"`: `forearm_from_image`, to the detected hand's wrist),
-and gives no direction for an arm whose elbow the model misplaced (`pose.misplaced_elbows`).
+the upper arms too (`upper_arms="image"`: `upper_arm_from_image`, from shoulders set a typical
+span apart), and gives no direction for an arm whose elbow the model misplaced
+(`pose.misplaced_elbows`).
 Checked against a hand annotation of the demos' segment ends (benchmarks/skills.py).
 """
 
@@ -134,14 +136,55 @@ def forearm_from_image(pose: P.Pose, side: str, axes: np.ndarray,
     return ahead if (axes @ ahead)[0] >= (axes @ behind)[0] else behind
 
 
+SHOULDER_SPAN = 0.70
+"""The distance between the shoulder joints as a fraction of the torso (shoulders' to hips'
+midpoint), from body proportions (about 0.35 m against 0.50 m for an adult). Without the face
+MediaPipe draws the shoulders closer together: 0.23-0.33 m on a 0.45-0.50 m torso on the demos
+(0.50-0.65), the shoulder of the moving arm up to 30 px in from where the sleeve leaves the frame,
+which tipped hanging upper arms 20-30 degrees outward ("right-low" for "place-low")."""
+
+
+def upper_arm_from_image(pose: P.Pose, side: str, axes: np.ndarray,
+                         span: float = SHOULDER_SPAN) -> np.ndarray | None:
+    """The upper arm of `side` in the landmarks' axes, from the image (None without a scale).
+
+    Why: on tabletop recordings the shoulders are at or above the frame's top edge, and the
+    pose model, without the face, puts them too close together (`SHOULDER_SPAN`), so the
+    elbows seem to lean out from them; and its 3D skeleton often has the elbow behind the
+    shoulder where the arm hangs or reaches to the table in front. So the shoulder is moved
+    along the image's shoulder line to a typical span about the shoulders' midpoint, the image
+    vector from it to the elbow is turned into metres by the pose's own scale
+    (`pose.image_scale`), and its depth is the 3D skeleton's depth between shoulder and elbow
+    (its size; the model is unsure of its sign), pointing in front of the body (`axes`'
+    forward): in manipulation the elbow is in front of or under the shoulder.
+    """
+    scale, _ = P.image_scale(pose)
+    w, im = pose.world, pose.image
+    line = im[P.R_SHOULDER] - im[P.L_SHOULDER]
+    if scale <= 0 or float(np.linalg.norm(line)) == 0:
+        return None
+    torso = float(np.linalg.norm((w[P.L_SHOULDER] + w[P.R_SHOULDER]) / 2
+                                 - (w[P.L_HIP] + w[P.R_HIP]) / 2))
+    outward = line / np.linalg.norm(line) * (1.0 if side == "right" else -1.0)
+    shoulder_px = (im[P.L_SHOULDER] + im[P.R_SHOULDER]) / 2 + outward * span * torso * scale / 2
+    shoulder, elbow = ((P.R_SHOULDER, P.R_ELBOW) if side == "right"
+                       else (P.L_SHOULDER, P.L_ELBOW))
+    flat = (im[elbow] - shoulder_px) / scale
+    depth = abs(float(w[elbow][2] - w[shoulder][2]))
+    ahead = np.array([flat[0], flat[1], depth])
+    behind = np.array([flat[0], flat[1], -depth])
+    return ahead if (axes @ ahead)[0] >= (axes @ behind)[0] else behind
+
+
 def laban_from_pose(pose: P.Pose, min_visibility: float = 0.5,
                     up: np.ndarray | None = None, forearms: str = "world",
-                    wrists: dict[str, np.ndarray] | None = None) -> dict[str, str | None]:
+                    wrists: dict[str, np.ndarray] | None = None,
+                    upper_arms: str = "world") -> dict[str, str | None]:
     """The four arm segments' directions (see the module docstring); null where not seen.
 
     `forearms`: "world" takes the lower arms from MediaPipe's 3D skeleton, "image" from the
     image (`forearm_from_image`, with `wrists[side]`, a detected hand's wrist pixel, where
-    given).
+    given). `upper_arms`: likewise, "image" is `upper_arm_from_image`.
     """
     axes = body_axes(pose.world, up)
     out: dict[str, str | None] = {}
@@ -149,9 +192,12 @@ def laban_from_pose(pose: P.Pose, min_visibility: float = 0.5,
         a, b = SEGMENT_LANDMARKS[seg]
         vec = pose.world[b] - pose.world[a]
         side, part = seg.split("_")
+        found = None
         if forearms == "image" and part == "lower" and axes is not None:
             found = forearm_from_image(pose, side, axes, (wrists or {}).get(side))
-            vec = found if found is not None else vec
+        elif upper_arms == "image" and part == "upper" and axes is not None:
+            found = upper_arm_from_image(pose, side, axes)
+        vec = found if found is not None else vec
         seen = pose.visibility[b] >= min_visibility
         out[seg] = (direction_name(vec, axes)
                     if axes is not None and seen and np.linalg.norm(vec) > 0 else None)
