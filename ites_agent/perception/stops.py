@@ -29,6 +29,14 @@ instruction pause when someone speaks in it; a dip without speech inside a movem
 (unless it lasts `long_silent_pause_s`). Without audio, a still stretch must last
 `min_silent_pause_s`. Movement shorter than `min_move_s` does not split a pause; the still
 stretch after the last movement is never a stop. Each pause's stop is its frame of least motion.
+
+The opening is special (`StillnessTracker.opening_frames`): before the first movement the tempo
+is unknown and the level of stillness barely learnt, so a demonstrator who shifts, gestures or
+starts to speak in the opening pause, or a signal that settles over its first frames, would read
+as a first movement and cut an empty first segment (pause (0, 0)), which the user is then asked
+to leave out. So until the opening pause holds `min_speech_in_pause_s` of speech, leaving it needs
+movement as long as the shortest movement at the slowest tempo assumed (`min_move_s` times
+`tempo_max`), and the video counts as beginning with movement only after such a movement.
 """
 
 from __future__ import annotations
@@ -171,8 +179,9 @@ class Tempo:
     twitch (shorter than `min_move_s` at the reference tempo) does not count, so it cannot make
     a slow demonstrator look fast (on a 0.4x copy the first two "movements" were 5-frame
     twitches); the bound is fixed, not the current tempo's, so the estimate cannot feed on
-    itself. Movements faster than that bound leave the tempo at the reference. `frames(seconds)` converts a duration given at
-    the reference tempo into frames of this recording.
+    itself. Movements faster than that bound leave the tempo at the reference.
+    `frames(seconds)` converts a duration given at the reference tempo into frames of this
+    recording.
     """
 
     def __init__(self, fps: float, settings: SegmentationSettings) -> None:
@@ -231,6 +240,20 @@ class StillnessTracker:
         self._warm_n = max(1, int(round(s.warmup_s * fps)))
         self._warm: list[tuple[float, bool]] | None = []
         self._moved = False
+        self._opening_speech = 0
+        """Frames of speech heard in the opening pause (see `opening_frames`)."""
+        self._opening_run = 0
+        self._opening_moved = False
+        """Whether the opening, before the first still stretch, held an opening-long movement."""
+
+    @property
+    def opening_frames(self) -> int:
+        """Frames of movement that end the opening pause before its instruction is heard, and
+        that make the video begin with movement: the shortest movement (`min_move_s`) at the
+        slowest tempo assumed (`tempo_max`), since no movement has told the tempo yet. On the
+        benchmark's 0.4x copies the opening gestures last 8-14 frames, twice the reference
+        tempo's shortest movement; at 0.8 s, real first movements last longer even at 3x."""
+        return max(1, int(round(self.s.min_move_s * self.s.tempo_max * self.fps)))
 
     @property
     def in_pause_since(self) -> int | None:
@@ -297,6 +320,10 @@ class StillnessTracker:
             needed = self.tempo.frames(self.s.move_confirm_s)
             if speaking and not clear:
                 needed = max(needed, int(round(self.s.move_confirm_speaking_s * self.fps)))
+            if not self._moved:
+                self._opening_speech += speaking
+                if self._opening_speech < self.s.min_speech_in_pause_s * self.fps:
+                    needed = max(needed, self.opening_frames)  # see the module docstring
             if self._count >= needed:
                 end = max(self._pause_start or 0, frame - self._count)
                 pause = self._close(end)
@@ -305,11 +332,15 @@ class StillnessTracker:
                 self._moving_since = end + 1
                 events.append(TrackerEvent("moving", end + 1, now, pause))
         else:
+            if not self._moved:
+                self._opening_run = self._opening_run + 1 if y > move_thr else 0
+                self._opening_moved |= self._opening_run >= self.opening_frames
             self._count = self._count + 1 if y < still_thr else 0
             still_n = self.tempo.frames(self.s.still_confirm_s)
             if self._count >= still_n:
                 start = max(0, frame - still_n + 1)
-                if not self._moved and start <= self.tempo.frames(self.s.min_move_s):
+                short = start <= self.tempo.frames(self.s.min_move_s)
+                if not self._moved and (short or not self._opening_moved):
                     start = 0  # still from (nearly) the first frame: the opening stretch
                 if self._moving_since is not None:
                     self.tempo.moved(start - self._moving_since)
@@ -424,14 +455,20 @@ class PauseAssembler:
     """Closed still stretches in, final instruction decisions out (offline and live alike).
 
     A stretch is final once the movement after it has lasted `min_move_s`; a new stretch that
-    begins sooner is merged with it (a twitch does not split a pause). Final stretches are
-    judged with the speech known by then (`judge`). Durations follow the tracker's tempo.
+    begins sooner is merged with it (a twitch does not split a pause). The opening pause (from
+    frame 0) waits for the still confirmation too, so a still stretch that began in time is not
+    missed for being confirmed late (shelf's darkened copy: a gesture as the first instruction
+    begins). Final stretches are judged with the speech known by then (`judge`); a stretch that
+    a later one replaces before `tick` finalised it (the warm-up decides many frames at once)
+    is judged at the next `tick`, not dropped. Durations follow the tracker's tempo.
     """
 
     def __init__(self, tracker: StillnessTracker, settings: SegmentationSettings) -> None:
         self.tracker = tracker
         self.s = settings
         self.pending: Pause | None = None
+        self._ready: list[Pause] = []
+        """Stretches final but not yet judged (see the class docstring)."""
 
     @property
     def min_move(self) -> int:
@@ -449,16 +486,27 @@ class PauseAssembler:
         if self.pending is not None and pause.start - self.pending.end - 1 < self.min_move:
             self.pending = self._merge(self.pending, pause)
         else:
-            self.pending = pause  # the previous one was finalised by `tick` already
+            if self.pending is not None:
+                self._ready.append(self.pending)  # final: the movement after it was long enough
+            self.pending = pause
 
     def tick(self, frame: int, speech: list[tuple[float, float]] | None) -> list[Pause]:
-        """Call once per frame while moving; returns the pause that became final, judged."""
-        if self.pending is None or frame - self.pending.end <= self.min_move:
-            return []
+        """Call once per frame while moving; returns the pauses that became final, judged."""
+        ready, self._ready = self._ready, []
+        judged = [p for pause in ready for p in self._final(pause, speech)]
+        if self.pending is None or frame - self.pending.end <= self._wait(self.pending):
+            return judged
         if self.tracker.still:
-            return []
+            return judged
         final, self.pending = self.pending, None
-        return self._final(final, speech)
+        return judged + self._final(final, speech)
+
+    def _wait(self, pause: Pause) -> int:
+        """Frames after `pause` ends before it is final: `min_move`, and for the opening pause
+        also the still confirmation of a stretch beginning then (see the class docstring)."""
+        if pause.start > 0:
+            return self.min_move
+        return self.min_move + self.tracker.tempo.frames(self.s.still_confirm_s) - 1
 
     def _final(self, pause: Pause, speech: list[tuple[float, float]] | None) -> list[Pause]:
         """Judge a final still stretch, split first where two instructions were spoken in it."""
@@ -508,7 +556,8 @@ class PauseAssembler:
 
     def finish(self, tail: Pause | None, speech: list[tuple[float, float]] | None) -> list[Pause]:
         """End of stream: the pending pause judged, and the open tail (never an instruction)."""
-        out: list[Pause] = []
+        ready, self._ready = self._ready, []
+        out = [p for pause in ready for p in self._final(pause, speech)]
         if self.pending is not None and tail is not None and self.restarted(tail.start):
             tail = replace(self._merge(self.pending, tail), instruction=False)
         elif self.pending is not None:
