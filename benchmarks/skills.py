@@ -225,7 +225,7 @@ class LabanTally:
         return [
             f"Labanotation present at segment ends: {self.present}/{self.ends} ({pct:.0f} %); "
             f"arm segments given: {self.segments}/{4 * self.ends}, of which estimated "
-            f"(shoulder or elbow out of view): {self.estimated}; poses by "
+            f"(shoulder or elbow out of view, or the elbow unsure): {self.estimated}; poses by "
             f"{dict(sorted(self.by_pose.items()))}",
             f"agreement with the hand annotation: {self.compared} of {self.annotated} "
             f"annotated arm segments given; same direction {self.exact}/{self.compared} "

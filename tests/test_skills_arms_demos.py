@@ -53,7 +53,8 @@ def test_labanotation_is_present_at_nearly_every_segment_end(found):
         assert all(d is None or d in LABAN_DIRECTIONS for d in v.value.values()), key
         assert v.extra["pose"] in ("region search", "detector")
         for seg, why in v.extra.get("estimated", {}).items():
-            assert v.value[seg] is not None and "out of view" in why, (key, seg)
+            assert v.value[seg] is not None, (key, seg)
+            assert "out of view" in why or "unsure the elbow" in why, (key, seg, why)
 
 
 def test_directions_agree_with_the_hand_annotation(found):

@@ -263,6 +263,29 @@ def test_an_upper_arm_in_front_stays_in_front(yaw):
     assert laban_from_pose(pose, upper_arms="image")["right_upper"] == "right-low"
 
 
+def test_an_elbow_the_model_is_unsure_of_gives_its_upper_arm_as_an_estimate():
+    pose = _body(DOWN, FORWARD, DOWN, DOWN)
+    vis = pose.visibility.copy()
+    vis[P.L_ELBOW] = 0.35  # in the frame, the model unsure of it
+    unsure = P.Pose(image=pose.image, visibility=vis, world=pose.world)
+    assert laban_from_pose(unsure)["left_upper"] is None  # the default threshold: not seen
+    size = (640, 480)
+    got = laban_from_pose(unsure, elbow_visibility=0.3, frame_size=size)
+    assert got["left_upper"] == "place-low"
+    assert got["left_lower"] == "place-low"  # the forearm's far end, the wrist, is seen
+    marks = estimated_segments(unsure, frame_size=size, elbow_visibility=0.3)
+    assert "unsure the elbow" in marks["left_upper"]
+    assert "elbow is out of view" in marks["left_lower"]
+    assert "right_upper" not in marks
+    # too unsure, or outside the frame: not given
+    vis[P.L_ELBOW] = 0.2
+    assert laban_from_pose(P.Pose(image=pose.image, visibility=vis, world=pose.world),
+                           elbow_visibility=0.3, frame_size=size)["left_upper"] is None
+    vis[P.L_ELBOW] = 0.35
+    assert laban_from_pose(unsure, elbow_visibility=0.3,
+                           frame_size=(int(pose.image[P.L_ELBOW, 0]), 480))["left_upper"] is None
+
+
 def test_a_squeezed_pose_is_refused():
     pose = _body(FORWARD, FORWARD, DOWN, DOWN)
     hand = _hand_at(pose.image[P.R_WRIST], "right", 25)

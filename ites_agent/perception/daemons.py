@@ -63,6 +63,7 @@ from ites_agent.perception.hands import (
 )
 from ites_agent.perception.laban import (
     CAMERA_UP,
+    ELBOW_VISIBILITY,
     body_axes,
     estimated_segments,
     laban_from_pose,
@@ -609,7 +610,8 @@ def _laban(sp: SegmentPerception, at: str) -> ParamValue:
             continue
         pose = _laban_oriented(sp, pose, hands)
         value = laban_from_pose(pose, up=_up(sp), forearms="image", upper_arms="image",
-                                wrists=_hand_wrists(pose, hands))
+                                wrists=_hand_wrists(pose, hands),
+                                elbow_visibility=ELBOW_VISIBILITY, frame_size=sp.size)
         misplaced = {seg: why for side, why in misplaced_elbows(pose).items()
                      for seg in (f"{side}_upper", f"{side}_lower") if value[seg]}
         for k in misplaced:  # an elbow that cannot be trusted: both its segments are unknown
@@ -624,8 +626,8 @@ def _laban(sp: SegmentPerception, at: str) -> ParamValue:
         notes += [f"{k}: {why}" for k, why in misplaced.items()]
         reason = "; ".join(notes) or None
         extra: dict[str, Any] = {"frame": f, "pose": pose.found_by}
-        estimated = {k: why for k, why in estimated_segments(pose, frame_size=sp.size).items()
-                     if value[k]}
+        estimated = {k: why for k, why in estimated_segments(
+            pose, frame_size=sp.size, elbow_visibility=ELBOW_VISIBILITY).items() if value[k]}
         if estimated:  # the task model says which directions are estimates, and why
             extra["estimated"] = estimated
         return ParamValue(value, reason=reason, coordinate_system="body", extra=extra)

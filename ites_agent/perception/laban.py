@@ -176,15 +176,44 @@ def upper_arm_from_image(pose: P.Pose, side: str, axes: np.ndarray,
     return ahead if (axes @ ahead)[0] >= (axes @ behind)[0] else behind
 
 
+ELBOW_VISIBILITY = 0.3
+"""The least visibility of an elbow inside the frame for its upper arm's direction (the stage-2
+daemon's choice; `min_visibility` holds elsewhere). Without the face MediaPipe is unsure of
+elbows it places right: the left arm hanging beside the body, in full view on place's and
+throw's frames, had 0.04-0.4 (most 0.2-0.4) at elbows on the sleeve's crease. Chosen on place
+and throw, shelf held out (0.3: 10 more upper arms compared with the annotation, 9 the same
+direction, 1 a neighbour; 0.1-0.2 added one to three more, none the same); such a direction is
+marked as an estimate (`estimated_segments`)."""
+
+
+def _far_end_seen(pose: P.Pose, seg: str, min_visibility: float, elbow_visibility: float | None,
+                  frame_size: tuple[int, int] | None) -> bool:
+    """Whether `seg`'s far end counts as in view: its visibility at least `min_visibility`, or
+    for an elbow inside the frame (`frame_size`, when given) at least `elbow_visibility`."""
+    b = SEGMENT_LANDMARKS[seg][1]
+    vis = pose.visibility[b]
+    if vis >= min_visibility:
+        return True
+    if elbow_visibility is None or not seg.endswith("_upper") or vis < elbow_visibility:
+        return False
+    if frame_size is None:
+        return True
+    x, y = pose.image[b]
+    return 0.0 <= x < frame_size[0] and 0.0 <= y < frame_size[1]
+
+
 def laban_from_pose(pose: P.Pose, min_visibility: float = 0.5,
                     up: np.ndarray | None = None, forearms: str = "world",
                     wrists: dict[str, np.ndarray] | None = None,
-                    upper_arms: str = "world") -> dict[str, str | None]:
+                    upper_arms: str = "world", elbow_visibility: float | None = None,
+                    frame_size: tuple[int, int] | None = None) -> dict[str, str | None]:
     """The four arm segments' directions (see the module docstring); null where not seen.
 
     `forearms`: "world" takes the lower arms from MediaPipe's 3D skeleton, "image" from the
     image (`forearm_from_image`, with `wrists[side]`, a detected hand's wrist pixel, where
-    given). `upper_arms`: likewise, "image" is `upper_arm_from_image`.
+    given). `upper_arms`: likewise, "image" is `upper_arm_from_image`. `elbow_visibility`
+    (e.g. `ELBOW_VISIBILITY`): an upper arm is also given when its elbow is inside the frame
+    (`frame_size` = (width, height)) with at least this visibility.
     """
     axes = body_axes(pose.world, up)
     out: dict[str, str | None] = {}
@@ -198,7 +227,7 @@ def laban_from_pose(pose: P.Pose, min_visibility: float = 0.5,
         elif upper_arms == "image" and part == "upper" and axes is not None:
             found = upper_arm_from_image(pose, side, axes)
         vec = found if found is not None else vec
-        seen = pose.visibility[b] >= min_visibility
+        seen = _far_end_seen(pose, seg, min_visibility, elbow_visibility, frame_size)
         out[seg] = (direction_name(vec, axes)
                     if axes is not None and seen and np.linalg.norm(vec) > 0 else None)
     return out
@@ -209,10 +238,15 @@ ESTIMATED_BECAUSE = {
     "lower": "the elbow is out of view: the pose model placed it from the arm",
 }
 
+UNSURE_ELBOW = ("the pose model is unsure the elbow is in view (visibility below {:.1f}): "
+                "its place in the frame is the model's estimate")
+
 
 def estimated_segments(pose: P.Pose, min_visibility: float = 0.5,
-                       frame_size: tuple[int, int] | None = None) -> dict[str, str]:
-    """The segments `laban_from_pose` gives whose near end is out of view, with why.
+                       frame_size: tuple[int, int] | None = None,
+                       elbow_visibility: float | None = None) -> dict[str, str]:
+    """The segments `laban_from_pose` gives whose near end is out of view, with why, and the
+    upper arms it gives from an elbow of low visibility (`elbow_visibility`: `UNSURE_ELBOW`).
 
     Out of view: MediaPipe's visibility below `min_visibility`, or the landmark outside the
     frame (`frame_size` = (width, height); without it, only above or left of the frame). The
@@ -221,12 +255,15 @@ def estimated_segments(pose: P.Pose, min_visibility: float = 0.5,
     w, h = frame_size if frame_size is not None else (np.inf, np.inf)
     out: dict[str, str] = {}
     for seg in LABAN_SEGMENTS:
+        if not _far_end_seen(pose, seg, min_visibility, elbow_visibility, frame_size):
+            continue
         a, b = SEGMENT_LANDMARKS[seg]
         x, y = pose.image[a]
         outside = not (0.0 <= x < w and 0.0 <= y < h)
-        if pose.visibility[b] >= min_visibility and (pose.visibility[a] < min_visibility
-                                                     or outside):
+        if pose.visibility[a] < min_visibility or outside:
             out[seg] = ESTIMATED_BECAUSE[seg.split("_")[1]]
+        elif pose.visibility[b] < min_visibility:
+            out[seg] = UNSURE_ELBOW.format(min_visibility)
     return out
 
 
