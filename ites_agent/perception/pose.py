@@ -150,15 +150,18 @@ class Region:
                 and abs(self.size - other.size) < tolerance * self.size)
 
 
-REGION_STARTS = ((0.5, 0.65, 2.5), (0.5, 0.5, 2.0), (0.25, 0.6, 2.5))
+REGION_STARTS = ((0.5, 0.65, 2.5), (0.25, 0.6, 2.5))
 """Starting regions of the search, (centre x / width, centre y / height, size / height),
 most likely first: a person standing behind the table in the middle of the frame, hips below
 the image's middle and the head above the frame (in an experiment on the demos' 24 segment-end
-frames it gave the most plausible poses of the starts tried), then smaller, then left of the
-middle (shelf's demonstrator stands at the frame's left edge). Each is then refined by the
-model. A fourth start right of the middle was dropped in session 6: on the 72 frames at and
-next to the demos' segment ends it was never the first accepted one, and a frame where every
-start fails paid its two runs."""
+frames it gave the most plausible poses of the starts tried), then left of the middle (shelf's
+demonstrator stands at the frame's left edge). Each is then refined by the model.
+Dropped: a start right of the middle (session 6: on the 72 frames at and next to the demos'
+segment ends never the first accepted one), and a smaller centred one (0.5, 0.5, 2.0) in
+session 7: it was the first accepted on 5 of the 66 frames the Labanotation asks for, and the
+left start is accepted on all 5; without it the Labanotation on place and throw is as present
+and as often the annotated direction, and the search makes a fifth fewer landmark runs (each
+frame where every start fails paid its two runs)."""
 
 REGION_STEPS = 2
 """Landmark runs per starting region: the first, then one refinement from its auxiliary points
