@@ -16,11 +16,13 @@ module-top import would make `ites --help` and each command's `--help` pay for a
 
 from __future__ import annotations
 
+import asyncio
 import datetime as dt
 import json
 import logging
 import os
 import sys
+import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Optional
 
@@ -29,6 +31,7 @@ import typer
 from ites_agent import __version__
 from ites_agent.errors import ItesError
 from ites_agent.native_logs import NATIVE_LOG, filter_native_stderr, native_logs_to
+from ites_agent.private_files import WRITING
 
 if TYPE_CHECKING:
     from ites_agent.config import Settings
@@ -421,11 +424,9 @@ def teach(
         options = {"speed": speed, "lossless": lossless} if kind == "replay" else {}
         camera = open_source_or_fail(source, settings, **options)  # no device: one line, at once
         session = _live_session(source, session_dir, settings)
-        try:
-            _run_app(ItesApp(session=session, output=output, settings=settings,
-                             live_source=camera, speak=settings.tts.engine != "none"), session)
-        finally:
-            camera.close()
+        _run_app(ItesApp(session=session, output=output, settings=settings,
+                         live_source=camera, speak=settings.tts.engine != "none"), session,
+                 close=camera.close)
         return
     src = Path(source)
     if src.is_dir() and not (src / SESSION_FILE).is_file():
@@ -599,15 +600,47 @@ def _session_folder(path: Path) -> Path:
     return path
 
 
-def _run_app(app_, session) -> None:
+def _run_app(app_, session, close=None) -> None:
     """Run the Textual app with the native libraries' log lines going to the session's
     native.log (on the terminal they would paint over the screen); Textual's own shutdown
     then restores the terminal on every way out. A crash inside the app (Textual has printed
-    its traceback once the terminal is back) exits with the app's return code."""
-    with native_logs_to(session.path(NATIVE_LOG)):
-        app_.run()
-    if app_.return_code:
-        raise typer.Exit(app_.return_code)
+    its traceback once the terminal is back) exits with the app's return code.
+
+    `close` (the live source's) runs before anything else once the app is gone, so a
+    recording is finished on every way out. A job the user quit in the middle of (stage 1's
+    hearing, the hand detector) may still be inside a native library on its worker thread:
+    the interpreter's shutdown would pull the library out from under it and its destructors
+    abort the process ("terminate called without an active exception", exit 134). Everything
+    is saved as it changes (the session resumes where it was), so the process then leaves at
+    once instead. The app runs on a loop of its own for that: `asyncio.run` would first wait
+    for every worker thread (a whole whisper pass, seconds after ctrl+q)."""
+    loop = asyncio.new_event_loop()
+    try:
+        with native_logs_to(session.path(NATIVE_LOG)):
+            app_.run(loop=loop)
+    finally:
+        if close is not None:
+            close()
+    typer.echo(_farewell(session), err=True)
+    code = app_.return_code or 0
+    if any(t.is_alive() for t in threading.enumerate() if t is not threading.main_thread()):
+        WRITING.acquire(timeout=5)  # a save under way is finished first, not cut
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    loop.run_until_complete(loop.shutdown_asyncgens())
+    loop.close()
+    if code:
+        raise typer.Exit(code)
+
+
+def _farewell(session) -> str:
+    """The line left on the terminal when the app closes: where the task model is, or where
+    the session is and how to go on with it (over SSH the app's screen is gone by then)."""
+    model = session.state.taskmodel_file
+    if model and Path(model).is_file():
+        return f"ites: task model {model} (session {session.root})"
+    return f"ites: session saved in {session.root}; go on with: ites review {session.root}"
 
 
 # ---------------------------------------------------------------------------------------------

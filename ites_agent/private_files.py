@@ -16,6 +16,7 @@ from __future__ import annotations
 import os
 import stat
 import tempfile
+import threading
 from pathlib import Path
 
 from ites_agent.errors import StorageError
@@ -24,6 +25,10 @@ FILE_MODE = 0o600
 DIR_MODE = 0o700
 TEMP_SUFFIX = ".tmp"
 """Temp files are `.NAME.XXXX.tmp` beside their target; a killed writer may leave one behind."""
+WRITING = threading.Lock()
+"""Held while a whole file is written and renamed: a process that must leave at once while
+worker threads still run (`ites teach` quit in the middle of a job) takes it first, so no save
+is cut half-way."""
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:
@@ -40,13 +45,14 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
     except OSError as exc:
         raise _failed(path, exc) from None
     try:
-        try:
-            os.fchmod(fd, FILE_MODE)  # mkstemp makes 600 already; said here for the reader
-            _write_all(fd, data)
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
+        with WRITING:
+            try:
+                os.fchmod(fd, FILE_MODE)  # mkstemp makes 600 already; said here for the reader
+                _write_all(fd, data)
+                os.fsync(fd)
+            finally:
+                os.close(fd)
+            os.replace(tmp, path)
     except OSError as exc:
         Path(tmp).unlink(missing_ok=True)
         raise _failed(path, exc) from None

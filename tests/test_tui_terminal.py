@@ -242,3 +242,23 @@ def test_quitting_during_a_live_demonstration_ends_at_once(tmp_path, demos_dir):
         assert time.monotonic() - started < 20  # not the rest of the 23 s recording
     finally:
         term.close()
+
+
+def test_quitting_while_stage_1_works_ends_cleanly_and_says_how_to_go_on(tmp_path, demos_dir):
+    """ctrl+q while the recording is being segmented and heard: the job's thread is still in
+    a native library (whisper, the video decoder); the process used to abort at its exit
+    ("terminate called without an active exception", exit 134). It ends with 0, the line
+    left on the terminal names the session and how to go on, and the session reopens."""
+    sessions = tmp_path / "sessions"
+    term = Tmux(ites("teach", "--source", demos_dir / "throw.webm"), 80, 24, cwd=tmp_path,
+                sessions=sessions)
+    try:
+        term.wait_for("Working (stage1)", timeout=120)
+        screen = term.quit_and_check()
+    finally:
+        term.close()
+    words = "".join(screen.splitlines())  # the line as printed: tmux wraps it at 80 columns
+    (root,) = sessions.iterdir()
+    assert "ites: session saved in" in words and "go on with: ites review" in words
+    assert "terminate called" not in words
+    Session.open(root, lock=True).close()  # not left locked, not damaged
