@@ -59,7 +59,8 @@ def test_labanotation_is_present_at_nearly_every_segment_end(found):
 
 def test_directions_agree_with_the_hand_annotation(found):
     # session 6 (forearms from the image, misplaced elbows refused): 28 compared, 26 within
-    # one neighbouring direction, 12 the same
+    # one neighbouring direction, 12 the same; session 7 (upper arms from the image, elbows the
+    # model is unsure of inside the frame, 4 annotations revised from the frames): 33, 33, 21
     compared = near = same = 0
     for (demo, frame), v in found.items():
         for seg, want in _annotated(demo)[frame].items():
@@ -68,9 +69,9 @@ def test_directions_agree_with_the_hand_annotation(found):
                 compared += 1
                 near += near_direction(got, want)
                 same += got == want
-    assert compared >= 24
-    assert near >= 0.85 * compared, f"{near} of {compared} within one neighbouring direction"
-    assert same >= 0.35 * compared, f"{same} of {compared} the same direction"
+    assert compared >= 30
+    assert near >= 0.9 * compared, f"{near} of {compared} within one neighbouring direction"
+    assert same >= 0.55 * compared, f"{same} of {compared} the same direction"
 
 
 @pytest.mark.parametrize(("demo", "frame", "segment", "direction"), [
@@ -78,6 +79,9 @@ def test_directions_agree_with_the_hand_annotation(found):
     ("throw", 253, "right_upper", "place-low"),  # reaching straight down to the can
     ("throw", 253, "left_upper", "place-low"),  # the other arm hanging
     ("throw", 53, "left_upper", "place-low"),  # the hand in the pocket, the arm hanging
+    ("place", 320, "right_upper", "place-low"),  # hanging, the hand on the can (re-checked)
+    ("place", 694, "right_upper", "place-low"),  # hanging, its full length (re-checked)
+    ("place", 182, "left_upper", "place-low"),  # the hand in the pocket (elbow unsure)
 ])
 def test_verified_directions(found, demo, frame, segment, direction):
     value = found[(demo, frame)].value
