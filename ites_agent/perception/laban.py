@@ -104,6 +104,15 @@ def direction_vector(name: str) -> np.ndarray:
     return np.array([np.sin(theta) * np.cos(phi), np.sin(theta) * np.sin(phi), np.cos(theta)])
 
 
+def in_front(flat: np.ndarray, depth: float, axes: np.ndarray) -> np.ndarray:
+    """The 3D segment with image vector `flat` (metres) and depth `depth` toward or away from
+    the camera, whichever of the two points more in front of the body (`axes`' forward): an
+    image gives a segment's depth only up to its sign."""
+    ahead = np.array([flat[0], flat[1], depth])
+    behind = np.array([flat[0], flat[1], -depth])
+    return ahead if (axes @ ahead)[0] >= (axes @ behind)[0] else behind
+
+
 FOREARM_M = 0.26
 """Elbow to wrist, metres, at the scale of MediaPipe's world skeleton (its torso, shoulders to
 hips, is about 0.475 m on the demos; a forearm is about 0.55 of that by body proportions)."""
@@ -131,9 +140,7 @@ def forearm_from_image(pose: P.Pose, side: str, axes: np.ndarray,
         else np.asarray(wrist_px, dtype=float)
     flat = (wrist - pose.image[elbow]) / scale
     depth = float(np.sqrt(max(length * length - float(flat @ flat), 0.0)))
-    ahead = np.array([flat[0], flat[1], depth])
-    behind = np.array([flat[0], flat[1], -depth])
-    return ahead if (axes @ ahead)[0] >= (axes @ behind)[0] else behind
+    return in_front(flat, depth, axes)
 
 
 SHOULDER_SPAN = 0.70
@@ -171,9 +178,7 @@ def upper_arm_from_image(pose: P.Pose, side: str, axes: np.ndarray,
                        else (P.L_SHOULDER, P.L_ELBOW))
     flat = (im[elbow] - shoulder_px) / scale
     depth = abs(float(w[elbow][2] - w[shoulder][2]))
-    ahead = np.array([flat[0], flat[1], depth])
-    behind = np.array([flat[0], flat[1], -depth])
-    return ahead if (axes @ ahead)[0] >= (axes @ behind)[0] else behind
+    return in_front(flat, depth, axes)
 
 
 ELBOW_VISIBILITY = 0.3
