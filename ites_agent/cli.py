@@ -30,7 +30,13 @@ import typer
 
 from ites_agent import __version__
 from ites_agent.errors import ItesError
-from ites_agent.native_logs import NATIVE_LOG, filter_native_stderr, native_logs_to
+from ites_agent.native_logs import (
+    NATIVE_LOG,
+    filter_native_stderr,
+    is_filter_thread,
+    native_logs_to,
+    restore_stderr,
+)
 from ites_agent.private_files import WRITING
 
 if TYPE_CHECKING:
@@ -623,15 +629,28 @@ def _run_app(app_, session, close=None) -> None:
             close()
     typer.echo(_farewell(session), err=True)
     code = app_.return_code or 0
-    if any(t.is_alive() for t in threading.enumerate() if t is not threading.main_thread()):
-        WRITING.acquire(timeout=5)  # a save under way is finished first, not cut
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+    _leave_at_once_if_busy(code)
     loop.run_until_complete(loop.shutdown_asyncgens())
     loop.close()
     if code:
         raise typer.Exit(code)
+
+
+def _leave_at_once_if_busy(code: int) -> None:
+    """End the process now, with `code`, when a worker thread is still at work (a job quit in
+    the middle, a recording's hearing begun before its video was refused): the interpreter's
+    shutdown would stop the thread inside a native library, whose destructors then abort the
+    process ("terminate called without an active exception", exit 134) after the user was
+    told what happened. Everything is saved as it changes; a save under way is let finish
+    first, and what is still on its way to the terminal is written out."""
+    if not any(t.is_alive() for t in threading.enumerate()
+               if t is not threading.main_thread() and not is_filter_thread(t)):
+        return
+    WRITING.acquire(timeout=5)
+    sys.stdout.flush()
+    sys.stderr.flush()
+    restore_stderr()
+    os._exit(code)
 
 
 def _farewell(session) -> str:
@@ -748,14 +767,17 @@ def main() -> None:
         _command_line_error(exc)
     except typer.Abort:
         sys.stderr.write("ites: interrupted\n")
+        _leave_at_once_if_busy(130)
         sys.exit(130)
     except ItesError as exc:
         from ites_agent.config import redact  # deferred: pydantic-settings, see main_options
 
         sys.stderr.write(f"ites: error: {redact(str(exc))}\n")
+        _leave_at_once_if_busy(exc.exit_code)
         sys.exit(exc.exit_code)
     except KeyboardInterrupt:
         sys.stderr.write("ites: interrupted\n")
+        _leave_at_once_if_busy(130)
         sys.exit(130)
     if isinstance(code, int) and code:  # typer.Exit(n) of a command (non-standalone mode)
         sys.exit(code)

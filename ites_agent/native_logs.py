@@ -74,12 +74,13 @@ def filter_native_stderr() -> None:
     _real_fd = real
     _pump = threading.Thread(target=pump, name="native-stderr-filter", daemon=True)
     _pump.start()
-    atexit.register(_restore_stderr)
+    atexit.register(restore_stderr)
 
 
-def _restore_stderr(wait_s: float = 2.0) -> None:
+def restore_stderr(wait_s: float = 2.0) -> None:
     """Give fd 2 back to the terminal and let the filter forward what is still in its pipe
-    (the daemon thread would otherwise be stopped with it unread)."""
+    (the daemon thread would otherwise be stopped with it unread). At exit, and by a process
+    that leaves with `os._exit`, which runs no exit handlers."""
     global _real_fd
     if _real_fd is None:
         return
@@ -91,6 +92,11 @@ def _restore_stderr(wait_s: float = 2.0) -> None:
     if _pump is not None:
         _pump.join(wait_s)
     _real_fd = None
+
+
+def is_filter_thread(thread: threading.Thread) -> bool:
+    """Whether `thread` is the filter's own (it runs as long as the process does)."""
+    return thread is _pump
 
 
 @contextmanager

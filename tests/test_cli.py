@@ -77,3 +77,14 @@ def test_command_line_errors_without_click_internals():
     line = r.stderr.strip()
     assert line.startswith("ites: error: No such option: --bogus (see ")
     assert line.endswith(" encode --help)") and len(line.splitlines()) == 1
+
+
+def test_a_file_that_is_no_video_is_one_line_and_a_clean_exit(tmp_path):
+    """Refused before any work, with whatever the recording's early hearing had begun still
+    running: the process ends with 1 after its one line, and no native abort follows it."""
+    notes = tmp_path / "replies.jsonl"
+    notes.write_text('{"say": "yes"}\n')
+    r = run("encode", str(notes), "--yes")
+    assert r.returncode == 1, r.stderr
+    assert r.stderr.strip().splitlines() == [
+        f"ites: error: {notes}: not a video OpenCV can decode"]
