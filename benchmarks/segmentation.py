@@ -118,7 +118,7 @@ def _audio_filtered(path: Path, tempo: float | None) -> tuple[np.ndarray, int]:
         fmt = f"sample_fmts=fltp:sample_rates={rate}:channel_layouts=stereo"
         nodes.append(graph.add("aformat", fmt))
         nodes.append(graph.add("abuffersink"))
-        for a, b in zip(nodes, nodes[1:]):
+        for a, b in zip(nodes, nodes[1:], strict=False):
             a.link_to(b)
         graph.configure()
         chunks: list[np.ndarray] = []
@@ -306,7 +306,7 @@ def speech_inside_pauses(result, truth: dict) -> int:
     steps = truth["steps"]
     if len(result.segments) != len(steps):
         return max(len(result.segments), len(steps))
-    for seg, step in zip(result.segments, steps):
+    for seg, step in zip(result.segments, steps, strict=False):
         mid = (step["speech_start"] + step["speech_end"]) / 2
         if not seg.pause[0] <= mid <= seg.pause[1]:
             bad += 1
@@ -387,7 +387,7 @@ def asr_figures(demos: Path, videos: list[dict]) -> None:
         spoken = np.concatenate([clean[int(a * 16000) : int(b * 16000)] for a, b in result.speech])
         sigma = np.sqrt(float(np.mean(spoken**2)) / 10 ** (10 / 10))  # 10 dB below the speech
         noisy = clean + rng.normal(0, sigma, clean.shape).astype(np.float32)
-        for seg, step in zip(result.segments, video["steps"]):
+        for seg, step in zip(result.segments, video["steps"], strict=False):
             ref = step.get("sentence") or step["text"]
             for condition, audio in (("real", clean), ("noise 10 dB", noisy)):
                 for nr in (False, True):
@@ -412,39 +412,37 @@ def throughput(video_720p: Path, n_frames: int = 300) -> dict[str, float]:
     """Frames per second on one core: decoding alone, motion alone, both."""
     import cv2
 
-    from ites_agent.perception.motion import MotionMeter
+    from ites_agent.perception.motion import MotionMeter, luma_frames
 
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
     cv2.setNumThreads(1)
 
-    cap = cv2.VideoCapture(str(video_720p))
     frames = []
     t0 = time.perf_counter()
-    while len(frames) < n_frames:
-        ok, frame = cap.read()
-        if not ok:
+    for _, luma, limited in luma_frames(video_720p):  # the decoding segment_video does
+        frames.append((luma, limited))
+        if len(frames) == n_frames:
             break
-        frames.append(frame)
     decode_s = time.perf_counter() - t0
-    cap.release()
     n = len(frames)
+    shape = frames[0][0].shape
 
-    meter = MotionMeter(frames[0].shape, compensate=True)
+    meter = MotionMeter(shape, compensate=True)
     t0 = time.perf_counter()
-    for frame in frames:
-        meter.push(frame)
+    for luma, limited in frames:
+        meter.push(luma, limited)
     motion_s = time.perf_counter() - t0
 
-    paper = MotionMeter(frames[0].shape, compensate=False)
+    paper = MotionMeter(shape, compensate=False)
     t0 = time.perf_counter()
-    for frame in frames:
-        paper.push(frame)
+    for luma, limited in frames:
+        paper.push(luma, limited)
     paper_s = time.perf_counter() - t0
 
     return {
         "frames": n,
-        "size": f"{frames[0].shape[1]}x{frames[0].shape[0]}",
+        "size": f"{shape[1]}x{shape[0]}",
         "decode_fps": n / decode_s,
         "motion_fps": n / motion_s,
         "motion_paper_fps": n / paper_s,

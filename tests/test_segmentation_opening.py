@@ -44,6 +44,7 @@ def signal_of(plan=PLAN, seed: int = 5) -> np.ndarray:
 
 
 def test_bursts_in_the_opening_make_no_empty_first_segment():
+    """Two 0.4 s bursts before the first instruction: the opening pause starts at frame 0."""
     signal = signal_of()
     found = detect_stops(signal, FPS, speech=SPEECH, settings=SegmentationSettings())
     assert found.pauses[0].start == 0, [(p.start, p.end) for p in found.pauses]

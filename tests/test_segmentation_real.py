@@ -63,8 +63,9 @@ def test_instruction_audio_is_the_spoken_instruction(results, ground_truth, demo
 
 @pytest.mark.parametrize("name", DEMOS)
 def test_streaming_agrees_with_offline(results, ground_truth, demos_dir, name):
-    """Decoded frame by frame, with speech switched at the frames where the VAD found it."""
-    from ites_agent.media import iter_frames
+    """Decoded frame by frame (the luma planes the offline signal reads), with speech switched
+    at the frames where the VAD found it."""
+    from ites_agent.perception.motion import luma_frames
     from ites_agent.perception.streaming import HandMoving, HandStopped, StreamingStopDetector
 
     result = results[name]
@@ -72,7 +73,7 @@ def test_streaming_agrees_with_offline(results, ground_truth, demos_dir, name):
     ends = {math.ceil(b * result.fps): b for _, b in result.speech}
     detector = None
     events = []
-    for k, frame in iter_frames(demos_dir / f"{name}.webm"):
+    for k, frame, limited in luma_frames(demos_dir / f"{name}.webm"):
         if detector is None:
             detector = StreamingStopDetector(result.fps, frame.shape, SegmentationSettings())
         i = k - 1  # the motion value of frame k is about frame k-1 (the meter's delay)
@@ -80,7 +81,7 @@ def test_streaming_agrees_with_offline(results, ground_truth, demos_dir, name):
             detector.push_speech(True, starts[i])
         if i in ends:
             detector.push_speech(False, ends[i])
-        events += detector.push(frame)
+        events += detector.push(frame, limited)
     events += detector.finish()
     assert detector.stops == result.stops
     assert [(p.start, p.end) for p in detector.pauses if p.instruction] == [

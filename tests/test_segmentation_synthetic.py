@@ -78,7 +78,8 @@ def test_synthetic_clip_gives_exactly_its_stops(small_result):
     assert len(small_result.stops) == len(expected)
     for stop, middle, (a, b) in zip(small_result.stops, expected, PLAN[0::2]):
         assert a <= stop < b, (stop, a, b)
-        assert abs(stop - middle) <= 5, (small_result.stops, expected)
+        # 0.2 s: in a pause that is flat noise the stillest part's middle moves with the noise
+        assert abs(stop - middle) <= 6, (small_result.stops, expected)
 
 
 def test_segments_follow_the_design_rules(small_result):
@@ -110,6 +111,29 @@ def test_overlays_and_exposure_leave_the_pauses_flat(small_clip):
     assert still.max() < 0.1 * moving.min()
     paper = motion_signal(small_clip, compensate=False).signal
     assert paper[100] > 5 * np.median(paper[75:125])  # the plain signal jumps there
+
+
+def test_luma_planes_give_the_signal_of_the_bgr_frames(tmp_path, small_clip):
+    """Files are read as their Y plane (`luma_frames`), cameras give BGR: the same signal, for
+    a full-range (MJPG) and a limited-range (MPEG-4, Y in 16-235) file."""
+    import cv2
+
+    from ites_agent.media import iter_frames
+    from ites_agent.perception.motion import align, luma_frames
+
+    limited = tmp_path / "clip.mp4"
+    writer = cv2.VideoWriter(str(limited), cv2.VideoWriter_fourcc(*"mp4v"), FPS, (320, 180))
+    if not writer.isOpened():
+        pytest.skip("OpenCV cannot write MPEG-4 here")
+    for _, frame in iter_frames(small_clip):
+        writer.write(frame)
+    writer.release()
+    for path, is_limited, tolerance in ((small_clip, False, 1e-9), (limited, True, 0.05)):
+        assert {flag for _, _, flag in luma_frames(path)} == {is_limited}
+        meter = MotionMeter((180, 320))
+        bgr = align(np.array([meter.push(f) for _, f in iter_frames(path)]), meter.delay)
+        luma = motion_signal(path).signal
+        assert np.max(np.abs(luma - bgr)) <= tolerance * bgr.max()
 
 
 def test_darkening_does_not_wrap_around():

@@ -6,10 +6,18 @@ makes the signal dip; the stop detector (`stops.py`) looks for those dips.
 
 Why it is computed on a small picture: a 50x50 box average followed by a mean over the frame
 only keeps detail coarser than the box, so the frame is first area-averaged down to
-`WORK_HEIGHT` rows (10x at 720p) and then box-filtered with the window scaled the same way
+`PAPER_WORK_HEIGHT` rows (10x at 720p) and then box-filtered with the window scaled the same way
 (5x5). That is the same quantity sampled on a coarser grid, it costs about 1 ms per 1280x720
 frame instead of about 6 ms, and it makes the signal identical in scale for every frame size
-(the window is specified at 720p and scales with the frame height).
+(the window is specified at 720p and scales with the frame height). The robust signal
+(`compensate=True`) samples it twice as coarsely again (`WORK_HEIGHT` rows, a 3x3 box: one cell
+every 20 px at 720p, still finer than the 50 px box), a quarter of the cells for every step
+below; its stops on the benchmark's 41 copies are the same (0 errors).
+
+Why files are read as luma (`luma_frames`): the signal needs only Y, which the decoder already
+has as a plane; converting every frame to BGR and back to grey cost more than all the rest of
+the signal. Limited-range Y (16-235, what video uses) is stretched to 0-255, the scale the grey
+of a BGR frame has, so a file and a camera's BGR frames give the same signal.
 
 Why `compensate=True` (the default; the paper's baseline uses `False`), four robustness steps:
 - Exposure: auto-exposure, flicker and light changes alter every pixel at once. Brightness in
@@ -39,17 +47,18 @@ darkening to a huge change).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ites_agent.errors import MediaError
-from ites_agent.media import iter_frames
 
-#: Rows of the working picture; 720 / 10.
-WORK_HEIGHT = 72
+#: Rows of the paper's working picture (720 / 10)...
+PAPER_WORK_HEIGHT = 72
+#: ...and of the robust signal's (720 / 20; see the module docstring).
+WORK_HEIGHT = 36
 #: Frame height at which `window_px_at_720p` is specified.
 REFERENCE_HEIGHT = 720
 #: Cells darker than this (0-255) do not vote for the exposure gain: their ratio is mostly noise.
@@ -62,31 +71,52 @@ REPEAT_DROP = 0.3
 REPEAT_HOLD_FRAMES = 2
 #: Only the part of a cell's change above this many times the frame's median change counts.
 NOISE_FACTOR = 4.0
+#: The medians (exposure gain and offset, noise level) are taken on every this-many-th row and
+#: column: the hand covers a minority of the cells however many are sampled.
+MEDIAN_STEP = 2
+#: Limited-range luma (video's usual Y, 16-235) to the 0-255 scale of a BGR frame's grey.
+_LIMITED_BLACK = np.float32(16.0)
+_LIMITED_SCALE = np.float32(255.0 / 219.0)
 
 
 def median(values: np.ndarray) -> np.floating:
     """`np.median` of a 1-D array, the same value at a quarter of the cost: numpy's own checks
-    and reshaping took most of the motion signal's time (three medians a frame)."""
+    and reshaping took most of the motion signal's time (three medians a frame). `values` is
+    reordered in place (pass a temporary): copying it cost as much as the partition."""
     n = values.size
     k = n // 2
     if n % 2:
-        return np.partition(values, k)[k]
-    part = np.partition(values, (k - 1, k))
-    return (part[k - 1] + part[k]) / values.dtype.type(2)
+        values.partition(k)
+        return values[k]
+    values.partition((k - 1, k))
+    return (values[k - 1] + values[k]) / values.dtype.type(2)
 
 
-def work_size(width: int, height: int) -> tuple[int, int]:
-    """(width, height) of the working picture for a frame of `width` x `height`."""
-    if height <= WORK_HEIGHT:
+def work_size(width: int, height: int, rows: int = WORK_HEIGHT) -> tuple[int, int]:
+    """(width, height) of a working picture of `rows` rows for a frame of `width` x `height`."""
+    if height <= rows:
         return width, height
-    return max(1, round(width * WORK_HEIGHT / height)), WORK_HEIGHT
+    return max(1, round(width * rows / height)), rows
 
 
-def work_window(height: int, window_px_at_720p: int) -> int:
-    """Box side in working pixels: the 720p window scaled to the frame, then to the work grid."""
+def work_window(height: int, window_px_at_720p: int, rows: int = WORK_HEIGHT) -> int:
+    """Box side in working pixels: the 720p window scaled to the frame, then to the work grid
+    (halves round up: 2.5 cells is a 3x3 box)."""
     native = window_px_at_720p * height / REFERENCE_HEIGHT
-    scale = work_size(1, height)[1] / height
-    return max(1, round(native * scale))
+    scale = work_size(1, height, rows)[1] / height
+    return max(1, int(native * scale + 0.5))
+
+
+def integer_halvings(height: int) -> int:
+    """How often a frame `height` rows high is halved before the float average to
+    `WORK_HEIGHT` rows: while the halves keep at least 4x its rows (cells of 4x4 and more
+    half-frame pixels, whose rounding is finer than video noise). Once at 360p, twice at
+    720p and 1080p."""
+    halvings = 0
+    while height // 2 >= 4 * WORK_HEIGHT:
+        height //= 2
+        halvings += 1
+    return halvings
 
 
 class MotionMeter:
@@ -105,9 +135,12 @@ class MotionMeter:
         height, width = int(frame_shape[0]), int(frame_shape[1])
         if height <= 0 or width <= 0:
             raise ValueError(f"frame shape {frame_shape} has no pixels")
+        rows = WORK_HEIGHT if compensate else PAPER_WORK_HEIGHT
         self.frame_size = (width, height)
-        self.work = work_size(width, height)
-        self.window = work_window(height, window_px_at_720p)
+        self.work = work_size(width, height, rows)
+        self.halvings = integer_halvings(height) if compensate else 0
+        """Times the robust signal's frame is halved in whole grey levels (see `smooth`)."""
+        self.window = work_window(height, window_px_at_720p, rows)
         self.compensate = compensate
         self._previous: np.ndarray | None = None
         self._recent: list[np.ndarray] = []
@@ -126,8 +159,9 @@ class MotionMeter:
         self._recent = []
         self._last_raw, self._last_value, self._held = None, 0.0, 0
 
-    def smooth(self, frame: np.ndarray) -> np.ndarray:
-        """Luminance of `frame` on the working grid, box-averaged, as float32."""
+    def smooth(self, frame: np.ndarray, limited_range: bool = False) -> np.ndarray:
+        """Luminance of `frame` (BGR, BGRA or one channel) on the working grid, box-averaged,
+        as float32 on the 0-255 scale; `limited_range`: a luma plane in video's 16-235."""
         import cv2  # deferred: OpenCV is slow to import and only frame work needs it
 
         if frame.ndim == 3:
@@ -141,18 +175,35 @@ class MotionMeter:
                 f"frame of {frame.shape[1]}x{frame.shape[0]} in a stream of "
                 f"{self.frame_size[0]}x{self.frame_size[1]}"
             )
-        if self.work != self.frame_size:
-            frame = cv2.resize(frame, self.work, interpolation=cv2.INTER_AREA)
-        small = frame.astype(np.float32)
+        if not self.compensate:
+            if self.work != self.frame_size:
+                frame = cv2.resize(frame, self.work, interpolation=cv2.INTER_AREA)
+            small = frame.astype(np.float32)
+        else:
+            # halved in whole grey levels while that is finer than the noise (OpenCV's 2x area
+            # average is its fastest), the rest in float: averaged to 36 rows at once, cells
+            # would round to whole grey levels, coarser than their noise, and the noise level
+            # (a median) would read 0
+            for _ in range(self.halvings):
+                frame = cv2.resize(
+                    frame, (frame.shape[1] // 2, frame.shape[0] // 2),
+                    interpolation=cv2.INTER_AREA,
+                )
+            small = frame.astype(np.float32)
+            if (small.shape[1], small.shape[0]) != self.work:
+                small = cv2.resize(small, self.work, interpolation=cv2.INTER_AREA)
+        if limited_range:
+            small -= _LIMITED_BLACK
+            small *= _LIMITED_SCALE
         if self.window > 1:
             small = cv2.boxFilter(
                 small, -1, (self.window, self.window), borderType=cv2.BORDER_REFLECT
             )
         return small
 
-    def push(self, frame: np.ndarray) -> float:
-        """Motion between the previous frame and this one."""
-        current = self.smooth(frame)
+    def push(self, frame: np.ndarray, limited_range: bool = False) -> float:
+        """Motion between the previous frame and this one (`limited_range`: see `smooth`)."""
+        current = self.smooth(frame, limited_range)
         previous, self._previous = self._previous, current
         if previous is None:
             return 0.0
@@ -160,17 +211,26 @@ class MotionMeter:
 
     def change(self, previous: np.ndarray, current: np.ndarray) -> float:
         """Motion between two smoothed frames (the paper's mean absolute difference, or the
-        compensated, overlay- and noise-robust form; see the module docstring)."""
+        compensated, overlay- and noise-robust form; see the module docstring).
+
+        Sums, thresholds and minima by OpenCV, in place: on a few thousand cells numpy's
+        temporaries and its mean's checks cost more than the arithmetic."""
+        import cv2  # deferred: OpenCV is slow to import and only frame work needs it
+
+        n = current.size
         if not self.compensate:
-            return float(np.mean(np.abs(current - previous)))
-        # medians from every 4th cell: as robust, and a quarter of the cost
-        prev_s, cur_s = previous.ravel()[::4], current.ravel()[::4]
+            return float(cv2.norm(current, previous, cv2.NORM_L1)) / n
+        step = MEDIAN_STEP
+        prev_s, cur_s = previous[::step, ::step].ravel(), current[::step, ::step].ravel()
         bright = prev_s > _MIN_GAIN_LUMA
-        gain = float(median(cur_s[bright] / prev_s[bright])) if bright.any() else 1.0
-        diff = current - gain * previous
-        diff -= median(diff.ravel()[::4])
+        if bright.all():
+            gain = float(median(cur_s / prev_s))
+        else:
+            gain = float(median(cur_s[bright] / prev_s[bright])) if bright.any() else 1.0
+        offset = float(median(cur_s - np.float32(gain) * prev_s))
+        diff = cv2.addWeighted(current, 1.0, previous, -gain, -offset)
         np.abs(diff, out=diff)
-        raw = float(np.mean(diff))
+        raw = cv2.sumElems(diff)[0] / n
         last = self._last_raw
         if (
             last is not None
@@ -185,12 +245,16 @@ class MotionMeter:
         if len(self._recent) > TRANSIENT_FRAMES:
             self._recent.pop(0)
         lasting = self._recent[0]
-        for other in self._recent[1:]:
-            lasting = np.minimum(lasting, other)
-        noise = NOISE_FACTOR * float(median(lasting.ravel()[::4]))
-        excess = np.maximum(lasting - noise, 0.0)
-        level = max(float(np.mean(current)), 1.0)
-        self._last_value = float(np.mean(excess)) * 100.0 / level
+        if len(self._recent) > 1:
+            lasting = cv2.min(lasting, self._recent[1])
+            for other in self._recent[2:]:
+                cv2.min(lasting, other, dst=lasting)
+        noise = NOISE_FACTOR * float(median(lasting[::step, ::step].flatten()))
+        # the mean of max(lasting - noise, 0): what lies above the noise, less noise per cell
+        _, above = cv2.threshold(lasting, noise, 0.0, cv2.THRESH_TOZERO)
+        excess = cv2.sumElems(above)[0] - noise * cv2.countNonZero(above)
+        level = max(cv2.mean(current)[0], 1.0)
+        self._last_value = max(excess, 0.0) / n * 100.0 / level
         return self._last_value
 
 
@@ -229,6 +293,58 @@ def video_fps(path: Path) -> float:
     return fps if np.isfinite(fps) and 0.0 < fps < 1000.0 else 30.0
 
 
+#: Pixel formats whose first plane is 8-bit luma; "yuvj" ones (JPEG) are full range.
+_LUMA_FORMATS = ("yuv420p", "yuv422p", "yuv444p", "yuv440p", "yuv411p", "yuv410p", "nv12", "nv21")
+_FULL_RANGE_FORMATS = ("yuvj420p", "yuvj422p", "yuvj444p", "yuvj440p", "yuvj411p", "gray")
+#: What `media` says of a file with no decodable video (the same words, wherever it is read).
+NOT_A_VIDEO = "not a video OpenCV can decode"
+#: PyAV's code for JPEG (full) colour range.
+_JPEG_RANGE = 2
+
+
+def luma_frames(path: Path) -> Iterator[tuple[int, np.ndarray, bool]]:
+    """Yield `(index, luma, limited_range)` for every frame of the video at `path`, decoded
+    once in order (PyAV, the frames `media.iter_frames` gives): the Y plane as it was decoded
+    when the pixel format has one (see the module docstring), else the grey of the BGR frame.
+    `MediaError` when the file is missing, not a video, or has no frames; a frame that fails
+    to decode ends the stream, as it does for OpenCV."""
+    import av  # deferred: PyAV loads only when media is read
+
+    if not path.exists():
+        raise MediaError(path, "file not found")
+    if path.is_dir():
+        raise MediaError(path, "is a folder, not a video")
+    try:
+        container = av.open(str(path))
+    except (av.error.FFmpegError, OSError, UnicodeDecodeError):
+        raise MediaError(path, NOT_A_VIDEO) from None
+    index = -1
+    with container:
+        if not container.streams.video:
+            raise MediaError(path, NOT_A_VIDEO)
+        stream = container.streams.video[0]
+        stream.thread_type = "AUTO"
+        frames = container.decode(stream)
+        while True:
+            try:
+                frame = next(frames)
+            except StopIteration:
+                break
+            except av.error.FFmpegError:
+                break
+            index += 1
+            name = frame.format.name
+            if name in _LUMA_FORMATS or name in _FULL_RANGE_FORMATS:
+                plane = frame.planes[0]
+                rows = np.frombuffer(plane, np.uint8).reshape(-1, plane.line_size)
+                limited = name in _LUMA_FORMATS and frame.color_range != _JPEG_RANGE
+                yield index, rows[: frame.height, : frame.width], limited
+            else:
+                yield index, frame.to_ndarray(format="bgr24"), False
+    if index < 0:
+        raise MediaError(path, "has no video frames")
+
+
 def motion_signal(
     video: str | Path,
     *,
@@ -241,11 +357,11 @@ def motion_signal(
     meter: MotionMeter | None = None
     values: list[float] = []
     shape = (0, 0)
-    for index, frame in iter_frames(path):
+    for index, frame, limited in luma_frames(path):
         if meter is None:
             shape = frame.shape[:2]
             meter = MotionMeter(shape, window_px_at_720p=window_px_at_720p, compensate=compensate)
-        values.append(meter.push(frame))
+        values.append(meter.push(frame, limited))
         if progress is not None and index % 100 == 0:
             progress(index)
     if meter is None:

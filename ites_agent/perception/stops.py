@@ -529,7 +529,7 @@ class PauseAssembler:
         )
         gap = self.s.split_gap_s * tracker.tempo.scale * fps
         cuts: list[int] = []
-        for (_, end_a), (start_b, _) in zip(inside, inside[1:]):
+        for (_, end_a), (start_b, _) in zip(inside, inside[1:], strict=False):
             lo, hi = max(pause.start, int(np.ceil(end_a))), min(pause.end, int(start_b))
             if hi - lo < gap:
                 continue
@@ -590,7 +590,7 @@ def ites_stops(
     assembler = PauseAssembler(tracker, s)
     talking = speaking_frames(speech, fps, len(signal))
     candidates: list[Pause] = []
-    for value, spoken in zip(signal, talking):
+    for value, spoken in zip(signal, talking, strict=True):
         for event in tracker.push(float(value), bool(spoken)):
             if event.kind == "moving" and event.pause is not None:
                 assembler.closed(event.pause)

@@ -111,9 +111,10 @@ class StreamingStopDetector:
 
     # ------------------------------------------------------------------ frames
 
-    def push(self, frame_bgr: np.ndarray) -> list[Event]:
-        """One video frame; returns the events decided on it."""
-        return self.push_value(self.meter.push(frame_bgr))
+    def push(self, frame_bgr: np.ndarray, limited_range: bool = False) -> list[Event]:
+        """One video frame (BGR, or a luma plane as `motion.luma_frames` gives it with its
+        `limited_range`); returns the events decided on it."""
+        return self.push_value(self.meter.push(frame_bgr, limited_range))
 
     def push_value(self, value: float) -> list[Event]:
         """One motion value as `MotionMeter.push` returns it (for replaying a signal)."""
