@@ -126,7 +126,48 @@ def probe_video(path: str | Path) -> VideoInfo:
 
 @functools.lru_cache(maxsize=16)
 def _probe_cached(path: Path, _size: int, _mtime_ns: int) -> VideoInfo:
-    return _probe(path)
+    info = _probe(path)
+    keys = _key_frames(path, info.n_frames)
+    with _stores_lock:
+        _known_keys[(path, _size, _mtime_ns)] = keys
+    return info
+
+
+_known_keys: dict[tuple[Path, int, int], dict[int, int]] = {}
+"""Per file (path, size, modification time): its key frames, decoded index -> timestamp, as
+`_key_frames` read them when the file was probed; a new `FrameStore` of the file starts with
+them."""
+
+
+def _key_frames(path: Path, n_frames: int) -> dict[int, int]:
+    """The key frames of the video's packets (decoded index -> timestamp), read without
+    decoding; empty when the packets are not one a frame (their count is not `n_frames`, the
+    decoded count), since then a packet's place in time is no frame index.
+
+    Why: a frame store learns key frames only by decoding through them, so its first reads of
+    a video, far apart, decoded from the start or from where it stood (up to a key-frame
+    interval, 133 frames on the demos, for each); knowing them, it seeks to the one before.
+    A seek is checked all the same: the first frame after it must carry the key's timestamp.
+    """
+    import av  # deferred: PyAV loads only when media is read
+
+    stamps: list[int] = []
+    keys: list[int] = []
+    try:
+        with av.open(str(path)) as container:
+            stream = container.streams.video[0]
+            for packet in container.demux(stream):
+                if packet.pts is None or packet.size == 0:
+                    continue  # the demuxer's flush packet
+                stamps.append(int(packet.pts))
+                if packet.is_keyframe:
+                    keys.append(int(packet.pts))
+    except (av.error.FFmpegError, OSError, IndexError):
+        return {}
+    if len(stamps) != n_frames or len(set(stamps)) != n_frames:
+        return {}
+    index = {stamp: i for i, stamp in enumerate(sorted(stamps))}
+    return {index[k]: k for k in keys}
 
 
 def _probe(path: Path) -> VideoInfo:
@@ -197,12 +238,35 @@ def read_frames(path: str | Path, indices: Iterable[int]) -> dict[int, np.ndarra
     return frame_store(path).read(indices)
 
 
-FRAME_CACHE_BYTES = 128 * 2**20
-"""Decoded frames kept per process: about 6 s at 640x360, 1.6 s at 1280x720.
+FRAME_CACHE_BYTES = 256 * 2**20
+"""Decoded frames kept per process: about 12 s at 640x360, 3 s at 1280x720 (an encoding of
+the demos asks for 160-200 frames of 640x360, 110-140 MB; at 128 MB, shelf's were decoded
+again and again).
 
 A window, not the video: a store seeks back to a key frame for what it no longer holds, so
 the cost of a miss is at most one key-frame interval of decoding, and a ten-minute recording
 holds no more frames than a short one."""
+
+
+class _Cursor:
+    """One decoder open on a store's file, and where it is (the next frame it decodes)."""
+
+    def __init__(self) -> None:
+        self.container = None
+        self.decoder: Iterator | None = None
+        self.stream = None
+        self.position = 0
+        self.resumed_at: int | None = None
+        """The timestamp the first frame after a seek must carry (None: no seek pending)."""
+        self.busy = False
+        self.used = 0
+        """When it was last lent (the store's counter), to re-place the least recently used."""
+
+    def release(self) -> None:
+        if self.container is not None:
+            self.container.close()
+        self.container = self.decoder = self.stream = None
+        self.position = 0
 
 
 class FrameStore:
@@ -210,39 +274,50 @@ class FrameStore:
 
     Why: encoding a demonstration asks for frames of one video many times (each segment's
     boundaries and hand path, the laterality vote, the marker search, pose seeds), often from
-    two threads. The store decodes forward from where it last stopped, keeping the frames it
-    decodes while fewer than `max_bytes` are held (then the least recently used go). For a
-    frame behind its position that it no longer holds, or far ahead of it, it seeks to the
-    nearest key frame before it that an earlier pass saw, and decodes forward from there.
+    two threads. The store decodes forward from where a reader last stopped, keeping the
+    frames it decodes while fewer than `max_bytes` are held (then the least recently used go).
+    For a frame behind every decoder that it no longer holds, or far ahead of them, it seeks
+    to the nearest key frame before it that an earlier pass saw, and decodes forward from there.
+
+    Why up to `CURSORS` decoders: the threads finding hands read the video forward each from
+    its own place (one the segments' ends, one their paths; stage 2's workers a segment each),
+    and one decoder shared between them seeked back at every turn: shelf.webm's 932 frames
+    were decoded 4679 times, half an encoding's decoding. Each reader now takes the decoder
+    that reaches its frame soonest, and two decoders run at once.
 
     Why PyAV with key frames learnt while decoding: webm seeks inexactly by time, so an index
     must come from counting decoded frames; a key frame seen at decoded index k, with its
     timestamp, is a place the count can resume from exactly (the first frame decoded after a
     seek must carry that timestamp, else the store decodes from the start). PyAV's BGR frames
     are OpenCV's byte for byte (both convert with FFmpeg's swscale), so indices and pixels
-    match `iter_frames`.
+    match `iter_frames`; a frame decoded from a key frame is the frame decoded from the start,
+    whichever decoder decoded it.
     """
 
     SEEK_AHEAD = 64
     """Frames ahead beyond which a known key frame nearer the target is sought rather than
     decoded through."""
+    CURSORS = 3
+    """Decoders open at most (the hands' threads and the main thread's reads)."""
 
     def __init__(self, path: str | Path, max_bytes: int = FRAME_CACHE_BYTES) -> None:
         self.path = Path(path)
         self.max_bytes = int(max_bytes)
         self._frames: OrderedDict[int, np.ndarray] = OrderedDict()
+        """Frames a reader asked for, least recently used first."""
+        self._passed: OrderedDict[int, np.ndarray] = OrderedDict()
+        """Frames decoded on the way to an asked one, kept while there is room; the first
+        to go when an asked frame needs it."""
         self._bytes = 0
         self._frame_bytes = 0
-        self._container = None
-        self._decoder: Iterator | None = None
-        self._stream = None
-        self._position = 0
+        self._cursors: list[_Cursor] = []
+        self._lent = 0
         self._keys: dict[int, int] = {}
-        self._resumed_at: int | None = None
         """Decoded index -> timestamp of the key frames seen (places to resume from)."""
         self._end: int | None = None
         """Frame count, once a pass reached the end of the file."""
         self._lock = threading.Lock()
+        self._free = threading.Condition(self._lock)
         self.decoded = 0
         """Frames decoded so far (benchmarks and tests read it)."""
         self.seeks = 0
@@ -251,36 +326,74 @@ class FrameStore:
     def read(self, indices: Iterable[int]) -> dict[int, np.ndarray]:
         """The frames at `indices` that exist, decoding what is not held."""
         wanted = sorted({int(i) for i in indices if int(i) >= 0})
+        out: dict[int, np.ndarray] = {}
         with self._lock:
             if self._end is not None:
                 wanted = [i for i in wanted if i < self._end]
-            out = {}
             for i in wanted:
-                frame = self._frames.get(i)
+                frame = self._held(i)
                 if frame is not None:
-                    self._frames.move_to_end(i)
                     out[i] = frame
             missing = [i for i in wanted if i not in out]
-            for run in _runs(missing, self.SEEK_AHEAD):
-                if self._end is not None and run[0] >= self._end:
-                    break
-                out.update(self._decode_through(run))
-            return out
+        for run in _runs(missing, self.SEEK_AHEAD):
+            with self._lock:
+                if self._end is not None:
+                    run = [i for i in run if i < self._end]
+                held = {i: f for i in run if (f := self._held(i)) is not None}
+                out.update(held)
+                run = [i for i in run if i not in held]
+                if not run:
+                    continue
+                cursor = self._lend(run[0])
+            try:
+                out.update(self._decode_through(cursor, run))
+            finally:
+                with self._lock:
+                    cursor.busy = False
+                    self._free.notify()
+        return out
 
     def close(self) -> None:
-        """Drop the frames and the open decoder."""
+        """Drop the frames and the open decoders."""
         with self._lock:
-            self._release()
+            for cursor in self._cursors:
+                cursor.release()
+            self._cursors = []
             self._frames.clear()
+            self._passed.clear()
             self._bytes = 0
 
-    def _release(self) -> None:
-        if self._container is not None:
-            self._container.close()
-        self._container = self._decoder = self._stream = None
-        self._position = 0
+    def _lend(self, target: int) -> _Cursor:
+        """The idle decoder that reaches `target` soonest (called with the lock held; waits
+        while every decoder is busy): one at or a little before it, else a new one while
+        fewer than `CURSORS` are open, else the least recently used, to seek."""
+        while True:
+            idle = [c for c in self._cursors if not c.busy]
+            ahead = [c for c in idle if c.container is not None and self._reaches(c, target)]
+            if ahead:
+                cursor = max(ahead, key=lambda c: c.position)
+            elif len(self._cursors) < self.CURSORS:
+                cursor = _Cursor()
+                self._cursors.append(cursor)
+            elif idle:
+                cursor = min(idle, key=lambda c: c.used)
+            else:
+                self._free.wait()
+                continue
+            self._lent += 1
+            cursor.busy, cursor.used = True, self._lent
+            return cursor
 
-    def _open(self) -> None:
+    def _reaches(self, cursor: _Cursor, target: int) -> bool:
+        """Whether `cursor` gets to `target` by decoding forward rather than by a seek: it is
+        at or before it, and near it or with no known key frame between."""
+        if cursor.position > target:
+            return False
+        if target - cursor.position <= self.SEEK_AHEAD:
+            return True
+        return not any(cursor.position < k <= target for k in self._keys)
+
+    def _open(self, cursor: _Cursor) -> None:
         import av  # deferred: PyAV loads only when frames are read
 
         if not self.path.exists():
@@ -288,112 +401,136 @@ class FrameStore:
         if self.path.is_dir():
             raise MediaError(self.path, "is a folder, not a video")
         try:
-            self._container = av.open(str(self.path))
+            cursor.container = av.open(str(self.path))
         except (av.error.FFmpegError, OSError, UnicodeDecodeError):
             raise MediaError(self.path, "not a video OpenCV can decode") from None
-        if not self._container.streams.video:
-            self._container.close()
-            self._container = None
+        if not cursor.container.streams.video:
+            cursor.container.close()
+            cursor.container = None
             raise MediaError(self.path, "not a video OpenCV can decode")
-        self._stream = self._container.streams.video[0]
-        self._stream.thread_type = "AUTO"
-        self._decoder = iter(self._container.decode(self._stream))
-        self._position = 0
+        cursor.stream = cursor.container.streams.video[0]
+        cursor.stream.thread_type = "AUTO"
+        cursor.decoder = iter(cursor.container.decode(cursor.stream))
+        cursor.position = 0
 
-    def _start_for(self, target: int) -> None:
+    def _reopen(self, cursor: _Cursor) -> None:
+        cursor.release()
+        self._open(cursor)
+
+    def _start_for(self, cursor: _Cursor, target: int) -> None:
         """Put the decoder at or before `target`: where it is, a known key frame, or frame 0."""
-        if self._container is not None and self._position <= target and (
-            target - self._position <= self.SEEK_AHEAD
-        ):
-            return
-        before = [k for k in self._keys if k <= target]
-        key = max(before) if before else None
-        if self._container is not None and self._position <= target and (
-            key is None or key <= self._position
-        ):
-            return  # ahead, but no key frame between: decode through
-        if key is None or key == 0:
-            self._release()
-            self._open()
+        with self._lock:
+            if cursor.container is not None and self._reaches(cursor, target):
+                return
+            key = max((k for k in self._keys if k <= target), default=None)
+            stamp = self._keys.get(key) if key is not None else None
+        if key is None or key == 0 or stamp is None:
+            self._reopen(cursor)
             return
         import av  # deferred: PyAV loads only when media is read
 
-        if self._container is None:
-            self._open()
+        if cursor.container is None:
+            self._open(cursor)
         try:
-            self._container.seek(self._keys[key], stream=self._stream, backward=True,
-                                 any_frame=False)
+            cursor.container.seek(stamp, stream=cursor.stream, backward=True, any_frame=False)
         except av.error.FFmpegError:  # a file that cannot seek is decoded from its start
-            self._keys = {}
-            self._release()
-            self._open()
+            with self._lock:
+                self._keys = {}
+            self._reopen(cursor)
             return
-        self._decoder = iter(self._container.decode(self._stream))
-        self._position = key
-        self._resumed_at = self._keys[key]
-        self.seeks += 1
+        cursor.decoder = iter(cursor.container.decode(cursor.stream))
+        cursor.position = key
+        cursor.resumed_at = stamp
+        with self._lock:
+            self.seeks += 1
 
-    def _next(self):
+    @staticmethod
+    def _next(cursor: _Cursor):
         """The next decoded frame, or None at the end (a damaged tail ends the video there)."""
         import av  # deferred: PyAV loads only when media is read
 
         try:
-            return next(self._decoder)
+            return next(cursor.decoder)
         except StopIteration:
             return None
         except av.error.FFmpegError:
             return None
 
-    def _decode_through(self, missing: list[int]) -> dict[int, np.ndarray]:
-        """Decode up to the last of `missing` from the best start for the first of them;
-        returns those frames (kept or not) it passed."""
-        self._resumed_at = None
-        self._start_for(missing[0])
+    def _decode_through(self, cursor: _Cursor, missing: list[int]) -> dict[int, np.ndarray]:
+        """Decode with `cursor` up to the last of `missing` from the best start for the first
+        of them; returns those frames (kept or not) it passed."""
+        cursor.resumed_at = None
+        self._start_for(cursor, missing[0])
         targets = set(missing)
         got: dict[int, np.ndarray] = {}
-        while self._position <= missing[-1]:
-            index = self._position
-            frame = self._next()
-            if self._resumed_at is not None:
-                if frame is None or frame.pts != self._resumed_at:
+        while cursor.position <= missing[-1]:
+            index = cursor.position
+            frame = self._next(cursor)
+            if cursor.resumed_at is not None:
+                if frame is None or frame.pts != cursor.resumed_at:
                     # the seek landed elsewhere: count from the start instead
-                    self._keys = {k: v for k, v in self._keys.items() if k == 0}
-                    self._release()
-                    self._open()
-                    self._resumed_at = None
+                    with self._lock:
+                        self._keys = {k: v for k, v in self._keys.items() if k == 0}
+                    self._reopen(cursor)
+                    cursor.resumed_at = None
                     continue
-                self._resumed_at = None
+                cursor.resumed_at = None
             if frame is None:
+                cursor.release()
                 if index == 0:
-                    self._release()
                     raise MediaError(self.path, "has no video frames")
-                self._end = index
-                self._release()
+                with self._lock:
+                    self._end = index
                 break
-            if frame.key_frame and frame.pts is not None:
-                self._keys[index] = int(frame.pts)
-            self.decoded += 1
-            self._position += 1
-            # frames on the way are kept while there is room; when full, or already held, they
-            # are only decoded (not converted to BGR)
-            wanted = index in targets or (
-                index not in self._frames and self._bytes + self._frame_bytes <= self.max_bytes
-            )
+            with self._lock:
+                if frame.key_frame and frame.pts is not None:
+                    self._keys[index] = int(frame.pts)
+                self.decoded += 1
+                # frames on the way are kept while there is room; when full, or already held,
+                # they are only decoded (not converted to BGR)
+                wanted = index in targets or (
+                    index not in self._frames and index not in self._passed
+                    and self._bytes + self._frame_bytes <= self.max_bytes
+                )
+            cursor.position += 1
             if not wanted:
                 continue
             image = frame.to_ndarray(format="bgr24")
             image.flags.writeable = False
-            self._frame_bytes = image.nbytes
             if index in targets:
                 got[index] = image
-            self._keep(index, image)
+            with self._lock:
+                self._frame_bytes = image.nbytes
+                self._keep(index, image, asked=index in targets)
         return got
 
-    def _keep(self, index: int, frame: np.ndarray) -> None:
-        while self._frames and self._bytes + frame.nbytes > self.max_bytes:
-            _old, dropped = self._frames.popitem(last=False)
+    def _held(self, index: int) -> np.ndarray | None:
+        """Frame `index` if held (called with the lock held); asked for now, so it counts as
+        an asked frame from here on."""
+        frame = self._frames.get(index)
+        if frame is not None:
+            self._frames.move_to_end(index)
+            return frame
+        frame = self._passed.pop(index, None)
+        if frame is not None:
+            self._frames[index] = frame
+        return frame
+
+    def _keep(self, index: int, frame: np.ndarray, asked: bool) -> None:
+        """Hold `frame` (called with the lock held). Room is made by dropping the frames only
+        passed first, then the least recently asked for.
+
+        Why asked frames stay longest: an encoding asks for a few hundred frames of a video
+        (shelf.webm: 194 of 932), again and again from the prefetch, the laterality vote and
+        each segment's extraction; when the frames merely passed on the way pushed them out,
+        every return decoded from a key frame again (4137 frames decoded for shelf)."""
+        if index in self._frames or index in self._passed:
+            return
+        while self._bytes + frame.nbytes > self.max_bytes and (self._passed or self._frames):
+            table = self._passed if self._passed else self._frames
+            _old, dropped = table.popitem(last=False)
             self._bytes -= dropped.nbytes
-        self._frames[index] = frame
+        (self._frames if asked else self._passed)[index] = frame
         self._bytes += frame.nbytes
 
 
@@ -425,6 +562,7 @@ def frame_store(path: str | Path) -> FrameStore:
         store = _stores.get(key)
         if store is None:
             store = _stores[key] = FrameStore(path)
+            store._keys.update(_known_keys.get(key, {}))
             while len(_stores) > _STORES_KEPT:
                 _stores.popitem(last=False)[1].close()
         _stores.move_to_end(key)

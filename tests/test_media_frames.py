@@ -63,9 +63,11 @@ def test_a_full_store_keeps_the_frames_asked_for_and_seeks_back_for_dropped_ones
     assert store.decoded == 37 and store.seeks == 1
 
 
-def test_frames_after_a_seek_are_the_sequential_decode_s_byte_for_byte(tmp_path):
-    """Key frames every 10 frames (x264): reads far apart and backwards seek, and every frame
-    equals OpenCV's full decode at the same index."""
+@pytest.mark.parametrize("cursors", [1, media.FrameStore.CURSORS])
+def test_frames_after_a_seek_are_the_sequential_decode_s_byte_for_byte(tmp_path, cursors):
+    """Key frames every 10 frames (x264): reads far apart and backwards seek (with one
+    decoder; with several a new one starts instead of some seeks), and every frame equals
+    OpenCV's full decode at the same index."""
     import av
 
     path = tmp_path / "keys.mkv"
@@ -83,14 +85,67 @@ def test_frames_after_a_seek_are_the_sequential_decode_s_byte_for_byte(tmp_path)
             out.mux(packet)
     full = dict(media.iter_frames(path))
     store = media.FrameStore(path, max_bytes=4 * full[0].nbytes)
+    store.CURSORS = cursors
     order = [[119], [5, 6], [100], [33], [118, 2], [71, 72, 73], [11]]
     for idx in order:
         got = store.read(idx)
         assert sorted(got) == sorted(idx)
         for i, frame in got.items():
             assert np.array_equal(frame, full[i]), i
-    assert store.seeks >= 3
+    assert store.seeks >= (3 if cursors == 1 else 1)
     assert store.decoded < 3 * len(full)
+
+
+def test_readers_going_forward_in_turn_each_keep_their_decoder(tmp_path):
+    """Two readers walking forward through different parts of a video, in turn (as the hands'
+    threads do), each continue their own decoder: every frame is decoded about once, where
+    one shared decoder seeked back at every turn; the frames are the full decode's."""
+    import av
+
+    path = tmp_path / "keys.mkv"
+    with av.open(str(path), "w") as out:
+        vs = out.add_stream("libx264", rate=30)
+        vs.width, vs.height, vs.pix_fmt = 64, 48, "yuv420p"
+        vs.options = {"g": "30", "keyint_min": "30"}
+        for k in range(200):
+            img = np.full((48, 64, 3), k, np.uint8)
+            for packet in vs.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                out.mux(packet)
+        for packet in vs.encode(None):
+            out.mux(packet)
+    full = dict(media.iter_frames(path))
+    def walk(store: media.FrameStore) -> int:
+        store.read([199])  # a first pass learns where the key frames are
+        for k in range(0, 100, 5):
+            for i in (k, 100 + k):
+                assert np.array_equal(store.read([i])[i], full[i]), i
+        return store.decoded - 200
+
+    store = media.FrameStore(path, max_bytes=2 * full[0].nbytes)
+    walked = walk(store)
+    assert walked <= 200 + 30  # each reader's part once, from the key frame before it
+    one = media.FrameStore(path, max_bytes=2 * full[0].nbytes)
+    one.CURSORS = 1
+    assert walk(one) > 2 * walked
+
+
+def test_concurrent_readers_get_the_full_decode_s_frames(numbered_video):
+    """Four threads reading overlapping frames at once get each frame at its index."""
+    store = media.FrameStore(numbered_video)
+    errors: list[str] = []
+
+    def reader(offset: int) -> None:
+        for i in range(offset, N_FRAMES, 4):
+            got = store.read([i, N_FRAMES - 1 - i])
+            if level(got[i]) != i or level(got[N_FRAMES - 1 - i]) != N_FRAMES - 1 - i:
+                errors.append(f"frame {i}")
+
+    threads = [threading.Thread(target=reader, args=(k,)) for k in range(4)]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    assert not errors
 
 
 def test_frames_past_the_end_are_left_out(numbered_video):
@@ -184,3 +239,32 @@ def test_the_speech_check_agrees_with_the_whole_recording(demos_dir):
     for audio in (samples, late, hiss):
         assert has_speech(audio, rate) == bool(speech_intervals(audio, rate))
     assert has_speech(late, rate) and not has_speech(hiss, rate)
+
+
+def test_key_frames_read_from_the_packets_are_the_ones_decoding_finds(tmp_path):
+    """Key frames every 10 frames with B-frames (x264, packets out of display order): the
+    packets' key frames by index equal those a full decode learns, and a new store of the
+    probed file starts with them, so its first far read seeks instead of decoding from 0."""
+    import av
+
+    path = tmp_path / "keys.mkv"
+    with av.open(str(path), "w") as out:
+        vs = out.add_stream("libx264", rate=30)
+        vs.width, vs.height, vs.pix_fmt = 64, 48, "yuv420p"
+        vs.options = {"g": "10", "keyint_min": "10", "bf": "2"}
+        for k in range(60):
+            img = np.full((48, 64, 3), 3 * k, np.uint8)
+            for packet in vs.encode(av.VideoFrame.from_ndarray(img, format="bgr24")):
+                out.mux(packet)
+        for packet in vs.encode(None):
+            out.mux(packet)
+    info = media.probe_video(path)
+    learnt = media.FrameStore(path)
+    learnt.read([info.n_frames - 1])
+    keys = media._key_frames(path.resolve(), info.n_frames)
+    assert keys and keys == learnt._keys
+    assert media._key_frames(path.resolve(), info.n_frames + 1) == {}  # not one a frame
+    store = media.frame_store(path)
+    full = dict(media.iter_frames(path))
+    assert np.array_equal(store.read([55])[55], full[55])
+    assert store.decoded <= 10 and store.seeks == 1

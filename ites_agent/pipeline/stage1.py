@@ -81,6 +81,24 @@ def segment_session(session: Session, settings: Settings) -> None:
     session.advance("segmented")
 
 
+HEARING_THREADS = 1
+"""CPU threads whisper hears a recording's instructions with, whatever `asr.whisper_threads`
+says (that setting stays the replies', whose speed the user waits for).
+
+Why one: with two, CTranslate2's decode of the same audio came out differently from run to
+run while perception ran beside it (place.webm's pass 1: "Grasp the spoon." in 2 of 3
+encodings, two different word timings among them, "Grasp the spam." in the third); with one
+thread it gave the same words, probabilities and times in every run, those of an undisturbed
+two-thread decode. It also leaves the second core to the perception running meanwhile, and
+spends less CPU (shelf's pass 1: 5.0 s against 5.7 s, load 7)."""
+
+
+def instruction_recognizer(settings: Settings) -> Any:
+    """The recognizer a recording's instructions are heard with (`HEARING_THREADS`)."""
+    asr = settings.asr.model_copy(update={"whisper_threads": HEARING_THREADS})
+    return make_recognizer(settings.model_copy(update={"asr": asr}), purpose="instruction")
+
+
 class EarlyHearing:
     """Pass 1's hearing of the whole recording (no hints), started while the video is segmented.
 
@@ -103,7 +121,7 @@ class EarlyHearing:
 
         def run() -> None:
             try:
-                recognizer = make_recognizer(settings, purpose="instruction")
+                recognizer = instruction_recognizer(settings)
                 if self._cancelled.is_set():
                     return  # wanted no more: the model stays loaded for whoever hears next
                 samples = media.read_audio(path, AUDIO_RATE)
@@ -151,7 +169,7 @@ def transcribe_session(session: Session, settings: Settings, progress: Progress,
     if early is not None:
         recognizer, first = early.result()
     else:
-        recognizer, first = make_recognizer(settings, purpose="instruction"), None
+        recognizer, first = instruction_recognizer(settings), None
     if extra.get("transcription_pass", 0) < 2:
         if not hear_in_context(session, settings, recognizer, progress, first):
             hear_clips(session, settings, recognizer, progress, todo)
@@ -386,17 +404,41 @@ def rehear_out_of_sequence(
 
 
 def start_early_work(audio: Path, settings: Settings) -> EarlyHearing:
-    """Whisper's pass 1 on `audio`, and MediaPipe's loading, started on background threads.
+    """Whisper's pass 1 on `audio`, and the loading of MediaPipe, spaCy and the task
+    recognizer, started on background threads.
 
     Why a function of its own: `encode_recording` calls it before the inputs are checked
     (reading the video's frames and the audio, on one core), so the models load meanwhile;
-    `run_stage1` calls it when nobody did. Neither changes a result (see `EarlyHearing`,
-    `daemons.warm_up`).
+    `run_stage1` calls it when nobody did. None changes a result (see `EarlyHearing`,
+    `daemons.warm_up`, `warm_language`).
     """
     early = EarlyHearing(audio, settings)
     if settings.perception.prefetch:
         daemons.warm_up(hand_detector(settings))
+    warm_language(settings)
     return early
+
+
+def warm_language(settings: Settings) -> threading.Thread:
+    """Load spaCy and the task recognizer (MiniLM) on a background thread, now.
+
+    Why: the transcripts' objects (`scene_objects`) and the proposals need both as soon as
+    pass 1 is heard, and loading them there (about 1.5 s of CPU, mostly Python) waited on
+    the main thread while the second core ran only the prefetch. Loaded models answer the
+    same whenever they were loaded, so this changes no result; a model that fails to load
+    here reports its error where it is first used.
+    """
+
+    def run() -> None:
+        try:
+            recognize_sequence(["Grasp the cup."], recognizer=task_recognizer(settings),
+                               abstain_below=settings.language.abstain_below)
+        except Exception:  # noqa: BLE001 - the first real use reports the error
+            return
+
+    thread = threading.Thread(target=run, name="ites-warm-language", daemon=True)
+    thread.start()
+    return thread
 
 
 def run_stage1(
