@@ -201,13 +201,13 @@ def warm_up(settings: Settings) -> None:
     with its one-line error (a pool whose initializer raises would only say it broke).
     """
     from ites_agent import pipeline  # deferred: see _encode
-    from ites_agent.speech.recognizers import make_recognizer  # deferred: see _encode
+    from ites_agent.pipeline.stage1 import instruction_recognizer  # deferred: see _encode
 
     # A worker process is an edge like the command line: its log lines and errors are
     # scrubbed of the batch's secrets (a spawned worker did not load the settings itself).
     install_redaction(settings)
     try:
-        make_recognizer(settings, purpose="instruction")
+        instruction_recognizer(settings)  # the one stage 1 hears with (its own threads)
         pipeline.task_recognizer(settings)
     except Exception as exc:  # noqa: BLE001 - see above
         log.warning("worker %s: models not loaded ahead (%s)", os.getpid(), one_line(exc))
