@@ -12,7 +12,10 @@ frame instead of about 6 ms, and it makes the signal identical in scale for ever
 (the window is specified at 720p and scales with the frame height). The robust signal
 (`compensate=True`) samples it twice as coarsely again (`WORK_HEIGHT` rows, a 3x3 box: one cell
 every 20 px at 720p, still finer than the 50 px box), a quarter of the cells for every step
-below; its stops on the benchmark's 41 copies are the same (0 errors).
+below. It is noisier: on the benchmark's copies its stops alone were right, but 8 darkened,
+slowed and sped-up copies got an empty first segment (restlessness in the opening read as a
+first movement) until `stops.py` treated the opening pause apart; with that, 0 stop and 0
+segment errors on the 27 rows, the 15 stress rows and the long recording.
 
 Why files are read as luma (`luma_frames`): the signal needs only Y, which the decoder already
 has as a plane; converting every frame to BGR and back to grey cost more than all the rest of
@@ -71,6 +74,8 @@ REPEAT_DROP = 0.3
 REPEAT_HOLD_FRAMES = 2
 #: Only the part of a cell's change above this many times the frame's median change counts.
 NOISE_FACTOR = 4.0
+#: `motion_signal` compares this many smoothed frames at a time (see there).
+BATCH_FRAMES = 32
 #: The medians (exposure gain and offset, noise level) are taken on every this-many-th row and
 #: column: the hand covers a minority of the cells however many are sampled.
 MEDIAN_STEP = 2
@@ -111,7 +116,8 @@ def integer_halvings(height: int) -> int:
     """How often a frame `height` rows high is halved before the float average to
     `WORK_HEIGHT` rows: while the halves keep at least 4x its rows (cells of 4x4 and more
     half-frame pixels, whose rounding is finer than video noise). Once at 360p, twice at
-    720p and 1080p."""
+    720p and 1080p. (A second halving at 360p was no cheaper: the float average from 90 rows
+    to 36 is not a whole ratio, off OpenCV's fast path.)"""
     halvings = 0
     while height // 2 >= 4 * WORK_HEIGHT:
         height //= 2
@@ -147,6 +153,7 @@ class MotionMeter:
         self._last_raw: float | None = None
         self._last_value = 0.0
         self._held = 0
+        self._halves: list[np.ndarray] | None = None
 
     @property
     def delay(self) -> int:
@@ -158,6 +165,18 @@ class MotionMeter:
         self._previous = None
         self._recent = []
         self._last_raw, self._last_value, self._held = None, 0.0, 0
+
+    def _buffers(self, shape: tuple[int, int]) -> tuple[list[np.ndarray], np.ndarray]:
+        """The halved frames (whole grey levels) and their float copy, allocated once: a new
+        230 kB float frame at every frame cost more than filling it (fresh pages each time)."""
+        if self._halves is None:
+            h, w = shape
+            self._halves = []
+            for _ in range(self.halvings):
+                h, w = h // 2, w // 2
+                self._halves.append(np.empty((h, w), np.uint8))
+            self._grey = np.empty((h, w), np.float32)
+        return self._halves, self._grey
 
     def smooth(self, frame: np.ndarray, limited_range: bool = False) -> np.ndarray:
         """Luminance of `frame` (BGR, BGRA or one channel) on the working grid, box-averaged,
@@ -184,14 +203,15 @@ class MotionMeter:
             # average is its fastest), the rest in float: averaged to 36 rows at once, cells
             # would round to whole grey levels, coarser than their noise, and the noise level
             # (a median) would read 0
-            for _ in range(self.halvings):
+            halves, grey = self._buffers(frame.shape[:2])
+            for half in halves:
                 frame = cv2.resize(
-                    frame, (frame.shape[1] // 2, frame.shape[0] // 2),
-                    interpolation=cv2.INTER_AREA,
+                    frame, (half.shape[1], half.shape[0]), dst=half, interpolation=cv2.INTER_AREA
                 )
-            small = frame.astype(np.float32)
-            if (small.shape[1], small.shape[0]) != self.work:
-                small = cv2.resize(small, self.work, interpolation=cv2.INTER_AREA)
+            grey[...] = frame
+            small = grey.copy() if grey.shape == self.work[::-1] else cv2.resize(
+                grey, self.work, interpolation=cv2.INTER_AREA
+            )
         if limited_range:
             small -= _LIMITED_BLACK
             small *= _LIMITED_SCALE
@@ -203,7 +223,10 @@ class MotionMeter:
 
     def push(self, frame: np.ndarray, limited_range: bool = False) -> float:
         """Motion between the previous frame and this one (`limited_range`: see `smooth`)."""
-        current = self.smooth(frame, limited_range)
+        return self.push_smoothed(self.smooth(frame, limited_range))
+
+    def push_smoothed(self, current: np.ndarray) -> float:
+        """Motion between the previous frame and this one, given as `smooth` returned it."""
         previous, self._previous = self._previous, current
         if previous is None:
             return 0.0
@@ -352,20 +375,30 @@ def motion_signal(
     compensate: bool = True,
     progress: Callable[[int], None] | None = None,
 ) -> MotionTrack:
-    """Decode `video` once and compute its motion signal; `MediaError` if it has no frames."""
+    """Decode `video` once and compute its motion signal; `MediaError` if it has no frames.
+
+    Each frame is smoothed as it is decoded, and the smoothed frames are compared
+    `BATCH_FRAMES` at a time: the same values as `push` frame by frame, with about 9 % less CPU
+    for the robust signal (its many small steps run back to back with warm caches instead of
+    between two decodes; measured ABAB on three copies, the paper's signal unchanged)."""
     path = Path(video)
     meter: MotionMeter | None = None
     values: list[float] = []
+    smoothed: list[np.ndarray] = []
     shape = (0, 0)
     for index, frame, limited in luma_frames(path):
         if meter is None:
             shape = frame.shape[:2]
             meter = MotionMeter(shape, window_px_at_720p=window_px_at_720p, compensate=compensate)
-        values.append(meter.push(frame, limited))
+        smoothed.append(meter.smooth(frame, limited))
+        if len(smoothed) == BATCH_FRAMES:
+            values += [meter.push_smoothed(small) for small in smoothed]
+            smoothed = []
         if progress is not None and index % 100 == 0:
             progress(index)
     if meter is None:
         raise MediaError(path, "has no video frames")
+    values += [meter.push_smoothed(small) for small in smoothed]
     signal = align(np.asarray(values, dtype=np.float64), meter.delay)
     return MotionTrack(
         fps=video_fps(path),
