@@ -404,41 +404,32 @@ def rehear_out_of_sequence(
 
 
 def start_early_work(audio: Path, settings: Settings) -> EarlyHearing:
-    """Whisper's pass 1 on `audio`, and the loading of MediaPipe, spaCy and the task
-    recognizer, started on background threads.
+    """Whisper's pass 1 on `audio`, and MediaPipe's loading, started on background threads.
 
     Why a function of its own: `encode_recording` calls it before the inputs are checked
     (reading the video's frames and the audio, on one core), so the models load meanwhile;
-    `run_stage1` calls it when nobody did. None changes a result (see `EarlyHearing`,
-    `daemons.warm_up`, `warm_language`).
+    `run_stage1` calls it when nobody did. Neither changes a result (see `EarlyHearing`,
+    `daemons.warm_up`).
     """
     early = EarlyHearing(audio, settings)
     if settings.perception.prefetch:
         daemons.warm_up(hand_detector(settings))
-    warm_language(settings)
     return early
 
 
-def warm_language(settings: Settings) -> threading.Thread:
-    """Load spaCy and the task recognizer (MiniLM) on a background thread, now.
+def load_language(settings: Settings) -> None:
+    """Load spaCy and the task recognizer (MiniLM), which the scene's objects and the
+    proposals need once pass 1 is heard.
 
-    Why: the transcripts' objects (`scene_objects`) and the proposals need both as soon as
-    pass 1 is heard, and loading them there (about 1.5 s of CPU, mostly Python) waited on
-    the main thread while the second core ran only the prefetch. Loaded models answer the
-    same whenever they were loaded, so this changes no result; a model that fails to load
-    here reports its error where it is first used.
+    Why here and now: `run_stage1` calls it while pass 1 is still being heard on its own
+    thread (`EarlyHearing`), when the main thread has nothing else to do but wait; loading
+    them after it (about 1.5 s of CPU, mostly Python) kept the main thread busy with the
+    second core running only the prefetch. Not at start-up: their imports would compete for
+    the interpreter with the input checks and the segmentation, which everything waits for.
+    Loaded models answer the same whenever they were loaded, so this changes no result.
     """
-
-    def run() -> None:
-        try:
-            recognize_sequence(["Grasp the cup."], recognizer=task_recognizer(settings),
-                               abstain_below=settings.language.abstain_below)
-        except Exception:  # noqa: BLE001 - the first real use reports the error
-            return
-
-    thread = threading.Thread(target=run, name="ites-warm-language", daemon=True)
-    thread.start()
-    return thread
+    recognize_sequence(["Grasp the cup."], recognizer=task_recognizer(settings),
+                       abstain_below=settings.language.abstain_below)
 
 
 def run_stage1(
@@ -466,6 +457,7 @@ def run_stage1(
         early = None
     if not session.reached("transcribed"):
         PREFETCHES.start(session, settings)
+        load_language(settings)  # while pass 1 is heard on its thread
         transcribe_session(session, settings, progress, early)
         propose(session, settings)
         session.advance("transcribed")

@@ -121,8 +121,11 @@ def skill_parameters(
     done = 0
     progress("extracting skill parameters", 0, len(todo))
     workers = max(1, min(workers, len(todo) or 1))
+    # the longest segments first, so that no long one is left to run alone on one core at
+    # the end (each segment's answer depends on its own frames, not on the order)
+    longest_first = sorted(todo, key=lambda s: s.end_frame - s.start_frame, reverse=True)
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        for seg, params in pool.map(work, todo):
+        for seg, params in pool.map(work, longest_first):
             cache[key(seg)] = params
             session.save()
             done += 1
