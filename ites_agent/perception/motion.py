@@ -154,6 +154,8 @@ class MotionMeter:
         self._last_value = 0.0
         self._held = 0
         self._halves: list[np.ndarray] | None = None
+        self._sample: tuple[np.ndarray | None, np.ndarray] = (None, np.empty(0, np.float32))
+        """The last frame `change` saw and its cells sampled for the medians."""
 
     @property
     def delay(self) -> int:
@@ -244,13 +246,18 @@ class MotionMeter:
         if not self.compensate:
             return float(cv2.norm(current, previous, cv2.NORM_L1)) / n
         step = MEDIAN_STEP
-        prev_s, cur_s = previous[::step, ::step].ravel(), current[::step, ::step].ravel()
-        bright = prev_s > _MIN_GAIN_LUMA
-        if bright.all():
+        sampled, prev_s = self._sample
+        if sampled is not previous:  # else the sample the previous frame's turn took
+            prev_s = previous[::step, ::step].ravel()
+        cur_s = current[::step, ::step].ravel()
+        self._sample = (current, cur_s)
+        if prev_s.min() > _MIN_GAIN_LUMA:
             gain = float(median(cur_s / prev_s))
         else:
+            bright = prev_s > _MIN_GAIN_LUMA
             gain = float(median(cur_s[bright] / prev_s[bright])) if bright.any() else 1.0
-        offset = float(median(cur_s - np.float32(gain) * prev_s))
+        shifted = prev_s * np.float32(gain)
+        offset = float(median(np.subtract(cur_s, shifted, out=shifted)))
         diff = cv2.addWeighted(current, 1.0, previous, -gain, -offset)
         np.abs(diff, out=diff)
         raw = cv2.sumElems(diff)[0] / n
