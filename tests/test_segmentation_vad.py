@@ -8,6 +8,7 @@ import pytest
 
 from ites_agent.speech.vad import (
     SpeechStarted,
+    borrowed_vad,
     SpeechStopped,
     StreamingVad,
     speech_intervals,
@@ -64,3 +65,22 @@ def test_silence_has_no_speech_and_rates_convert():
     assert to_vad_rate(stereo, 48000).shape == (16000,)
     vad = StreamingVad(48000)
     assert vad.push(np.zeros(4800, np.float32)) == [] and not vad.speaking
+
+
+def test_threads_hearing_at_once_each_step_a_model_of_their_own(shelf_audio):
+    """The pipeline hears on one thread while another segments: each borrows its own model
+    (one shared state stepped by both gave other speech stretches, so other words)."""
+    import threading
+
+    with borrowed_vad() as a, borrowed_vad() as b:
+        assert a is not b
+    alone = speech_intervals(shelf_audio, 16000)
+    results: list = []
+    threads = [threading.Thread(target=lambda: results.append(speech_intervals(shelf_audio,
+                                                                              16000)))
+               for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert results == [alone] * 3

@@ -16,6 +16,9 @@ needs (a long stop duration means "the user finished talking").
 from __future__ import annotations
 
 import importlib.util
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from enum import Enum
 from pathlib import Path
@@ -102,15 +105,29 @@ class SileroVad:
         return probs
 
 
-_shared: SileroVad | None = None
+_idle: list[SileroVad] = []
+_idle_lock = threading.Lock()
 
 
-def shared_vad() -> SileroVad:
-    """A process-wide model for offline use (loaded on first call)."""
-    global _shared
-    if _shared is None:
-        _shared = SileroVad()
-    return _shared
+@contextmanager
+def borrowed_vad() -> Iterator[SileroVad]:
+    """A model for offline use that no other thread steps while the block runs: an idle one
+    of the process's, or a new one (about 50 ms), kept for the next caller afterwards.
+
+    Why not one model for the process: silero carries its state from frame to frame, and the
+    pipeline hears a recording on a thread of its own while the main thread checks the inputs
+    and segments with the voice detector; both stepping one state gave whisper other speech
+    stretches from run to run, so other words (place.webm's first pass: "Grasp the spoon." in
+    some encodings, "Grasp the spam." in others; found by the encode work of session 7)."""
+    with _idle_lock:
+        model = _idle.pop() if _idle else None
+    if model is None:
+        model = SileroVad()
+    try:
+        yield model
+    finally:
+        with _idle_lock:
+            _idle.append(model)
 
 
 def intervals_from_probabilities(
@@ -177,7 +194,9 @@ def speech_intervals(samples: np.ndarray, sample_rate: int,
     x = to_vad_rate(samples, sample_rate)
     if len(x) == 0:
         return []
-    return intervals_from_probabilities(shared_vad().probabilities(x), len(x), **rule)
+    with borrowed_vad() as model:
+        probabilities = model.probabilities(x)
+    return intervals_from_probabilities(probabilities, len(x), **rule)
 
 
 # ----------------------------------------------------------------------------- streaming

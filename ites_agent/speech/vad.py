@@ -11,15 +11,15 @@ from ites_agent.sound.vad import (
     SpeechStopped,
     StreamingVad,
     VadState,
+    borrowed_vad,
     intervals_from_probabilities,
     model_path,
-    shared_vad,
     speech_intervals,
     to_vad_rate,
 )
 
 __all__ = [
     "CONTEXT", "FRAME", "FRAME_S", "VAD_RATE", "SileroVad", "SpeechStarted", "SpeechStopped",
-    "StreamingVad", "VadState", "intervals_from_probabilities", "model_path", "shared_vad",
+    "StreamingVad", "VadState", "borrowed_vad", "intervals_from_probabilities", "model_path",
     "speech_intervals", "to_vad_rate",
 ]
