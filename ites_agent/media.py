@@ -17,6 +17,7 @@ from collections import OrderedDict
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -305,11 +306,12 @@ class FrameStore:
         self.max_bytes = int(max_bytes)
         self._frames: OrderedDict[int, np.ndarray] = OrderedDict()
         """Frames a reader asked for, least recently used first."""
-        self._passed: OrderedDict[int, np.ndarray] = OrderedDict()
-        """Frames decoded on the way to an asked one, kept while there is room; the first
-        to go when an asked frame needs it."""
+        self._passed: OrderedDict[int, tuple[Any, int]] = OrderedDict()
+        """Frames decoded on the way to an asked one, as the decoder gave them (PyAV frames,
+        YUV 4:2:0, half of BGR's bytes) with their size, kept while there is room; the first
+        to go when an asked frame needs it. Converted when asked for: the same swscale
+        conversion of the same frame, so the same bytes as converting at once."""
         self._bytes = 0
-        self._frame_bytes = 0
         self._cursors: list[_Cursor] = []
         self._lent = 0
         self._keys: dict[int, int] = {}
@@ -486,22 +488,21 @@ class FrameStore:
                 if frame.key_frame and frame.pts is not None:
                     self._keys[index] = int(frame.pts)
                 self.decoded += 1
-                # frames on the way are kept while there is room; when full, or already held,
-                # they are only decoded (not converted to BGR)
-                wanted = index in targets or (
-                    index not in self._frames and index not in self._passed
-                    and self._bytes + self._frame_bytes <= self.max_bytes
-                )
+                # frames on the way are kept as decoded while there is room; when full, or
+                # already held, they are only decoded
+                if index not in targets:
+                    size = sum(plane.buffer_size for plane in frame.planes)
+                    if (index not in self._frames and index not in self._passed
+                            and self._bytes + size <= self.max_bytes):
+                        self._passed[index] = (frame, size)
+                        self._bytes += size
             cursor.position += 1
-            if not wanted:
+            if index not in targets:
                 continue
-            image = frame.to_ndarray(format="bgr24")
-            image.flags.writeable = False
-            if index in targets:
-                got[index] = image
+            image = _bgr(frame)
+            got[index] = image
             with self._lock:
-                self._frame_bytes = image.nbytes
-                self._keep(index, image, asked=index in targets)
+                self._keep(index, image)
         return got
 
     def _held(self, index: int) -> np.ndarray | None:
@@ -511,12 +512,15 @@ class FrameStore:
         if frame is not None:
             self._frames.move_to_end(index)
             return frame
-        frame = self._passed.pop(index, None)
-        if frame is not None:
-            self._frames[index] = frame
-        return frame
+        passed = self._passed.pop(index, None)
+        if passed is None:
+            return None
+        self._bytes -= passed[1]
+        image = _bgr(passed[0])
+        self._keep(index, image)
+        return image
 
-    def _keep(self, index: int, frame: np.ndarray, asked: bool) -> None:
+    def _keep(self, index: int, frame: np.ndarray) -> None:
         """Hold `frame` (called with the lock held). Room is made by dropping the frames only
         passed first, then the least recently asked for.
 
@@ -524,14 +528,22 @@ class FrameStore:
         (shelf.webm: 194 of 932), again and again from the prefetch, the laterality vote and
         each segment's extraction; when the frames merely passed on the way pushed them out,
         every return decoded from a key frame again (4137 frames decoded for shelf)."""
-        if index in self._frames or index in self._passed:
+        if index in self._frames:
             return
         while self._bytes + frame.nbytes > self.max_bytes and (self._passed or self._frames):
-            table = self._passed if self._passed else self._frames
-            _old, dropped = table.popitem(last=False)
-            self._bytes -= dropped.nbytes
-        (self._frames if asked else self._passed)[index] = frame
+            if self._passed:
+                self._bytes -= self._passed.popitem(last=False)[1][1]
+            else:
+                self._bytes -= self._frames.popitem(last=False)[1].nbytes
+        self._frames[index] = frame
         self._bytes += frame.nbytes
+
+
+def _bgr(frame) -> np.ndarray:
+    """A decoded PyAV frame as a read-only BGR array (OpenCV's bytes, see `FrameStore`)."""
+    image = frame.to_ndarray(format="bgr24")
+    image.flags.writeable = False
+    return image
 
 
 def _runs(indices: list[int], gap: int) -> list[list[int]]:
@@ -598,21 +610,53 @@ def read_audio(path: str | Path, sample_rate: int = 16000) -> np.ndarray:
     except OSError:
         return _decode_audio(path, sample_rate)
     key = (path.resolve(), stat.st_size, stat.st_mtime_ns, int(sample_rate))
-    with _audio_lock:
-        held = _audio.get(key)
-        if held is not None:
-            _audio.move_to_end(key)
-            return held.copy()
-    samples = _decode_audio(path, sample_rate)
-    with _audio_lock:
-        _audio[key] = samples
-        while len(_audio) > _AUDIO_KEPT:
-            _audio.popitem(last=False)
+    while True:
+        with _audio_lock:
+            held = _audio.get(key)
+            if held is not None:
+                _audio.move_to_end(key)
+                return held.copy()
+            pending = _audio_decoding.get(key)
+            if pending is None:  # this caller decodes; one asking meanwhile waits for it
+                done = _audio_decoding[key] = threading.Event()
+                break
+        pending.wait()  # then held, or that decode failed and this caller tries itself
+    try:
+        samples = _decode_audio(path, sample_rate)
+        with _audio_lock:
+            _audio[key] = samples
+            while len(_audio) > _AUDIO_KEPT:
+                _audio.popitem(last=False)
+    finally:
+        with _audio_lock:
+            _audio_decoding.pop(key, None)
+        done.set()
     return samples.copy()
+
+
+def read_audio_ahead(path: str | Path, sample_rate: int = 16000) -> threading.Thread:
+    """Decode the track into `read_audio`'s store on a background thread, now; a failure is
+    left for the caller's own `read_audio` to raise.
+
+    Why: the input checks count the video's frames (a whole decode, native) before they read
+    the audio; decoding both at once takes the shorter off the start-up's critical path."""
+
+    def run() -> None:
+        try:
+            read_audio(path, sample_rate)
+        except Exception:  # noqa: BLE001 - the caller's own read reports it
+            return
+
+    thread = threading.Thread(target=run, name="ites-audio-ahead", daemon=True)
+    thread.start()
+    return thread
 
 
 _audio: OrderedDict[tuple[Path, int, int, int], np.ndarray] = OrderedDict()
 _audio_lock = threading.Lock()
+_audio_decoding: dict[tuple[Path, int, int, int], threading.Event] = {}
+"""The tracks being decoded now, by key, so that a second reader waits instead of decoding
+the same track again (the input checks and the early hearing read it at once)."""
 _AUDIO_KEPT = 3
 """Decoded tracks kept (a recording at two rates and a separate microphone file)."""
 

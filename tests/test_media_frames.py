@@ -268,3 +268,42 @@ def test_key_frames_read_from_the_packets_are_the_ones_decoding_finds(tmp_path):
     full = dict(media.iter_frames(path))
     assert np.array_equal(store.read([55])[55], full[55])
     assert store.decoded <= 10 and store.seeks == 1
+
+
+def test_frames_passed_on_the_way_come_back_as_the_full_decode_s(numbered_video):
+    """Frames decoded on the way to an asked one are kept as decoded and converted when asked
+    for, even after their decoder was closed: no decoding, the full decode's bytes."""
+    full = dict(media.iter_frames(numbered_video))
+    store = media.FrameStore(numbered_video)
+    store.read([30])
+    for cursor in store._cursors:
+        cursor.release()
+    decoded = store.decoded
+    got = store.read([3, 17, 29])
+    assert store.decoded == decoded
+    for i, frame in got.items():
+        assert np.array_equal(frame, full[i]), i
+        assert not frame.flags.writeable
+
+
+def test_a_track_read_by_two_threads_at_once_is_decoded_once(tmp_path, monkeypatch):
+    """The input checks and the early hearing read the recording's track at the same time:
+    the second waits for the first's decode instead of decoding it again."""
+    path = media.write_wav(tmp_path / "tone.wav",
+                           np.sin(np.arange(16000, dtype=np.float32) / 10.0) * 0.5, 16000)
+    calls: list[int] = []
+    decode = media._decode_audio
+
+    def slow(p, rate):
+        calls.append(rate)
+        time.sleep(0.2)
+        return decode(p, rate)
+
+    monkeypatch.setattr(media, "_decode_audio", slow)
+    ahead = media.read_audio_ahead(path, 16000)
+    time.sleep(0.05)
+    samples = media.read_audio(path, 16000)
+    ahead.join()
+    assert calls == [16000] and len(samples) == 16000
+    samples[:] = 0.0  # the caller's copy
+    assert media.read_audio(path, 16000).any()

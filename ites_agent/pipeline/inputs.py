@@ -78,6 +78,7 @@ def open_or_create_session(
     if video is None:
         raise ItesError("no video given (ites encode VIDEO, or --resume SESSION_DIR)")
     video = Path(video).resolve()
+    media.read_audio_ahead(Path(audio) if audio is not None else video, AUDIO_RATE)
     info = media.probe_video(video)
     if audio is not None:
         audio = Path(audio).resolve()

@@ -85,12 +85,12 @@ HEARING_THREADS = 1
 """CPU threads whisper hears a recording's instructions with, whatever `asr.whisper_threads`
 says (that setting stays the replies', whose speed the user waits for).
 
-Why one: with two, CTranslate2's decode of the same audio came out differently from run to
-run while perception ran beside it (place.webm's pass 1: "Grasp the spoon." in 2 of 3
-encodings, two different word timings among them, "Grasp the spam." in the third); with one
-thread it gave the same words, probabilities and times in every run, those of an undisturbed
-two-thread decode. It also leaves the second core to the perception running meanwhile, and
-spends less CPU (shelf's pass 1: 5.0 s against 5.7 s, load 7)."""
+Why one: the hearing runs beside the segmentation and the prefetch, which have work for the
+other core all along; on one thread whisper spent less CPU for the same words (pass 1 alone,
+load 7: shelf 5.0 s against 5.7 s, throw 1.6 s against 2.1 s, place 3.1 s against 3.2 s) and
+two of its threads no longer wait on each other behind the perception's. (Its words changing
+from run to run, first blamed on the thread count, came from the shared voice detector:
+`whisper.speech_intervals`.)"""
 
 
 def instruction_recognizer(settings: Settings) -> Any:
