@@ -22,7 +22,10 @@ Side by side: CPU seconds of `segment_video` for each method over every row (dec
 signal, speech, stops; the process's own CPU time, so less sensitive to a shared machine than
 wall time), and of the stop detector alone on the same signals. Fair by construction: both
 decode the same file with the same code, each method runs once untimed first (models loaded,
-imports done), and the order alternates row by row (ites first, then paper first: ABAB).
+imports done), the order alternates (ites first, then paper first: ABAB), and each method
+runs `--repeats` times per row (2), its least CPU counting: on a shared machine another job
+only ever adds to a run's CPU (cache and core contention), so the least is the fairer figure
+(one run each, the two methods differed by -2 to +8 % between identical runs at load 3-7).
 Long recording (`--no-long` skips it): the demos played back to back twice (176 s, built as
 `benchmarks/encode.py` builds it, audio given as a WAV like `--audio`), its errors counted
 against the demos' annotations shifted by the frames before each copy.
@@ -496,6 +499,10 @@ def main() -> int:
     parser.add_argument("--variants", default=",".join(VARIANTS))
     parser.add_argument("--no-throughput", action="store_true")
     parser.add_argument("--no-long", action="store_true", help="skip the long recording")
+    parser.add_argument(
+        "--repeats", type=int, default=2,
+        help="runs of each method per row for the side-by-side CPU (the least counts)",
+    )
     parser.add_argument("--asr", action="store_true", help="also measure noisereduce with whisper")
     args = parser.parse_args()
 
@@ -555,11 +562,20 @@ def main() -> int:
                 row = {}
                 order = ("ites", "paper") if rows % 2 == 0 else ("paper", "ites")  # ABAB
                 rows += 1
-                for method in order:
+                spent: dict[str, list[float]] = {"ites": [], "paper": []}
+                results = {}
+                for _ in range(max(1, args.repeats)):
+                    for method in order:
+                        t0 = time.process_time()
+                        results[method] = segment_video(
+                            path, settings=SegmentationSettings(method=method)
+                        )
+                        spent[method].append(time.process_time() - t0)
+                    order = order[::-1]
+                for method in ("ites", "paper"):
+                    cpu[method] += min(spent[method])
                     settings = SegmentationSettings(method=method)
-                    t0 = time.process_time()
-                    result = segment_video(path, settings=settings)
-                    cpu[method] += time.process_time() - t0
+                    result = results[method]
                     detect[method] += detection_seconds(result, settings)
                     errors = count_errors(result.stops, truth)
                     problems = segment_errors(result, truth)

@@ -238,6 +238,7 @@ class StillnessTracker:
         self.curve: list[float] = []
         self.thresholds: list[tuple[float, float]] = []
         self._warm_n = max(1, int(round(s.warmup_s * fps)))
+        self._level_cap = math.log10(s.max_still_level)
         self._warm: list[tuple[float, bool]] | None = []
         self._moved = False
         self._opening_speech = 0
@@ -262,11 +263,11 @@ class StillnessTracker:
 
     def _level(self) -> tuple[float, float]:
         """(still threshold, moving threshold) from the recent past."""
-        p5, p25, p90 = (percentile(self._ranked, q) for q in (5.0, 25.0, 90.0))
-        spread = min(max((p25 - p5) / 0.97, self.s.min_spread), self.s.max_spread)
-        level = min(p25, math.log10(self.s.max_still_level))
+        ranked, s = self._ranked, self.s
+        p5, p25, p90 = percentile(ranked, 5.0), percentile(ranked, 25.0), percentile(ranked, 90.0)
+        spread = min(max((p25 - p5) / 0.97, s.min_spread), s.max_spread)
+        level = min(p25, self._level_cap)
         span = max(p90 - level, 0.0)
-        s = self.s
         still = max(s.still_margin_sigmas * spread, s.min_still_margin, s.still_fraction * span)
         move = max(s.move_margin_sigmas * spread, s.min_move_margin, s.move_fraction * span)
         return level + still, level + move
