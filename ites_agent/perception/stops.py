@@ -252,8 +252,10 @@ class StillnessTracker:
         """Frames of movement that end the opening pause before its instruction is heard, and
         that make the video begin with movement: the shortest movement (`min_move_s`) at the
         slowest tempo assumed (`tempo_max`), since no movement has told the tempo yet. On the
-        benchmark's 0.4x copies the opening gestures last 8-14 frames, twice the reference
-        tempo's shortest movement; at 0.8 s, real first movements last longer even at 3x."""
+        benchmark's 0.4x copies the opening gestures last 8-14 frames, more than the reference
+        tempo's shortest movement (9 frames at 30 fps) allows; 0.75 s is 22. A real first
+        movement follows the first instruction, once heard the ordinary rules apply (on the
+        3x copies it lasts under 9 frames)."""
         return max(1, int(round(self.s.min_move_s * self.s.tempo_max * self.fps)))
 
     @property
