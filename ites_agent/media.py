@@ -239,10 +239,12 @@ def read_frames(path: str | Path, indices: Iterable[int]) -> dict[int, np.ndarra
     return frame_store(path).read(indices)
 
 
-FRAME_CACHE_BYTES = 256 * 2**20
-"""Decoded frames kept per process: about 12 s at 640x360, 3 s at 1280x720 (an encoding of
-the demos asks for 160-200 frames of 640x360, 110-140 MB; at 128 MB, shelf's were decoded
-again and again).
+FRAME_CACHE_BYTES = 192 * 2**20
+"""Decoded frames kept per process: about 9 s of BGR frames at 640x360, 2 s at 1280x720, twice
+that of frames only passed on the way (kept as decoded). An encoding of the demos asks for
+160-200 frames of 640x360 (110-140 MB); frames decoded for shelf's encoding at 128 / 192 /
+256 MB: 3513 / 2628 / 1894 (932 in the video), the long recording's peak (264 s) 1641 MB at
+128 and 2034 MB at 256.
 
 A window, not the video: a store seeks back to a key frame for what it no longer holds, so
 the cost of a miss is at most one key-frame interval of decoding, and a ten-minute recording
