@@ -17,10 +17,12 @@ module-top import would make `ites --help` and each command's `--help` pay for a
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import datetime as dt
 import json
 import logging
 import os
+import signal
 import sys
 import threading
 from pathlib import Path
@@ -173,9 +175,32 @@ def encode(
     resume: Annotated[Optional[Path], typer.Option(help="Continue this session folder.")] = None,
 ) -> None:
     """Encode a recorded demonstration into a task model (batch, no app)."""
-    path, root = _encode(_settings(ctx), video, audio, depth, intrinsics, yes, output, session,
-                         resume)
+    with _interrupt_leaves_at_once("its session keeps what is done: ites encode --resume "
+                                   "SESSION goes on"):
+        path, root = _encode(_settings(ctx), video, audio, depth, intrinsics, yes, output,
+                             session, resume)
     _emit({"taskmodel": str(path), "session": str(root)})
+
+
+@contextlib.contextmanager
+def _interrupt_leaves_at_once(hint: str):
+    """While the block runs, ctrl+c says so (with `hint`) and ends the process at once when
+    worker threads are at work (the early hearing inside whisper, a decoder): a
+    KeyboardInterrupt unwinding the main thread would free their models under them, and the
+    process would end in a native abort or a segmentation fault instead of the line. With no
+    such thread it is the usual KeyboardInterrupt."""
+
+    def interrupted(signum, frame) -> None:
+        if _busy():
+            sys.stderr.write(f"\nites: interrupted; {hint}\n")
+            _leave_at_once_if_busy(130)
+        raise KeyboardInterrupt
+
+    before = signal.signal(signal.SIGINT, interrupted)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
 
 
 def _progress_printer():
@@ -636,6 +661,12 @@ def _run_app(app_, session, close=None) -> None:
         raise typer.Exit(code)
 
 
+def _busy() -> bool:
+    """Whether a thread other than the main one (and the stderr filter's) is alive."""
+    return any(t.is_alive() for t in threading.enumerate()
+               if t is not threading.main_thread() and not is_filter_thread(t))
+
+
 def _leave_at_once_if_busy(code: int) -> None:
     """End the process now, with `code`, when a worker thread is still at work (a job quit in
     the middle, a recording's hearing begun before its video was refused): the interpreter's
@@ -643,8 +674,7 @@ def _leave_at_once_if_busy(code: int) -> None:
     process ("terminate called without an active exception", exit 134) after the user was
     told what happened. Everything is saved as it changes; a save under way is let finish
     first, and what is still on its way to the terminal is written out."""
-    if not any(t.is_alive() for t in threading.enumerate()
-               if t is not threading.main_thread() and not is_filter_thread(t)):
+    if not _busy():
         return
     WRITING.acquire(timeout=5)
     sys.stdout.flush()

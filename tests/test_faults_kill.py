@@ -215,3 +215,21 @@ def test_kill_during_writes_leaves_a_whole_file_with_every_acknowledged_decision
         assert len(again.state.decisions) == saved
         assert not list(root.glob(".*.tmp"))
     assert mid_writes >= 1, "no kill landed while a temp file was being written"
+
+
+def test_ctrl_c_while_stage_1_works_is_one_line_and_the_session_goes_on(demos_dir, tmp_path):
+    """SIGINT (ctrl+c) while the recording is segmented and heard on worker threads: one line
+    that says how to go on, exit 130. The KeyboardInterrupt used to unwind the main thread
+    under the hearing thread's whisper model and the decoders, and the process ended in a
+    native abort (134) or a segmentation fault (139) with no line at all."""
+    root = tmp_path / "s"
+    proc = ites("encode", str(demos_dir / "throw.webm"), "--yes", "--session", str(root))
+    deadline = time.monotonic() + DEADLINE_S
+    while not (root / SESSION_FILE).is_file():  # the session exists: stage 1 has begun
+        assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-2000:]
+        time.sleep(POLL_S)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err[-2000:]
+    assert "ites: interrupted" in err and "Traceback" not in err, err[-2000:]
+    Session.open(root, lock=True).close()  # whole, and not left locked
