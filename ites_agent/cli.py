@@ -809,7 +809,10 @@ def main() -> None:
         sys.stderr.write("ites: interrupted\n")
         _leave_at_once_if_busy(130)
         sys.exit(130)
+    if code == 130:  # ctrl+c: Typer (non-standalone mode) returns the code of its Abort
+        sys.stderr.write("ites: interrupted\n")
     if isinstance(code, int) and code:  # typer.Exit(n) of a command (non-standalone mode)
+        _leave_at_once_if_busy(code)
         sys.exit(code)
 
 
