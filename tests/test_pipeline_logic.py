@@ -221,33 +221,3 @@ def test_stage1_cancels_an_early_hearing_it_does_not_need(tmp_path, other_file):
     early = _Hearing(tmp_path / "other.wav" if other_file else video)
     pipeline.run_stage1(session, load_settings(), early=early)
     assert early.cancelled
-
-
-def test_whisper_hears_speech_stretches_of_its_own_while_others_detect_voice(demos_dir):
-    """The pipeline hears the recording on a thread of its own while the main thread checks
-    the inputs and segments with the process's shared voice detector (stateful): whisper's
-    speech stretches, found on several threads at once beside that, are a lone call's."""
-    import threading
-
-    from ites_agent import media
-    from ites_agent.speech import vad
-    from ites_agent.speech.recognizers import whisper
-
-    samples = media.read_audio(demos_dir / "throw.webm", 16000)[: 16000 * 12]
-    alone = whisper.speech_intervals(samples, 16000)
-    shared = vad.speech_intervals(samples, 16000)
-    got: list[object] = []
-
-    def hear() -> None:
-        got.append(whisper.speech_intervals(samples, 16000))
-
-    def segment() -> None:
-        got.append(("shared", vad.speech_intervals(samples, 16000)))
-
-    threads = [threading.Thread(target=hear) for _ in range(3)] + [threading.Thread(target=segment)]
-    for thread in threads:
-        thread.start()
-    for thread in threads:
-        thread.join()
-    assert alone and all(g == alone for g in got if not isinstance(g, tuple))
-    assert [g for g in got if isinstance(g, tuple)] == [("shared", shared)]

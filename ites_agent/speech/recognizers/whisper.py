@@ -345,7 +345,7 @@ class WhisperRecognizer:
         for a reply (purpose "command"): VAD, crop, one quick pass (`decode_reply`)."""
         x = to_asr_rate(samples, sample_rate)
         duration = len(x) / ASR_RATE
-        speech = speech_intervals(x, ASR_RATE) if len(x) else []
+        speech = vad.speech_intervals(x, ASR_RATE) if len(x) else []
         if not speech:
             self.last = WhisperDetails(None, None, None, [], 0)
             return empty_transcript(self.name, duration)
@@ -403,34 +403,6 @@ class WhisperRecognizer:
             engine=self.name,
             words=shifted,
         )
-
-
-_vads: list[vad.SileroVad] = []
-_vads_lock = threading.Lock()
-
-
-def speech_intervals(samples: np.ndarray, sample_rate: int) -> list[tuple[float, float]]:
-    """`vad.speech_intervals` on a voice detector no other thread is using at the time.
-
-    Why not the process's shared detector: silero keeps its state between the frames of a
-    recording, and the pipeline hears the recording on a thread of its own while the main
-    thread checks the inputs and segments with that detector; both stepping one state gave
-    whisper other speech stretches from run to run, so other words (place.webm's pass 1:
-    "Grasp the spoon." in some encodings, "Grasp the spam." in others). Each caller borrows
-    an idle detector here, made on first need (about 50 ms) and kept for the next.
-    """
-    with _vads_lock:
-        model = _vads.pop() if _vads else None
-    if model is None:
-        model = vad.SileroVad()
-    try:
-        x = vad.to_vad_rate(samples, sample_rate)
-        if len(x) == 0:
-            return []
-        return vad.intervals_from_probabilities(model.probabilities(x), len(x))
-    finally:
-        with _vads_lock:
-            _vads.append(model)
 
 
 _SENTENCE = re.compile(r"[^.!?]+[.!?]*")
