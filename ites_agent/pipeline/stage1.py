@@ -89,8 +89,8 @@ Why one: the hearing runs beside the segmentation and the prefetch, which have w
 other core all along; on one thread whisper spent less CPU for the same words (pass 1 alone,
 load 7: shelf 5.0 s against 5.7 s, throw 1.6 s against 2.1 s, place 3.1 s against 3.2 s) and
 two of its threads no longer wait on each other behind the perception's. (Its words changing
-from run to run, first blamed on the thread count, came from the shared voice detector:
-`whisper.speech_intervals`.)"""
+from run to run, first blamed on the thread count, came from one voice detector shared by two
+threads: `sound.vad.borrowed_vad`.)"""
 
 
 def instruction_recognizer(settings: Settings) -> Any:
