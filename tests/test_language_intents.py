@@ -284,7 +284,9 @@ def test_the_save_question_asked_again_is_short_until_say_again(tmp_path):
         assert "Grasp the cup" not in out[-1].text and "again" in out[-1].text.lower()
     full = [a.text for a in talk.say("say again") if isinstance(a, Say)]
     assert len(full) == 1 and "Grasp the cup" in full[0] and "Release the cup" in full[0]
-    talk.say("segment 1 says grasp the mug")  # the steps change: read out in full once more
+    talk.say("segment 1 says grasp the mug")
+    assert talk.manager.question.kind == "same_word"  # "cup" is in segment 2 as well
+    talk.say("no")  # the steps changed: read out in full once more
     assert "Grasp the mug" in talk.manager.question.text
 
 
