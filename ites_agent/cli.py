@@ -491,7 +491,9 @@ def teach(
 
     script = load_replies(replies)
     session = open_source()
-    result = run_script(session, script, output=output, settings=settings)
+    with _interrupt_leaves_at_once(f"its session keeps what is done: ites review "
+                                   f"{session.root} goes on"):
+        result = run_script(session, script, output=output, settings=settings)
     log_file = dialogue_log_path(output, session)
     _emit({
         "exit_code": result.code,
@@ -795,23 +797,16 @@ def main() -> None:
         code = app(standalone_mode=False)
     except typer.TyperException as exc:  # typer's public base of its usage and other errors
         _command_line_error(exc)
-    except typer.Abort:
-        sys.stderr.write("ites: interrupted\n")
-        _leave_at_once_if_busy(130)
-        sys.exit(130)
+    except (typer.Abort, KeyboardInterrupt):  # one Typer did not turn into its code
+        code = 130
     except ItesError as exc:
         from ites_agent.config import redact  # deferred: pydantic-settings, see main_options
 
         sys.stderr.write(f"ites: error: {redact(str(exc))}\n")
-        _leave_at_once_if_busy(exc.exit_code)
-        sys.exit(exc.exit_code)
-    except KeyboardInterrupt:
-        sys.stderr.write("ites: interrupted\n")
-        _leave_at_once_if_busy(130)
-        sys.exit(130)
+        code = exc.exit_code
     if code == 130:  # ctrl+c: Typer (non-standalone mode) returns the code of its Abort
         sys.stderr.write("ites: interrupted\n")
-    if isinstance(code, int) and code:  # typer.Exit(n) of a command (non-standalone mode)
+    if isinstance(code, int) and code:  # typer.Exit(n) of a command, an error, an interrupt
         _leave_at_once_if_busy(code)
         sys.exit(code)
 
