@@ -66,6 +66,36 @@ def test_the_key_ends_a_demonstration_and_hands_over_to_review(tmp_path):
     assert Session.open(session.root).state.inputs.video == str(result.recording.video.resolve())
 
 
+@pytest.mark.demos
+def test_an_instruction_heard_in_the_last_pause_is_a_segment_when_the_key_ends_there(
+        demos_dir, tmp_path):
+    """ctrl+f right after "Got it: Grasp", the hand still resting in that pause: the open
+    still stretch at the end is no stop to the detector, but the instruction the agent
+    acknowledged in it is not lost. It starts a last segment the review shows (CI on a loaded
+    machine pressed the key there and found one segment in the review)."""
+    session = Session.create(tmp_path / "session")
+    src = FileSource(demos_dir / "place.webm", realtime=False, stop_s=13.0)
+    live: LiveTeaching
+    moved = []
+
+    def on_event(event):
+        if type(event).__name__ == "MoveSeen":
+            moved.append(event.pause_no)
+        if isinstance(event, Heard) and "grasp" in event.text.lower():
+            assert event.pause_no not in moved  # heard while the hand rests in that pause
+            live.finish()
+
+    live = LiveTeaching(src, session, settings=quiet_settings(), on_event=on_event)
+    with src:
+        result = live.run()
+    assert result.reason == "key"
+    segments = session.state.segments
+    assert len(segments) == 2
+    assert "grasp" in (segments[1].transcript or "").lower()
+    assert segments[0].end_frame == segments[1].start_frame < segments[1].end_frame
+    assert session.state.stops == [segments[0].end_frame]
+
+
 class SlowDetector:
     """The streaming stop detector behind a slow machine: each frame costs `cost_s` more."""
 

@@ -480,7 +480,9 @@ class LiveTeaching:
             if self._done_reason is not None:
                 break
             if self._finish.is_set():
-                self._end("key")
+                self._wait_for_recognition(timeout_s=15.0)  # the words said just before the key
+                if self._done_reason is None:
+                    self._end("key")
                 break
             packet = source.read(timeout=0.05)
             if packet is None:
@@ -721,9 +723,9 @@ class LiveTeaching:
             return
         self._closed = True
         finish = getattr(self._detector, "finish", None)
-        if finish is not None:
-            self._detector_events(finish(), self._next_frame - 1)
         last = self._next_frame - 1
+        if finish is not None:
+            self._detector_events([self._spoken_tail(event, last) for event in finish()], last)
         if last > self._bound:
             self._cut_segment(self._bound, last, self._span, last)
         if self.session is None or not self.session.state.segments:
@@ -742,6 +744,22 @@ class LiveTeaching:
         self.session.state.fps = self.fps
         self.session.state.segmentation_method = "live"
         self.session.advance("transcribed")
+
+    def _spoken_tail(self, event, last: int):
+        """The still stretch open when the demonstration ended (its tail: never a stop to the
+        detector, no movement followed it) is an instruction pause when an instruction heard
+        in it is still unused. Why: the agent said "Got it" to that instruction; ended there
+        (ctrl+f while the hand rests), it would vanish from the review without a word. Cut at
+        its stop, it is a last segment the review shows, to keep, redo or ignore."""
+        pause = getattr(event, "pause", None)
+        if (pause is None or pause.instruction or pause.end < last - 1 or pause.start <= 0
+                or last - self._bound < 2):
+            return event
+        a, b = self._window((int(pause.start), int(pause.end)), last)
+        if not any(not h.used and h.end_s > a and h.start_s < b for h in self._heard_list):
+            return event
+        stop = min(max(int(pause.stop), self._bound + 1), last - 1)
+        return replace(event, pause=replace(pause, stop=stop, instruction=True))
 
     def _hear_again(self) -> None:
         """The demonstration heard again as batch encoding hears a recording
