@@ -191,6 +191,9 @@ def _interrupt_leaves_at_once(hint: str):
     such thread it is the usual KeyboardInterrupt."""
 
     def interrupted(signum, frame) -> None:
+        for bar in _BARS:  # a progress bar left drawn would stand on the line after the exit
+            with contextlib.suppress(Exception):
+                bar.stop()
         if _busy():
             sys.stderr.write(f"\nites: interrupted; {hint}\n")
             _leave_at_once_if_busy(130)
@@ -203,12 +206,17 @@ def _interrupt_leaves_at_once(hint: str):
         signal.signal(signal.SIGINT, before)
 
 
+_BARS: list = []
+"""The progress bars drawn on this terminal (`_progress_printer`), for ctrl+c to take away."""
+
+
 def _progress_printer():
     """A progress callback for stderr: a bar on a terminal, a line per step otherwise."""
     if sys.stderr.isatty():
         from rich.progress import Progress  # deferred: rich costs ~0.2 s, only for a terminal
 
         bar = Progress(transient=True, console=None)
+        _BARS.append(bar)
         tasks: dict[str, int] = {}
 
         def show(stage: str, done: int, total: int) -> None:

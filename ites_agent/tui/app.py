@@ -638,6 +638,7 @@ class ItesApp(App):
 
     def _voice_do(self, job: tuple[str, Any, int], worker: Any) -> None:
         kind, what, attempt = job
+        told = self._voice_error is not None  # why there is no voice loop, said before now
         loop = self._voice_loop()
         if kind == "say":
             if loop is None:
@@ -654,8 +655,8 @@ class ItesApp(App):
         if listen is not self.listening:
             return  # answered meanwhile (typed, a key)
         if loop is None:
-            if attempt < 0:
-                self.post_message(Heard(None, self._voice_error or "no microphone"))
+            if attempt < 0 and told:  # push-to-talk again: why it cannot listen (once a press)
+                self.post_message(Heard(None, f"voice replies off: {self._voice_error}"))
             return
 
         def moved_on() -> bool:
