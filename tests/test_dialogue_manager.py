@@ -387,6 +387,24 @@ def test_live_stop_and_go_protocol(session):
     assert m.phase == "review" and m.question.kind == "ignore"
 
 
+def test_live_words_recognized_after_the_next_stop_are_acknowledged_briefly(session):
+    """A slow recognizer: the first step's words come after the hand stopped again and the
+    agent asked for the next step. "Show me, and pause" would be stale there, and the next
+    step's question stays open for the words said in this pause."""
+    m = DialogueManager(session, live=True, parse=None)
+    m.handle(Started(live=True))
+    m.handle(HandMoving(t_s=2.0))
+    m.handle(HandStopped(t_s=4.0))
+    asked = m.question
+    out = m.handle(UtteranceHeard("Move your hand here.", via="speech", earlier=True))
+    assert isinstance(out[0], NoteInstruction) and out[0].text == "Move your hand here."
+    assert [a.text for a in out if isinstance(a, Say)] == ['Got it: "Move your hand here."']
+    assert m.question is asked and m.question.key == "prompt_step"
+    out = m.handle(UtteranceHeard("Grasp the spam.", via="speech"))
+    assert out[-1].text.startswith('Got it: "Grasp the spam." Show me')
+    assert m.question is None
+
+
 def test_replies_running_out_names_the_question_and_keeps_the_session(session, tmp_path):
     result = run_script(session, [Reply(say="ignore segment 2")], output=tmp_path / "o.json",
                         execute=RealRecognitionExecutor(session))

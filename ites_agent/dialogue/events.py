@@ -56,6 +56,10 @@ class UtteranceHeard(Event):
     """Where the reply came from (a WAV path of a script), for the dialogue log."""
     alternatives: tuple[str, ...] = ()
     """What else the recognizer may have heard (its other hypotheses), for the log."""
+    earlier: bool = False
+    """Live teaching: said in a pause before the one the agent has prompted since (a slow
+    recognizer answered after the hand stopped again). Acknowledged briefly; the question of
+    the pause now stays open."""
 
 
 @dataclass(frozen=True)

@@ -1128,8 +1128,13 @@ class DialogueManager:
     def _live_instruction(self, event: UtteranceHeard) -> list[Action]:
         self._live_step += 1
         self._acknowledged.add(norm(event.text))
-        say = self._say("got_instruction", text=_end(event.text))
-        self.question = None
+        if event.earlier:
+            # the previous step's words, recognized after the agent asked for the next one:
+            # "show me" would be stale, and the next step's question still stands
+            say = self._say("got_instruction_earlier", text=_end(event.text))
+        else:
+            say = self._say("got_instruction", text=_end(event.text))
+            self.question = None
         return [NoteInstruction(event.text.strip(), event.confidence), say]
 
     def _segment_transcribed(self, event: SegmentTranscribed) -> list[Action]:

@@ -78,6 +78,7 @@ FIELDS: dict[str, frozenset[str]] = {
         "prompt_first_step": "",
         "prompt_step": "",
         "got_instruction": "text",
+        "got_instruction_earlier": "text",
         "readback_step": "n text",
         "readback_task": "n task",
         "redo_live": "",

@@ -345,6 +345,8 @@ class LiveTeaching:
         self._pending_recognition = 0
         self._speaking = 0
         self._last_prompt_s: float | None = None
+        self._prompted_pause = 0
+        """The pause the last prompt asked about (`_open_pause_no` when it was said)."""
         self._last_listen = None
         self._heard_since_prompt = False
         # the dialogue
@@ -938,6 +940,7 @@ class LiveTeaching:
                          pause_no=pause_no))
         if self._done_reason is not None or self._in_review:
             return
+        instruction = None
         if _is_finish(text, self.manager):
             self._done_reason = "phrase"
             self._emit(Ended("phrase", max(0, self._next_frame - 1)))
@@ -945,11 +948,16 @@ class LiveTeaching:
         elif text:
             instruction = Instruction(text, confidence, engine, samples, start, end)
             self._heard_list.append(instruction)
-            self._fill_late(instruction)
         if heard is None or (heard.text or "").strip() != text:
             heard = UtteranceHeard(text, confidence=confidence, audio=samples, via=via,
                                    engine=engine)
+        if pause_no < self._prompted_pause:  # answered after the next stop was prompted
+            heard = replace(heard, earlier=True)
         self._dispatch(heard)  # as the hearing gave it: alternatives kept for "did you mean"
+        if instruction is not None:
+            # after the dialogue's "Got it": a segment already cut takes it without a second
+            # read-back of the same words
+            self._fill_late(instruction)
 
     # -- the dialogue --------------------------------------------------------------------
 
@@ -985,6 +993,7 @@ class LiveTeaching:
             delay = None if stop_frame is None else now - stop_frame / self.fps
             self._emit(Prompted(say.text, key, now, stop_frame, delay))
             self._last_prompt_s = now
+            self._prompted_pause = self._open_pause_no()
             self._heard_since_prompt = False
         if self.speaker is None:
             return
@@ -1001,7 +1010,10 @@ class LiveTeaching:
         if self.synchronous:
             self._spoken(speak())
         else:
-            self._voice.submit(lambda: self._results.put(partial(self._spoken, speak())))
+            try:
+                self._voice.submit(lambda: self._results.put(partial(self._spoken, speak())))
+            except RuntimeError:  # said as the run ends (its voice closed): shown, not voiced
+                self._speaking -= 1
 
     def voice_loop(self):
         """The one voice loop (`voice.loop.VoiceLoop`), its audio pushed by this driver: it
