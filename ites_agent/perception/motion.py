@@ -46,11 +46,24 @@ Why `compensate=True` (the default; the paper's baseline uses `False`), four rob
   a video gives the same signal.
 The difference is taken in float32, never on unsigned integers (the reference wrapped a small
 darkening to a huge change).
+
+Why the robust steps run on batches of frames (`MotionMeter.push_batch`): on 64x36 cells each
+step is a few microseconds of arithmetic behind a Python call, and the steps were about 25 calls
+a frame (52 us a frame at 360p, as much as the paper's whole difference and more than half of the
+smoothing). `motion_signal` smooths frames as they are decoded and compares `BATCH_FRAMES` of
+them at once, each frame's cells in one row of a (frames x cells) array: the medians are one
+partition along the rows, the differences and the transient minimum are whole-array operations,
+and only the repeated-frame hold, which decides which differences enter the transient filter,
+stays a loop over scalars. 24-26 us a frame instead of 52 (measured ABAB on place.webm); in
+`benchmarks/segmentation.py` the ites method went from as costly as the paper's to 5 % cheaper.
+The live detector pushes one frame at a time through the same function (a batch of one), so
+the two give the same values to the last bit (each row is reduced on its own, whatever the
+batch); a frame costs it more that way, which does not matter at a camera's rate.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -74,7 +87,8 @@ REPEAT_DROP = 0.3
 REPEAT_HOLD_FRAMES = 2
 #: Only the part of a cell's change above this many times the frame's median change counts.
 NOISE_FACTOR = 4.0
-#: `motion_signal` compares this many smoothed frames at a time (see there).
+#: `motion_signal` compares this many smoothed frames at a time (see the module docstring; 64
+#: was 1-2 us a frame cheaper still, 8 about 15 us dearer).
 BATCH_FRAMES = 32
 #: The medians (exposure gain and offset, noise level) are taken on every this-many-th row and
 #: column: the hand covers a minority of the cells however many are sampled.
@@ -84,17 +98,33 @@ _LIMITED_BLACK = np.float32(16.0)
 _LIMITED_SCALE = np.float32(255.0 / 219.0)
 
 
-def median(values: np.ndarray) -> np.floating:
-    """`np.median` of a 1-D array, the same value at a quarter of the cost: numpy's own checks
-    and reshaping took most of the motion signal's time (three medians a frame). `values` is
-    reordered in place (pass a temporary): copying it cost as much as the partition."""
-    n = values.size
-    k = n // 2
-    if n % 2:
-        values.partition(k)
-        return values[k]
-    values.partition((k - 1, k))
-    return (values[k - 1] + values[k]) / values.dtype.type(2)
+def row_medians(values: np.ndarray) -> np.ndarray:
+    """The median of each row of a 2-D array, `values` reordered in place (pass a temporary).
+    `np.median` did the same with more checks and a copy, which cost more than the partition."""
+    k = values.shape[1] // 2
+    if values.shape[1] % 2:
+        values.partition(k, axis=1)
+        return values[:, k]
+    values.partition((k - 1, k), axis=1)
+    return (values[:, k - 1] + values[:, k]) / values.dtype.type(2)
+
+
+def exposure_gains(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """For each row (a frame's sampled cells), the median ratio of `current` to `previous`
+    over the cells brighter than `_MIN_GAIN_LUMA` in `previous` (1.0 when none is): darker
+    cells' ratios are mostly noise. Dark cells are put last and each row's median is taken
+    among its own bright cells, one partition for the batch."""
+    bright = previous > _MIN_GAIN_LUMA
+    if bright.all():
+        return row_medians(current / previous)
+    ratio = np.divide(current, previous, out=np.full_like(current, np.inf), where=bright)
+    voters = bright.sum(axis=1)
+    low, high = np.maximum(voters - 1, 0) // 2, voters // 2
+    ratio.partition(np.union1d(low, high), axis=1)
+    rows = np.arange(len(ratio))
+    gain = (ratio[rows, low] + ratio[rows, high]) / ratio.dtype.type(2)
+    gain[voters == 0] = 1.0
+    return gain
 
 
 def work_size(width: int, height: int, rows: int = WORK_HEIGHT) -> tuple[int, int]:
@@ -153,9 +183,9 @@ class MotionMeter:
         self._last_raw: float | None = None
         self._last_value = 0.0
         self._held = 0
+        self._entries = 0
+        """Differences that entered the transient filter so far (see `_hold_repeats`)."""
         self._halves: list[np.ndarray] | None = None
-        self._sample: tuple[np.ndarray | None, np.ndarray] = (None, np.empty(0, np.float32))
-        """The last frame `change` saw and its cells sampled for the medians."""
 
     @property
     def delay(self) -> int:
@@ -166,7 +196,7 @@ class MotionMeter:
         """Forget the previous frames (after a gap in the stream)."""
         self._previous = None
         self._recent = []
-        self._last_raw, self._last_value, self._held = None, 0.0, 0
+        self._last_raw, self._last_value, self._held, self._entries = None, 0.0, 0, 0
 
     def _buffers(self, shape: tuple[int, int]) -> tuple[list[np.ndarray], np.ndarray]:
         """The halved frames (whole grey levels) and their float copy, allocated once: a new
@@ -229,63 +259,99 @@ class MotionMeter:
 
     def push_smoothed(self, current: np.ndarray) -> float:
         """Motion between the previous frame and this one, given as `smooth` returned it."""
-        previous, self._previous = self._previous, current
-        if previous is None:
-            return 0.0
-        return self.change(previous, current)
+        return self.push_batch([current])[0]
 
-    def change(self, previous: np.ndarray, current: np.ndarray) -> float:
-        """Motion between two smoothed frames (the paper's mean absolute difference, or the
-        compensated, overlay- and noise-robust form; see the module docstring).
+    def push_batch(self, frames: Sequence[np.ndarray]) -> list[float]:
+        """Motion values of consecutive frames as `smooth` returned them: the values
+        `push_smoothed` gives one frame at a time, which is this with a batch of one (one
+        implementation for the live detector and `motion_signal`)."""
+        if len(frames) == 0:
+            return []
+        previous = self._previous
+        chain = np.stack(frames if previous is None else [previous, *frames])
+        self._previous = chain[-1]
+        values = [0.0] if previous is None else []
+        if len(chain) > 1:
+            values += self._changes(chain)
+        return values
 
-        Sums, thresholds and minima by OpenCV, in place: on a few thousand cells numpy's
-        temporaries and its mean's checks cost more than the arithmetic."""
+    def _changes(self, chain: np.ndarray) -> list[float]:
+        """Motion between each frame of `chain` (frames x rows x columns) and the one before
+        it: the paper's mean absolute difference, or the compensated, overlay- and
+        noise-robust form (see the module docstring). The arithmetic runs on the whole batch
+        at once, each frame's cells in a row of their own, so a value does not depend on the
+        batch it came in; only the repeated-frame hold (`_hold_repeats`) is a scalar pass."""
         import cv2  # deferred: OpenCV is slow to import and only frame work needs it
 
-        n = current.size
+        n = chain[0].size
         if not self.compensate:
-            return float(cv2.norm(current, previous, cv2.NORM_L1)) / n
+            return [
+                float(cv2.norm(chain[i], chain[i - 1], cv2.NORM_L1)) / n
+                for i in range(1, len(chain))
+            ]
+        count = len(chain) - 1
         step = MEDIAN_STEP
-        sampled, prev_s = self._sample
-        if sampled is not previous:  # else the sample the previous frame's turn took
-            prev_s = previous[::step, ::step].ravel()
-        cur_s = current[::step, ::step].ravel()
-        self._sample = (current, cur_s)
-        if prev_s.min() > _MIN_GAIN_LUMA:
-            gain = float(median(cur_s / prev_s))
-        else:
-            bright = prev_s > _MIN_GAIN_LUMA
-            gain = float(median(cur_s[bright] / prev_s[bright])) if bright.any() else 1.0
-        shifted = prev_s * np.float32(gain)
-        offset = float(median(np.subtract(cur_s, shifted, out=shifted)))
-        diff = cv2.addWeighted(current, 1.0, previous, -gain, -offset)
+        sampled = chain[:, ::step, ::step].reshape(len(chain), -1)
+        prev_s, cur_s = sampled[:-1], sampled[1:]
+        gain = exposure_gains(prev_s, cur_s)
+        offset = row_medians(cur_s - prev_s * gain[:, np.newaxis])
+        flat = chain.reshape(len(chain), -1)
+        diff = np.multiply(flat[:-1], gain[:, np.newaxis])
+        np.subtract(flat[1:], diff, out=diff)
+        diff -= offset[:, np.newaxis]
         np.abs(diff, out=diff)
-        raw = cv2.sumElems(diff)[0] / n
-        last = self._last_raw
-        if (
-            last is not None
-            and raw < REPEAT_DROP * last
-            and self._held < REPEAT_HOLD_FRAMES
-            and len(self._recent) == TRANSIENT_FRAMES  # a value to keep that is not a transient
-        ):
-            self._held += 1  # a repeated frame (see the module docstring): nothing new in it
-            return self._last_value
-        self._held, self._last_raw = 0, raw
-        self._recent.append(diff)
-        if len(self._recent) > TRANSIENT_FRAMES:
-            self._recent.pop(0)
-        lasting = self._recent[0]
-        if len(self._recent) > 1:
-            lasting = cv2.min(lasting, self._recent[1])
-            for other in self._recent[2:]:
-                cv2.min(lasting, other, dst=lasting)
-        noise = NOISE_FACTOR * float(median(lasting[::step, ::step].flatten()))
+        entered = self._hold_repeats((diff.sum(axis=1) / n).tolist())
+        if not entered.any():
+            return [self._last_value] * count
+        lasting = self._lasting(diff if entered.all() else diff[entered])
+        cells = lasting.reshape(-1, *chain.shape[1:])[:, ::step, ::step]
+        noise = NOISE_FACTOR * row_medians(cells.reshape(len(lasting), -1))
         # the mean of max(lasting - noise, 0): what lies above the noise, less noise per cell
-        _, above = cv2.threshold(lasting, noise, 0.0, cv2.THRESH_TOZERO)
-        excess = cv2.sumElems(above)[0] - noise * cv2.countNonZero(above)
-        level = max(cv2.mean(current)[0], 1.0)
-        self._last_value = max(excess, 0.0) / n * 100.0 / level
-        return self._last_value
+        lasting -= noise[:, np.newaxis]
+        np.maximum(lasting, 0.0, out=lasting)
+        level = np.maximum(flat[1:].sum(axis=1)[entered] / n, 1.0)
+        fresh = iter((lasting.sum(axis=1) / n * 100.0 / level).tolist())
+        values = []
+        for is_new in entered:
+            if is_new:
+                self._last_value = next(fresh)
+            values.append(self._last_value)
+        return values
+
+    def _lasting(self, entries: np.ndarray) -> np.ndarray:
+        """Each cell's smallest change over the last `TRANSIENT_FRAMES` differences that
+        entered the filter, for each of `entries` (the new ones, in order), fewer at the start
+        of a stream; the last ones are kept for the next batch."""
+        before = self._recent
+        lasting = entries.copy()
+        for back in range(1, TRANSIENT_FRAMES):
+            np.minimum(lasting[back:], entries[:-back], out=lasting[back:])
+            for i in range(min(back, len(entries))):  # those whose earlier entries came before
+                if back - i <= len(before):
+                    np.minimum(lasting[i], before[i - back], out=lasting[i])
+        kept = len(before) + len(entries) + 1 - TRANSIENT_FRAMES
+        self._recent = (before + list(entries))[max(0, kept) :]
+        return lasting
+
+    def _hold_repeats(self, raws: list[float]) -> np.ndarray:
+        """Which of consecutive differences (their whole-picture means `raws`) enter the
+        transient filter: not a repeated frame's (see the module docstring), which keeps the
+        previous value, at most `REPEAT_HOLD_FRAMES` in a row."""
+        entered = np.ones(len(raws), bool)
+        for i, raw in enumerate(raws):
+            last = self._last_raw
+            if (
+                last is not None
+                and raw < REPEAT_DROP * last
+                and self._held < REPEAT_HOLD_FRAMES
+                and self._entries >= TRANSIENT_FRAMES  # a value to keep, not a transient
+            ):
+                self._held += 1  # a repeated frame: nothing new in it
+                entered[i] = False
+                continue
+            self._held, self._last_raw = 0, raw
+            self._entries += 1
+        return entered
 
 
 @dataclass(frozen=True)
@@ -385,9 +451,8 @@ def motion_signal(
     """Decode `video` once and compute its motion signal; `MediaError` if it has no frames.
 
     Each frame is smoothed as it is decoded, and the smoothed frames are compared
-    `BATCH_FRAMES` at a time: the same values as `push` frame by frame, with about 9 % less CPU
-    for the robust signal (its many small steps run back to back with warm caches instead of
-    between two decodes; measured ABAB on three copies, the paper's signal unchanged)."""
+    `BATCH_FRAMES` at a time (`MotionMeter.push_batch`; why: the module docstring): the same
+    values as `push` frame by frame."""
     path = Path(video)
     meter: MotionMeter | None = None
     values: list[float] = []
@@ -399,13 +464,14 @@ def motion_signal(
             meter = MotionMeter(shape, window_px_at_720p=window_px_at_720p, compensate=compensate)
         smoothed.append(meter.smooth(frame, limited))
         if len(smoothed) == BATCH_FRAMES:
-            values += [meter.push_smoothed(small) for small in smoothed]
+            values += meter.push_batch(smoothed)
             smoothed = []
         if progress is not None and index % 100 == 0:
             progress(index)
     if meter is None:
         raise MediaError(path, "has no video frames")
-    values += [meter.push_smoothed(small) for small in smoothed]
+    if smoothed:
+        values += meter.push_batch(smoothed)
     signal = align(np.asarray(values, dtype=np.float64), meter.delay)
     return MotionTrack(
         fps=video_fps(path),
