@@ -132,6 +132,11 @@ def load_model(model_dir: Path, compute_type: str = "int8", threads: int = 2):
                 )
             except (RuntimeError, ValueError, OSError) as exc:
                 raise ModelFileError(f"{model_dir}: whisper cannot load it ({exc})") from None
+            # deferred with faster-whisper (above): a long recording's features a minute at a
+            # time, so hearing it whole does not hold its whole transform (whisper_features.py)
+            from ites_agent.speech.recognizers.whisper_features import use_windowed_features
+
+            use_windowed_features(_models[key])
         return _models[key]
 
 
