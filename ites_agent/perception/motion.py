@@ -54,8 +54,11 @@ smoothing). `motion_signal` smooths frames as they are decoded and compares `BAT
 them at once, each frame's cells in one row of a (frames x cells) array: the medians are one
 partition along the rows, the differences and the transient minimum are whole-array operations,
 and only the repeated-frame hold, which decides which differences enter the transient filter,
-stays a loop over scalars. 24-26 us a frame instead of 52 (measured ABAB on place.webm); in
-`benchmarks/segmentation.py` the ites method went from as costly as the paper's to 5 % cheaper.
+stays a loop over scalars. 21 us a frame instead of 52 (measured ABAB on place.webm's
+smoothed frames); in `benchmarks/segmentation.py` (side by side, 27005 frames, load 2-3) the
+ites method went from as costly as the paper's (21.7 s / 22.0 s, 23.7 s / 22.9 s) to 7 %
+cheaper (19.3 s / 20.8 s). (The smoothing could not be made cheaper: its float 5x area
+average is OpenCV's fastest way there; numpy sums, `cv2.reduce` and uint16 sums were slower.)
 The live detector pushes one frame at a time through the same function (a batch of one), so
 the two give the same values to the last bit (each row is reduced on its own, whatever the
 batch); a frame costs it more that way, which does not matter at a camera's rate.
@@ -87,9 +90,9 @@ REPEAT_DROP = 0.3
 REPEAT_HOLD_FRAMES = 2
 #: Only the part of a cell's change above this many times the frame's median change counts.
 NOISE_FACTOR = 4.0
-#: `motion_signal` compares this many smoothed frames at a time (see the module docstring; 64
-#: was 1-2 us a frame cheaper still, 8 about 15 us dearer).
-BATCH_FRAMES = 32
+#: `motion_signal` compares this many smoothed frames at a time (see the module docstring; 32
+#: cost 2-3 us a frame more, 128 no less).
+BATCH_FRAMES = 64
 #: The medians (exposure gain and offset, noise level) are taken on every this-many-th row and
 #: column: the hand covers a minority of the cells however many are sampled.
 MEDIAN_STEP = 2
@@ -306,11 +309,12 @@ class MotionMeter:
         lasting = self._lasting(diff if entered.all() else diff[entered])
         cells = lasting.reshape(-1, *chain.shape[1:])[:, ::step, ::step]
         noise = NOISE_FACTOR * row_medians(cells.reshape(len(lasting), -1))
-        # the mean of max(lasting - noise, 0): what lies above the noise, less noise per cell
-        lasting -= noise[:, np.newaxis]
-        np.maximum(lasting, 0.0, out=lasting)
+        # the mean of max(lasting - noise, 0), what lies above the noise less noise per cell,
+        # as the sum of max(lasting, noise) less n times the noise: one pass fewer
+        np.maximum(lasting, noise[:, np.newaxis], out=lasting)
+        excess = np.maximum(lasting.sum(axis=1) - noise * n, 0.0)
         level = np.maximum(flat[1:].sum(axis=1)[entered] / n, 1.0)
-        fresh = iter((lasting.sum(axis=1) / n * 100.0 / level).tolist())
+        fresh = iter((excess / n * 100.0 / level).tolist())
         values = []
         for is_new in entered:
             if is_new:
