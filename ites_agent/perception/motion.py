@@ -123,7 +123,7 @@ def exposure_gains(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
     ratio = np.divide(current, previous, out=np.full_like(current, np.inf), where=bright)
     voters = bright.sum(axis=1)
     low, high = np.maximum(voters - 1, 0) // 2, voters // 2
-    ratio.partition(np.union1d(low, high), axis=1)
+    ratio.partition(sorted({*low.tolist(), *high.tolist()}), axis=1)  # union1d: 5 us more
     rows = np.arange(len(ratio))
     gain = (ratio[rows, low] + ratio[rows, high]) / ratio.dtype.type(2)
     gain[voters == 0] = 1.0
