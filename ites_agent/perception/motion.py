@@ -55,10 +55,13 @@ them at once, each frame's cells in one row of a (frames x cells) array: the med
 partition along the rows, the differences and the transient minimum are whole-array operations,
 and only the repeated-frame hold, which decides which differences enter the transient filter,
 stays a loop over scalars. 21 us a frame instead of 52 (measured ABAB on place.webm's
-smoothed frames); in `benchmarks/segmentation.py` (side by side, 27005 frames, load 2-3) the
-ites method went from as costly as the paper's (21.7 s / 22.0 s, 23.7 s / 22.9 s) to 7 %
-cheaper (19.3 s / 20.8 s). (The smoothing could not be made cheaper: its float 5x area
-average is OpenCV's fastest way there; numpy sums, `cv2.reduce` and uint16 sums were slower.)
+smoothed frames). `segment_video` ABAB, best of 8: the ites method 7-9 % cheaper than the
+paper's on the 360p rows (0.907-0.924 of its CPU; 0.963 on a darkened copy, whose decoding
+costs more), 11 % on 720p; it was as costly before. `benchmarks/segmentation.py`, whose rows
+take the best of 2, swings more: 2-7 % cheaper over six runs at load 1.4-4.6 (it was 21.7 s
+/ 22.0 s and 23.7 s / 22.9 s before). The smoothing could not be made cheaper: its float 5x
+area average is OpenCV's fastest way there (the integral image, numpy sums, `cv2.reduce`
+and uint16 sums were slower in the decode loop).
 The live detector pushes one frame at a time through the same function (a batch of one), so
 the two give the same values to the last bit (each row is reduced on its own, whatever the
 batch); a frame costs it more that way, which does not matter at a camera's rate.
@@ -90,9 +93,9 @@ REPEAT_DROP = 0.3
 REPEAT_HOLD_FRAMES = 2
 #: Only the part of a cell's change above this many times the frame's median change counts.
 NOISE_FACTOR = 4.0
-#: `motion_signal` compares this many smoothed frames at a time (see the module docstring; 32
-#: cost 2-3 us a frame more, 128 no less).
-BATCH_FRAMES = 64
+#: `motion_signal` compares this many smoothed frames at a time (see the module docstring; 64
+#: cost 1-1.5 us a frame more, 32 another 2-3 us).
+BATCH_FRAMES = 128
 #: The medians (exposure gain and offset, noise level) are taken on every this-many-th row and
 #: column: the hand covers a minority of the cells however many are sampled.
 MEDIAN_STEP = 2
@@ -270,6 +273,8 @@ class MotionMeter:
         implementation for the live detector and `motion_signal`)."""
         if len(frames) == 0:
             return []
+        if not self.compensate:
+            return self._paper_changes(frames)
         previous = self._previous
         chain = np.stack(frames if previous is None else [previous, *frames])
         self._previous = chain[-1]
@@ -278,20 +283,27 @@ class MotionMeter:
             values += self._changes(chain)
         return values
 
-    def _changes(self, chain: np.ndarray) -> list[float]:
-        """Motion between each frame of `chain` (frames x rows x columns) and the one before
-        it: the paper's mean absolute difference, or the compensated, overlay- and
-        noise-robust form (see the module docstring). The arithmetic runs on the whole batch
-        at once, each frame's cells in a row of their own, so a value does not depend on the
-        batch it came in; only the repeated-frame hold (`_hold_repeats`) is a scalar pass."""
+    def _paper_changes(self, frames: Sequence[np.ndarray]) -> list[float]:
+        """The paper's mean absolute difference, frame by frame: one OpenCV call a frame,
+        which a batch would not make cheaper (stacking the batch made segment_video 2 % dearer)."""
         import cv2  # deferred: OpenCV is slow to import and only frame work needs it
 
+        values = []
+        for current in frames:
+            previous, self._previous = self._previous, current
+            if previous is None:
+                values.append(0.0)
+            else:
+                values.append(float(cv2.norm(current, previous, cv2.NORM_L1)) / current.size)
+        return values
+
+    def _changes(self, chain: np.ndarray) -> list[float]:
+        """Motion between each frame of `chain` (frames x rows x columns) and the one before
+        it in the compensated, overlay- and noise-robust form (see the module docstring).
+        The arithmetic runs on the whole batch at once, each frame's cells in a row of their
+        own, so a value does not depend on the batch it came in; only the repeated-frame hold
+        (`_hold_repeats`) is a scalar pass."""
         n = chain[0].size
-        if not self.compensate:
-            return [
-                float(cv2.norm(chain[i], chain[i - 1], cv2.NORM_L1)) / n
-                for i in range(1, len(chain))
-            ]
         count = len(chain) - 1
         step = MEDIAN_STEP
         sampled = chain[:, ::step, ::step].reshape(len(chain), -1)
