@@ -54,17 +54,21 @@ smoothing). `motion_signal` smooths frames as they are decoded and compares `BAT
 them at once, each frame's cells in one row of a (frames x cells) array: the medians are one
 partition along the rows, the differences and the transient minimum are whole-array operations,
 and only the repeated-frame hold, which decides which differences enter the transient filter,
-stays a loop over scalars. 21 us a frame instead of 52 (measured ABAB on place.webm's
-smoothed frames). `segment_video` ABAB, best of 8: the ites method 7-9 % cheaper than the
-paper's on the 360p rows (0.907-0.924 of its CPU; 0.963 on a darkened copy, whose decoding
-costs more), 11 % on 720p; it was as costly before. `benchmarks/segmentation.py`, whose rows
-take the best of 2, swings more: 2-7 % cheaper over six runs at load 1.4-4.6 (it was 21.7 s
-/ 22.0 s and 23.7 s / 22.9 s before). The smoothing could not be made cheaper: its float 5x
-area average is OpenCV's fastest way there (the integral image, numpy sums, `cv2.reduce`
-and uint16 sums were slower in the decode loop).
+stays a loop over scalars. 20 us a frame instead of 52 (measured ABAB on place.webm's
+smoothed frames). `segment_video`, ites CPU over the paper's, ABAB best of 8: place 1.01 ->
+0.96, shelf 0.6x 1.01 -> 0.95, throw 720p 1.14 -> 1.13; `benchmarks/segmentation.py` side by
+side: 2.5-4.4 % cheaper over three runs at load 1.2-2 (21.9 / 22.9 s, 20.2 / 20.7 s, 19.2 /
+19.7 s; before: 21.7 / 22.0 s, 23.7 / 22.9 s). Not all of the saving shows: PyAV's threaded
+decoder spends more CPU the less the consumer does between frames (its decode CPU fell from
+362 to 333 us a frame at 360p as a dummy consumer went from 0 to 150 us; at 720p H.264 about
+840 against 790 us for 200 and 400 us), so a cheaper signal pays part of its saving back there
+(on throw 720p the two methods take the same wall time, decoding bound). The smoothing could
+not be made cheaper: its float 5x area average is OpenCV's fastest way there (the integral
+image, numpy sums, `cv2.reduce` and uint16 sums were slower in the decode loop).
 The live detector pushes one frame at a time through the same function (a batch of one), so
 the two give the same values to the last bit (each row is reduced on its own, whatever the
-batch); a frame costs it more that way, which does not matter at a camera's rate.
+batch); a frame costs it more that way (139 us against 52), which a camera's 30 frames a
+second do not notice (0.4 % of a core).
 """
 
 from __future__ import annotations
