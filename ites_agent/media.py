@@ -239,16 +239,19 @@ def read_frames(path: str | Path, indices: Iterable[int]) -> dict[int, np.ndarra
     return frame_store(path).read(indices)
 
 
-FRAME_CACHE_BYTES = 192 * 2**20
-"""Decoded frames kept per process: about 9 s of BGR frames at 640x360, 2 s at 1280x720, twice
-that of frames only passed on the way (kept as decoded). An encoding of the demos asks for
-160-200 frames of 640x360 (110-140 MB); frames decoded for shelf's encoding at 128 / 192 /
-256 MB: 3513 / 2628 / 1894 (932 in the video), the long recording's peak (264 s) 1641 MB at
-128 and 2034 MB at 256.
+FRAME_CACHE_BYTES = 64 * 2**20
+"""Decoded frames kept per process: about 3 s of BGR frames at 640x360, twice that of frames
+only passed on the way (kept as decoded). A window, not the video: a store seeks back to a key
+frame for what it no longer holds, so the cost of a miss is at most one key-frame interval of
+decoding.
 
-A window, not the video: a store seeks back to a key frame for what it no longer holds, so
-the cost of a miss is at most one key-frame interval of decoding, and a ten-minute recording
-holds no more frames than a short one."""
+Why 64 MB (192 MB until session 8): the process grew with the recording far beyond the window
+itself. A ten-minute recording (`benchmarks/encode.py --rounds 7`, 615 s) peaked at 2097 MB
+with 192 MB, climbing ~17 MB/s through stage 2's hand search, and at 1483 MB with 64 MB (stage
+2 alone on it: 1683 MB at 192, 938 MB at 16, no slower). What beyond the counted bytes grows is
+not found (PyAV's plane sizes are right for held frames; `MALLOC_ARENA_MAX=2` took 170 MB off).
+The demos pay 2-7 % more CPU for the re-decoding (ABAB, 192 -> 64 MB: place 14.5 -> 14.7-15.8
+s, shelf 19.2 -> 19.5-20.4 s, throw 11.3 -> 12.1-12.2 s) and peak 100-150 MB lower (1.1 GB)."""
 
 
 class _Cursor:
