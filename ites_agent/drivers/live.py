@@ -645,11 +645,15 @@ class LiveTeaching:
             return 0.0, before / self.fps
         return span[0] / self.fps - 0.5, (span[1] + 1) / self.fps + 0.5
 
+    def _unused_in(self, span: tuple[int, int], before: int) -> list[Instruction]:
+        """The utterances heard in the pause `span` (see `_window`) no segment has taken."""
+        a, b = self._window(span, before)
+        return [h for h in self._heard_list if not h.used and h.end_s > a and h.start_s < b]
+
     def _instruction_for(self, span: tuple[int, int], before: int) -> Instruction | None:
         """What was heard in the pause `span` (see `_window`); each utterance belongs to one
         segment."""
-        a, b = self._window(span, before)
-        found = [h for h in self._heard_list if not h.used and h.end_s > a and h.start_s < b]
+        found = self._unused_in(span, before)
         if not found:
             return None
         for h in found:
@@ -757,8 +761,7 @@ class LiveTeaching:
         if (pause is None or pause.instruction or pause.end < last - 1 or pause.start <= 0
                 or last - self._bound < 2):
             return event
-        a, b = self._window((int(pause.start), int(pause.end)), last)
-        if not any(not h.used and h.end_s > a and h.start_s < b for h in self._heard_list):
+        if not self._unused_in((int(pause.start), int(pause.end)), last):
             return event
         stop = min(max(int(pause.stop), self._bound + 1), last - 1)
         return replace(event, pause=replace(pause, stop=stop, instruction=True))
