@@ -167,6 +167,11 @@ class _SerialManager:
         return getattr(self._manager, name)
 
 
+VOICE_OFF_SHOWN_S = 10.0
+"""How long the reason for no voice replies stays on the screen (a toast); push-to-talk
+meanwhile does not show it again."""
+
+
 class ItesApp(App):
     """Teach, review and encode a demonstration."""
 
@@ -254,6 +259,8 @@ class ItesApp(App):
         """The voice loop's state in words, for the now line ("listening...")."""
         self._voice: Any = None
         self._voice_error: str | None = None
+        self._voice_error_shown = 0.0
+        """When the reason for no voice replies was last shown (`time.monotonic`)."""
         self._voice_jobs: queue.Queue[tuple[str, Any, int]] = queue.Queue()
         self._voice_running = False
         self._voice_lock = threading.Lock()
@@ -603,15 +610,20 @@ class ItesApp(App):
                 player = (make_player(self.settings.tts.output_device)
                           if self._speaker and self.voice_source is None else SilentPlayer())
             except ItesError as exc:
-                self._voice_error = str(exc)
-                self.call_from_thread(self.notify, f"voice replies off: {exc}",
-                                      severity="warning", timeout=10)
+                self._voice_error = f"voice replies off: {exc}"
+                self._show_voice_off()
                 return None
             self._voice = VoiceLoop(source, Hearing(self.settings, parse=self.parse),
                                     speaker=self._speaker or None, player=player,
                                     settings=self.settings, on_event=self._voice_event)
             self._voice.warm()  # engines load while the first question is said, not after
         return self._voice
+
+    def _show_voice_off(self) -> None:
+        """Say why there are no voice replies (from the voice worker's thread)."""
+        self._voice_error_shown = time.monotonic()
+        self.call_from_thread(self.notify, self._voice_error, severity="warning",
+                              timeout=VOICE_OFF_SHOWN_S)
 
     def _voice_event(self, event: Any) -> None:
         """What the voice loop reports (its thread): the screen says when it listens."""
@@ -638,7 +650,6 @@ class ItesApp(App):
 
     def _voice_do(self, job: tuple[str, Any, int], worker: Any) -> None:
         kind, what, attempt = job
-        told = self._voice_error is not None  # why there is no voice loop, said before now
         loop = self._voice_loop()
         if kind == "say":
             if loop is None:
@@ -655,8 +666,10 @@ class ItesApp(App):
         if listen is not self.listening:
             return  # answered meanwhile (typed, a key)
         if loop is None:
-            if attempt < 0 and told:  # push-to-talk again: why it cannot listen (once a press)
-                self.post_message(Heard(None, f"voice replies off: {self._voice_error}"))
+            if attempt < 0:  # push-to-talk: no longer "listening...", and why
+                if time.monotonic() - self._voice_error_shown > VOICE_OFF_SHOWN_S:
+                    self._show_voice_off()  # else it is on the screen still
+                self.post_message(VoiceState(""))
             return
 
         def moved_on() -> bool:
